@@ -1,0 +1,72 @@
+//! `genmapping`: the project's tools (IPM, OSM prior, and later sim, train, eval, replay, demo).
+
+mod cmd_ipm;
+mod cmd_osm;
+
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use genmapping::grid::BevGrid;
+
+/// GenMapping tools: look at what the mapping core does, on your own rig and map.
+#[derive(Debug, Parser)]
+#[command(name = "genmapping", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Project camera images onto the road plane (Inverse Perspective Mapping) and write the BEV image.
+    #[command(after_help = "Example:\n  genmapping ipm --rig params/rigs/nuscenes.yaml \\\n    \
+        --image CAM_FRONT=front.png --image CAM_BACK=back.png --out ipm.png --mask-out mask.png")]
+    Ipm(cmd_ipm::IpmArgs),
+    /// Rasterize the OpenStreetMap road prior around a GPS fix into the BEV grid.
+    #[command(after_help = "Example:\n  genmapping osm --map params/osm/helsinki.osm.pbf \\\n    \
+        --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png")]
+    Osm(cmd_osm::OsmArgs),
+}
+
+/// BEV grid overrides shared by every tool that writes a grid.
+#[derive(Debug, Clone, Args)]
+pub struct GridArgs {
+    /// Forward range in metres, as MIN,MAX (half-open).
+    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 2, default_values_t = [-30.0, 30.0], allow_negative_numbers = true)]
+    pub range_x: Vec<f64>,
+    /// Lateral range in metres, as MIN,MAX (half-open).
+    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 2, default_values_t = [-15.0, 15.0], allow_negative_numbers = true)]
+    pub range_y: Vec<f64>,
+    /// Cell size in metres.
+    #[arg(long, default_value_t = 0.15)]
+    pub resolution: f64,
+}
+
+impl GridArgs {
+    /// The grid these arguments describe.
+    pub fn grid(&self) -> Result<BevGrid> {
+        Ok(BevGrid::new(
+            [self.range_x[0], self.range_x[1]],
+            [self.range_y[0], self.range_y[1]],
+            self.resolution,
+        )?)
+    }
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Ipm(args) => cmd_ipm::run(args),
+        Command::Osm(args) => cmd_osm::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,11 @@
+//! GenMapping: online HD maps from surround cameras through live Inverse Perspective Mapping
+//! and an OpenStreetMap prior.
+//!
+//! Plain Rust over plain data; only `ros/` (the node) knows ROS 2 exists and only `model/` and
+//! `train/` know Burn exists.
+
+pub mod geometry;
+pub mod grid;
+pub mod ipm;
+pub mod osm;
+pub mod params;

@@ -1,0 +1,1 @@
+//! OpenStreetMap prior: extracts, spatial index, GPS → ego frame, rasterizing.

@@ -2,5 +2,6 @@
 //! `.msg` definitions in order, so that CDR (de)serialization is byte-exact with rclcpp/rclpy.
 
 pub mod builtin_interfaces;
+pub mod geometry_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;

@@ -1,9 +1,11 @@
-//! `builtin_interfaces`: time stamps.
+//! `builtin_interfaces`: time stamps and durations.
 
 use serde::{Deserialize, Serialize};
 
 /// `builtin_interfaces/Time`: seconds and nanoseconds since the epoch (or sim time).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Time {
     /// Whole seconds.
     pub sec: i32,
@@ -26,3 +28,19 @@ impl Time {
         }
     }
 }
+
+/// `builtin_interfaces/Duration`: a signed span of time (e.g. a marker's lifetime).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+pub struct Duration {
+    /// Whole seconds (may be negative).
+    pub sec: i32,
+    /// Nanoseconds added to `sec`, in [0, 1e9).
+    pub nanosec: u32,
+}
+
+crate::ros_message!(
+    Time => "builtin_interfaces/msg/Time",
+    Duration => "builtin_interfaces/msg/Duration",
+);

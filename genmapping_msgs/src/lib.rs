@@ -6,6 +6,19 @@
 //! [`genmapping`], so that paths read `genmapping_msgs::genmapping::MapElement`.
 //! [`cdr`] encodes and decodes whole serialized messages (encapsulation header included), as
 //! they travel over DDS and sit in rosbag2 files.
+//!
+//! ```
+//! use genmapping_msgs::{RosMessage, cdr, std_msgs::Header};
+//!
+//! let header = Header { frame_id: "map".into(), ..Default::default() };
+//! let bytes = cdr::encode(&header)?;
+//! assert_eq!(&bytes[..4], &cdr::CDR_LE_HEADER);
+//! assert_eq!(cdr::decode::<Header>(&bytes)?, header);
+//! assert_eq!(Header::TYPE_NAME, "std_msgs/msg/Header");
+//! # Ok::<(), cdr::CdrError>(())
+//! ```
+
+#![warn(missing_docs)]
 
 pub mod builtin_interfaces;
 pub mod cdr;

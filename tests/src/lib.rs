@@ -1,5 +1,7 @@
 //! Shared helpers for the workspace integration tests.
 
+#![warn(missing_docs)]
+
 use std::path::{Path, PathBuf};
 
 pub mod msgdef;

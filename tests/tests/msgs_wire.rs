@@ -112,6 +112,26 @@ fn garbage_is_an_error_not_a_panic() {
     }
 }
 
+#[test]
+fn corrupted_messages_never_panic() {
+    // Overwrite each byte of each valid message in turn with values that break lengths,
+    // bools and UTF-8; decoding must return (Ok or Err) every time.
+    let dir = fixtures_dir().join("cdr");
+    let mut errors = 0usize;
+    for entry in all_messages() {
+        let bytes = read(&dir.join(format!("{}.cdr", entry.stem())));
+        for at in 4..bytes.len() {
+            for value in [0x02, 0x80, 0xff] {
+                let mut bad = bytes.clone();
+                bad[at] = value;
+                errors += usize::from(!(entry.decodes)(&bad));
+            }
+        }
+    }
+    // Many corruptions land on lengths, bools or string terminators and must be caught.
+    assert!(errors > 1000, "only {errors} corruptions were rejected");
+}
+
 fn files_in(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out: Vec<(String, Vec<u8>)> = fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))

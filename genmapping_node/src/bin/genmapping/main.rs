@@ -2,6 +2,7 @@
 
 mod cmd_ipm;
 mod cmd_osm;
+mod out;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};

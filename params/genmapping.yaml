@@ -1,0 +1,44 @@
+# GenMapping node parameters, ROS 2 params-file form. Every parameter with its default, set up
+# for the nuScenes rig's six cameras on raw topics. Nested maps flatten to dotted names
+# (grid: resolution: -> grid.resolution), as rclcpp does.
+#
+#   genmapping_node --ros-args --params-file params/genmapping.yaml
+#
+# The table of parameters is in params/README.md.
+genmapping_node:
+  ros__parameters:
+    cameras: [cam_front_left, cam_front, cam_front_right, cam_back_left, cam_back, cam_back_right]
+    image_transport: raw            # raw | compressed (subscribes <topics.image>/compressed)
+    topics:
+      image: "/{camera}/image_raw"  # {camera} is replaced by each name in `cameras`
+      camera_info: "/{camera}/camera_info"
+      gps: /gps/fix
+    frames:
+      base_link: base_link
+      heading: map                  # ENU frame; without base_link in it, the GPS course is used
+    rig_file: ""                    # fallback extrinsics for cameras TF has none for ("" = none)
+    grid:
+      range_x: [-30.0, 30.0]        # metres, [min, max)
+      range_y: [-15.0, 15.0]
+      resolution: 0.15              # metres per cell -> 400 x 200
+    ipm:
+      plane_height: 0.0             # ground plane z in base_link, metres
+    osm:
+      map_file: ""                  # .osm.pbf or .osm ("" = no prior)
+      highways: [motorway, trunk, primary, secondary, tertiary, unclassified, residential,
+                 living_street, service, road, motorway_link, trunk_link, primary_link,
+                 secondary_link, tertiary_link]
+      thickness_cells: 5
+    heading:
+      min_course_distance: 2.0      # metres between fixes before their course is the heading
+    sync:
+      slop: 0.1                     # seconds
+      camera_timeout: 3.0           # seconds
+    model:
+      config: lite                  # lite | paper
+      weights: ""                   # "" = the embedded lite weights
+    publish:
+      debug_ipm: true
+    dds:
+      interfaces: []                # [] = all interfaces; tests use [lo]
+    use_sim_time: false

@@ -396,8 +396,8 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
     (
         "image_transport",
         ParamType::String,
-        "How images arrive: raw (sensor_msgs/Image) or compressed (CompressedImage on <image>/compressed)",
-        "raw | compressed",
+        "How images arrive: raw (sensor_msgs/Image) or compressed (CompressedImage on the image topic + /compressed)",
+        "raw or compressed",
     ),
     (
         "topics.image",
@@ -499,7 +499,7 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
         "model.config",
         ParamType::String,
         "Network configuration",
-        "lite | paper",
+        "lite or paper",
     ),
     (
         "model.weights",

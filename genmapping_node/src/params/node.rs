@@ -183,13 +183,23 @@ pub struct SyncParams {
 impl SyncParams {
     /// `slop` as a duration.
     pub fn slop_duration(&self) -> Duration {
-        Duration::from_secs_f64(self.slop)
+        seconds(self.slop)
     }
 
     /// `camera_timeout` as a duration.
     pub fn camera_timeout_duration(&self) -> Duration {
-        Duration::from_secs_f64(self.camera_timeout)
+        seconds(self.camera_timeout)
     }
+}
+
+/// Seconds as a duration without the panic of `Duration::from_secs_f64`: the fields are public,
+/// so a value built in code may be negative, NaN or huge (clamped to zero or `Duration::MAX`).
+fn seconds(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s).unwrap_or(if s > 0.0 {
+        Duration::MAX
+    } else {
+        Duration::ZERO
+    })
 }
 
 /// Network (`model.*`).

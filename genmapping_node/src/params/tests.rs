@@ -70,6 +70,12 @@ fn defaults_are_the_documented_values() {
         p.sync.slop_duration(),
         std::time::Duration::from_millis(100)
     );
+    let odd = SyncParams {
+        slop: -1.0,
+        camera_timeout: 1e300,
+    };
+    assert_eq!(odd.slop_duration(), std::time::Duration::ZERO);
+    assert_eq!(odd.camera_timeout_duration(), std::time::Duration::MAX);
     assert_eq!(p.model.config, ModelConfig::Lite);
     assert!(p.publish.debug_ipm && !p.use_sim_time && p.dds.interfaces.is_empty());
     assert!(p.validate().is_ok());

@@ -7,6 +7,8 @@ use std::collections::HashSet;
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use osmpbf::{BlobDecode, BlobReader};
 use quick_xml::events::{BytesStart, Event};
@@ -216,9 +218,17 @@ fn read_pbf_blocks(
     ways: &mut Vec<RawWay>,
     stats: &mut LoadStats,
 ) -> Result<(), OsmError> {
+    let file_len = file.metadata().map(|m| m.len()).ok();
+    let consumed = Arc::new(AtomicU64::new(0));
+    let counting = Counting {
+        inner: BufReader::new(file),
+        count: Arc::clone(&consumed),
+    };
     let mut saw_header = false;
-    for (i, blob) in BlobReader::new(BufReader::new(file)).enumerate() {
+    let mut end_of_last_block = 0;
+    for (i, blob) in BlobReader::new(counting).enumerate() {
         let blob = blob.map_err(|e| pbf_err(path, format!("block {i}: {e}")))?;
+        end_of_last_block = consumed.load(Ordering::Relaxed);
         let decoded = blob
             .decode()
             .map_err(|e| pbf_err(path, format!("block {i}: {e}")))?;
@@ -286,7 +296,33 @@ fn read_pbf_blocks(
     if !saw_header {
         return Err(pbf_err(path, "no OSMHeader block (not an OSM PBF file)"));
     }
+    // osmpbf ends quietly when 1–3 bytes of a next block's length prefix are all that is left:
+    // that is a truncated file. (A cut exactly between two blocks cannot be told from a whole
+    // file: PBF has no end marker.)
+    if let Some(len) = file_len.filter(|&len| len > end_of_last_block) {
+        return Err(pbf_err(
+            path,
+            format!(
+                "truncated: {} stray bytes after the last complete block at byte {end_of_last_block}",
+                len - end_of_last_block
+            ),
+        ));
+    }
     Ok(())
+}
+
+/// A reader that counts the bytes it hands out, to locate block ends in the PBF stream.
+struct Counting<R> {
+    inner: R,
+    count: Arc<AtomicU64>,
+}
+
+impl<R: Read> Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.count.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
 }
 
 fn push_node(

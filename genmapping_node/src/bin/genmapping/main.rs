@@ -18,23 +18,30 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Project camera images onto the road plane (Inverse Perspective Mapping) and write the BEV image.
-    #[command(after_help = "Example:\n  genmapping ipm --rig params/rigs/nuscenes.yaml \\\n    \
-        --image CAM_FRONT=front.png --image CAM_BACK=back.png --out ipm.png --mask-out mask.png")]
+    #[command(
+        after_help = "Example:\n  genmapping ipm --rig params/rigs/nuscenes.yaml \\\n    \
+        --image CAM_FRONT=front.png --image CAM_BACK=back.png --out ipm.png --mask-out mask.png"
+    )]
     Ipm(cmd_ipm::IpmArgs),
     /// Rasterize the OpenStreetMap road prior around a GPS fix into the BEV grid.
-    #[command(after_help = "Example:\n  genmapping osm --map params/osm/helsinki.osm.pbf \\\n    \
-        --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png")]
+    #[command(
+        after_help = "Example:\n  genmapping osm --map params/osm/helsinki.osm.pbf \\\n    \
+        --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
+    )]
     Osm(cmd_osm::OsmArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
+///
+/// A range is one `MIN,MAX` token (`--range-x -20,20`): hyphen values are allowed because clap
+/// does not see "-20,20" as a negative number.
 #[derive(Debug, Clone, Args)]
 pub struct GridArgs {
     /// Forward range in metres, as MIN,MAX (half-open).
-    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 2, default_values_t = [-30.0, 30.0], allow_negative_numbers = true)]
+    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 1, default_value = "-30,30", allow_hyphen_values = true, action = clap::ArgAction::Set)]
     pub range_x: Vec<f64>,
     /// Lateral range in metres, as MIN,MAX (half-open).
-    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 2, default_values_t = [-15.0, 15.0], allow_negative_numbers = true)]
+    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 1, default_value = "-15,15", allow_hyphen_values = true, action = clap::ArgAction::Set)]
     pub range_y: Vec<f64>,
     /// Cell size in metres.
     #[arg(long, default_value_t = 0.15)]
@@ -44,6 +51,12 @@ pub struct GridArgs {
 impl GridArgs {
     /// The grid these arguments describe.
     pub fn grid(&self) -> Result<BevGrid> {
+        for (name, r) in [("--range-x", &self.range_x), ("--range-y", &self.range_y)] {
+            anyhow::ensure!(
+                r.len() == 2,
+                "{name} takes MIN,MAX (two numbers), got {r:?}"
+            );
+        }
         Ok(BevGrid::new(
             [self.range_x[0], self.range_x[1]],
             [self.range_y[0], self.range_y[1]],

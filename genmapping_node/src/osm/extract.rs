@@ -98,9 +98,9 @@ impl NodeTable {
 
 /// Loads the ways whose `highway` value is in `highways` from the extract at `path`.
 pub(crate) fn load(path: &Path, highways: &HashSet<String>) -> Result<Extract, OsmError> {
-    let io_err = |source| OsmError::Io {
+    let io_err = |error| OsmError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let mut file = File::open(path).map_err(io_err)?;
     let mut head = [0u8; 64];

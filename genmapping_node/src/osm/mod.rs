@@ -46,13 +46,14 @@ pub const DEFAULT_THICKNESS_CELLS: u32 = 5;
 #[derive(Debug, Error)]
 pub enum OsmError {
     /// The file could not be opened or read.
-    #[error("cannot read OSM extract {}: {source}", path.display())]
+    // The OS error is part of the message rather than a `source`, so `{:#}` chains in the
+    // binary do not print it twice.
+    #[error("cannot read OSM extract {}: {error}", path.display())]
     Io {
         /// The extract.
         path: PathBuf,
         /// What the OS said.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is neither PBF nor XML, or empty.
     #[error("OSM extract {} has no recognisable format: {reason}", path.display())]

@@ -630,7 +630,7 @@ fn resolve(raw: Vec<RawWay>, nodes: &NodeTable, stats: &mut LoadStats) -> Vec<Os
 }
 
 impl Extract {
-    /// The path-free part used by tests of the readers.
+    /// The way with `id`, if kept.
     #[cfg(test)]
     pub(crate) fn way(&self, id: i64) -> Option<&OsmWay> {
         self.ways.iter().find(|w| w.id == id)

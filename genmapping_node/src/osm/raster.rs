@@ -292,6 +292,20 @@ mod tests {
     }
 
     #[test]
+    fn the_query_circle_reaches_the_grid_corners_and_no_further() {
+        let g = BevGrid::default();
+        // The corner cell's centre is 33.46 m from the fix; the circle is 33.54 m + 3.5 cells.
+        let corner = way_through(1, FIX, &[(29.5, 14.925), (29.925, 14.925)]);
+        // 38 m away along the diagonal: outside the circle, so not even queried.
+        let beyond = way_through(2, FIX, &[(34.0, 17.0), (34.0, 17.1)]);
+        let map = OsmMap::from_ways(vec![corner, beyond]);
+        let r = rasterize(&map, &pose(0.0), &g, 5).unwrap();
+        assert_eq!(r.ways_near, 1);
+        assert_eq!(r.get(199, 399), ROAD);
+        assert!((query_radius(&g, 5) - (33.541 + 3.5 * 0.15)).abs() < 1e-3);
+    }
+
+    #[test]
     fn clip_keeps_the_inside_part() {
         let r = clip([-10.0, 5.0], [20.0, 5.0], [0.0, 0.0], [10.0, 10.0]).unwrap();
         assert_eq!(r, ([0.0, 5.0], [10.0, 5.0]));

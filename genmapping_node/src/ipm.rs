@@ -25,7 +25,9 @@ pub enum IpmError {
         got: usize,
     },
     /// An image or feature map has another size than the table was built for.
-    #[error("camera {camera}: input is {got_w}×{got_h}, the look-up table was built for {want_w}×{want_h}")]
+    #[error(
+        "camera {camera}: input is {got_w}×{got_h}, the look-up table was built for {want_w}×{want_h}"
+    )]
     Size {
         /// Camera name.
         camera: String,
@@ -462,7 +464,10 @@ impl IpmLut {
                         let (w01, w11) = ((1.0 - t.wx) * t.wy, t.wx * t.wy);
                         for (c, a) in acc.iter_mut().enumerate() {
                             let d = &m.data[c * plane..];
-                            *a += w00 * d[o] + w10 * d[o + dx] + w01 * d[o + dy] + w11 * d[o + dx + dy];
+                            *a += w00 * d[o]
+                                + w10 * d[o + dx]
+                                + w01 * d[o + dy]
+                                + w11 * d[o + dx + dy];
                         }
                         k += 1;
                     }

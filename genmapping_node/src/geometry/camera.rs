@@ -49,7 +49,10 @@ impl Distortion {
         let dist = match model {
             "plumb_bob" => {
                 if !(d.is_empty() || d.len() == 4 || d.len() == 5) {
-                    return Err(bad(format!("plumb_bob takes 5 coefficients, got {}", d.len())));
+                    return Err(bad(format!(
+                        "plumb_bob takes 5 coefficients, got {}",
+                        d.len()
+                    )));
                 }
                 Distortion::PlumbBob {
                     k: [get(0), get(1), get(4)],
@@ -70,7 +73,10 @@ impl Distortion {
             }
             "equidistant" | "fisheye" => {
                 if !(d.is_empty() || d.len() == 4) {
-                    return Err(bad(format!("equidistant takes 4 coefficients, got {}", d.len())));
+                    return Err(bad(format!(
+                        "equidistant takes 4 coefficients, got {}",
+                        d.len()
+                    )));
                 }
                 Distortion::Equidistant {
                     k: [get(0), get(1), get(2), get(3)],
@@ -259,7 +265,9 @@ impl CameraModel {
             return Err(bad(format!("K is singular (fx = {fx}, fy = {fy})")));
         }
         if fx < 0.0 || fy < 0.0 {
-            return Err(bad(format!("focal lengths must be positive (fx = {fx}, fy = {fy})")));
+            return Err(bad(format!(
+                "focal lengths must be positive (fx = {fx}, fy = {fy})"
+            )));
         }
         let r = distortion.max_valid_radius();
         Ok(Self {
@@ -508,10 +516,18 @@ mod tests {
         let k = [1200.0, 0.0, 1024.0, 0.0, 1200.0, 775.0, 0.0, 0.0, 1.0];
         for d in models {
             let cam = CameraModel::new("c", "f", 2048, 1550, &k, d).unwrap();
-            for &(u, v) in &[(0.0, 0.0), (1024.0, 775.0), (2047.0, 1549.0), (300.5, 1200.25)] {
+            for &(u, v) in &[
+                (0.0, 0.0),
+                (1024.0, 775.0),
+                (2047.0, 1549.0),
+                (300.5, 1200.25),
+            ] {
                 let ray = cam.unproject(u, v).unwrap();
                 let (u2, v2) = cam.project(&(ray * 7.0)).unwrap();
-                assert!((u2 - u).abs() < 1e-6 && (v2 - v).abs() < 1e-6, "{d:?}: {u},{v} → {u2},{v2}");
+                assert!(
+                    (u2 - u).abs() < 1e-6 && (v2 - v).abs() < 1e-6,
+                    "{d:?}: {u},{v} → {u2},{v2}"
+                );
             }
         }
     }
@@ -541,7 +557,10 @@ mod tests {
         // Binning 0 means 1.
         info.binning_x = 0;
         info.binning_y = 0;
-        assert_eq!(CameraModel::from_camera_info("cam", &info, None).unwrap(), pinhole());
+        assert_eq!(
+            CameraModel::from_camera_info("cam", &info, None).unwrap(),
+            pinhole()
+        );
         // Binning 2: 800×450, pixel centres follow u′ = (u + 0.5)/2 − 0.5.
         info.binning_x = 2;
         info.binning_y = 2;
@@ -581,7 +600,10 @@ mod tests {
         let mut info = pinhole().to_camera_info();
         info.k[0] = f64::NAN;
         let e = CameraModel::from_camera_info("CAM_FRONT", &info, None).unwrap_err();
-        assert!(e.to_string().contains("CAM_FRONT") && e.to_string().contains("not finite"), "{e}");
+        assert!(
+            e.to_string().contains("CAM_FRONT") && e.to_string().contains("not finite"),
+            "{e}"
+        );
         let mut info = pinhole().to_camera_info();
         info.k = [0.0; 9];
         info.p = [0.0; 12];
@@ -595,7 +617,10 @@ mod tests {
         info.distortion_model = "kannala_brandt_9".into();
         info.d = vec![0.1; 9];
         let e = CameraModel::from_camera_info("CAM_BACK", &info, None).unwrap_err();
-        assert!(e.to_string().contains("CAM_BACK") && e.to_string().contains("unknown"), "{e}");
+        assert!(
+            e.to_string().contains("CAM_BACK") && e.to_string().contains("unknown"),
+            "{e}"
+        );
         let mut info = pinhole().to_camera_info();
         info.width = 0;
         let e = CameraModel::from_camera_info("CAM_BACK", &info, None).unwrap_err();
@@ -615,6 +640,11 @@ mod tests {
     fn p_stands_in_for_an_all_zero_k() {
         let mut info = pinhole().to_camera_info();
         info.k = [0.0; 9];
-        assert_eq!(CameraModel::from_camera_info("cam", &info, None).unwrap().fx, 1000.0);
+        assert_eq!(
+            CameraModel::from_camera_info("cam", &info, None)
+                .unwrap()
+                .fx,
+            1000.0
+        );
     }
 }

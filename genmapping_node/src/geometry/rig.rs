@@ -290,10 +290,18 @@ mod tests {
         let p = dir.path().join("broken.yaml");
         std::fs::write(&p, broken).unwrap();
         let e = Rig::load(&p).unwrap_err().to_string();
-        assert!(e.contains("broken.yaml") && e.contains("CAM_FRONT_LEFT"), "{e}");
+        assert!(
+            e.contains("broken.yaml") && e.contains("CAM_FRONT_LEFT"),
+            "{e}"
+        );
         let p = dir.path().join("garbage.yaml");
         std::fs::write(&p, "rig: x\ncameras: [1, 2").unwrap();
-        assert!(Rig::load(&p).unwrap_err().to_string().contains("garbage.yaml"));
+        assert!(
+            Rig::load(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("garbage.yaml")
+        );
         let zero_q = text.replacen(
             "[-0.67362665, 0.21214015, -0.21122827, 0.6757265]",
             "[0, 0, 0, 0]",
@@ -312,7 +320,9 @@ mod tests {
             let again = RigCamera::from_camera_info(&cam.model.name, &info, &tf, None).unwrap();
             assert_eq!(again.model, cam.model);
             let p = Point3::new(10.0, 2.0, 0.0);
-            assert!((again.base_link_from_camera * p - cam.base_link_from_camera * p).norm() < 1e-9);
+            assert!(
+                (again.base_link_from_camera * p - cam.base_link_from_camera * p).norm() < 1e-9
+            );
         }
     }
 }

@@ -70,14 +70,25 @@ fn cells_sample_the_pixel_computed_by_hand() {
     assert!((x - 10.425).abs() < 1e-9 && (y - 0.975).abs() < 1e-9);
     let cell = r * grid.cols + c;
     assert_eq!(out.count[cell], 1);
-    assert!((out.data[cell] - 696.552).abs() < 1e-2, "u {}", out.data[cell]);
-    assert!((out.data[n + cell] - 609.151).abs() < 1e-2, "v {}", out.data[n + cell]);
+    assert!(
+        (out.data[cell] - 696.552).abs() < 1e-2,
+        "u {}",
+        out.data[cell]
+    );
+    assert!(
+        (out.data[n + cell] - 609.151).abs() < 1e-2,
+        "v {}",
+        out.data[n + cell]
+    );
     // Nothing behind the camera, nothing beside or above the horizon is sampled.
     for row in 0..grid.rows {
         for col in 0..grid.cols {
             let (x, _) = grid.cell_center(row, col);
             if out.count[row * grid.cols + col] > 0 {
-                assert!(x > 1.0 + 1.5 * 450.0 / 1000.0 - 1e-6, "cell at x = {x} seen");
+                assert!(
+                    x > 1.0 + 1.5 * 450.0 / 1000.0 - 1e-6,
+                    "cell at x = {x} seen"
+                );
             }
         }
     }
@@ -92,7 +103,8 @@ fn cells_sample_the_pixel_computed_by_hand() {
 
 #[test]
 fn distorted_camera_samples_the_distorted_pixel() {
-    let d = Distortion::from_ros("front", "plumb_bob", &[-0.28, -0.04, 0.001, 0.0005, 0.1]).unwrap();
+    let d =
+        Distortion::from_ros("front", "plumb_bob", &[-0.28, -0.04, 0.001, 0.0005, 0.1]).unwrap();
     let cam = forward_camera(d);
     let grid = BevGrid::default();
     let rig = Rig {
@@ -236,7 +248,9 @@ fn feature_ipm_at_one_eighth_agrees_with_downsampled_image_ipm() {
             })
         })
         .collect();
-    let full = IpmLut::build(&rig_img, &grid, 0.0).apply_rgb(&img_views).unwrap();
+    let full = IpmLut::build(&rig_img, &grid, 0.0)
+        .apply_rgb(&img_views)
+        .unwrap();
     let feat_views: Vec<_> = feats
         .iter()
         .map(|d| {
@@ -248,7 +262,9 @@ fn feature_ipm_at_one_eighth_agrees_with_downsampled_image_ipm() {
             })
         })
         .collect();
-    let fipm = IpmLut::build(&rig_feat, &coarse, 0.0).apply_maps(&feat_views).unwrap();
+    let fipm = IpmLut::build(&rig_feat, &coarse, 0.0)
+        .apply_maps(&feat_views)
+        .unwrap();
     let (mut n, mut err) = (0usize, 0.0f64);
     for r in 0..coarse.rows {
         for c in 0..coarse.cols {
@@ -361,8 +377,14 @@ fn missing_camera_falls_back_to_the_others() {
     assert_eq!(some.mask[ahead], 0, "only the front camera sees 20 m ahead");
     let (r, c) = grid.cell_of(-10.0, 0.0).unwrap();
     let behind = r * grid.cols + c;
-    assert_eq!(some.rgb[behind * 3], all.rgb[behind * 3], "the back is unaffected");
-    assert!(some.mask.iter().filter(|&&m| m > 0).count() < all.mask.iter().filter(|&&m| m > 0).count());
+    assert_eq!(
+        some.rgb[behind * 3],
+        all.rgb[behind * 3],
+        "the back is unaffected"
+    );
+    assert!(
+        some.mask.iter().filter(|&&m| m > 0).count() < all.mask.iter().filter(|&&m| m > 0).count()
+    );
     // Mean of overlapping cameras: a cell seen by two has the mean of their values.
     let two = all.count.iter().position(|&k| k == 2).unwrap();
     let v = all.rgb[two * 3];
@@ -400,7 +422,10 @@ fn inputs_that_do_not_fit_are_errors() {
         height: 9,
         data: &data[1..],
     });
-    assert!(matches!(lut.apply_rgb(&views), Err(IpmError::Buffer { .. })));
+    assert!(matches!(
+        lut.apply_rgb(&views),
+        Err(IpmError::Buffer { .. })
+    ));
     let f1 = vec![0.0f32; 2 * 16 * 9];
     let f2 = vec![0.0f32; 3 * 16 * 9];
     let mut maps: Vec<_> = (0..6)
@@ -419,7 +444,10 @@ fn inputs_that_do_not_fit_are_errors() {
         width: 16,
         data: &f2,
     });
-    assert!(matches!(lut.apply_maps(&maps), Err(IpmError::Channels { .. })));
+    assert!(matches!(
+        lut.apply_maps(&maps),
+        Err(IpmError::Channels { .. })
+    ));
 }
 
 #[test]

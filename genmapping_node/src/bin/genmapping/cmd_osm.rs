@@ -7,6 +7,7 @@ use clap::Args;
 use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig};
 
 use crate::GridArgs;
+use crate::out::write_png;
 
 /// Arguments of `genmapping osm`.
 #[derive(Debug, Args)]
@@ -46,16 +47,19 @@ pub fn run(args: OsmArgs) -> Result<()> {
     if let Some(h) = args.highways {
         config.highways = h;
     }
-    let prior = OsmPrior::load(&args.map, &config)
-        .with_context(|| format!("loading the OSM map {}", args.map.display()))?;
+    // The library error already names the file.
+    let prior = OsmPrior::load(&args.map, &config).context("loading the OSM map")?;
     let pose = EgoPose::new(args.lat, args.lon, args.yaw_deg.to_radians());
     let raster = prior
         .rasterize(&pose, &grid)
         .with_context(|| format!("rasterizing {} around the fix", args.map.display()))?;
-    raster
-        .to_image()
-        .save_with_format(&args.out, image::ImageFormat::Png)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    write_png(
+        &args.out,
+        grid.cols,
+        grid.rows,
+        image::ExtendedColorType::L8,
+        &raster.data,
+    )?;
     println!(
         "osm: {} ways near ({}, {}) yaw {}°, {} road cells of {}×{} → {}",
         raster.ways_near,

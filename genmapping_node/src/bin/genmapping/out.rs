@@ -32,6 +32,13 @@ pub fn write_png(
         image::ImageFormat::Png,
     )
     .with_context(|| format!("encoding {}", path.display()))?;
+    // Temporary files are created private; the result is an ordinary file.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o644))
+            .with_context(|| format!("setting permissions of {}", path.display()))?;
+    }
     tmp.persist(path)
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

@@ -110,6 +110,9 @@ struct CameraLut {
     camera: RigCamera,
     /// Samples in ascending cell order.
     taps: Vec<Tap>,
+    /// The same samples in ascending pixel order: image IPM reads megabytes of pixels and a
+    /// kilobyte-sized grid, so walking the image in order is what keeps it fast.
+    by_pixel: Vec<Tap>,
 }
 
 impl CameraLut {
@@ -131,9 +134,12 @@ impl CameraLut {
                 taps.push(bilinear_tap((row * grid.cols + col) as u32, u, v, w, h));
             }
         }
+        let mut by_pixel = taps.clone();
+        by_pixel.sort_unstable_by_key(|t| t.offset);
         Self {
             camera: camera.clone(),
             taps,
+            by_pixel,
         }
     }
 }
@@ -350,49 +356,58 @@ impl IpmLut {
             }
         }
         let n = self.grid.len();
-        let cols = self.grid.cols;
-        let mut rgb = vec![0u8; n * 3];
-        let mut mask = vec![0u8; n];
-        let mut count = vec![0u8; n];
-        // Rows are independent: split the output by rows across threads.
-        rgb.par_chunks_mut(cols * 3)
-            .zip(mask.par_chunks_mut(cols))
-            .zip(count.par_chunks_mut(cols))
-            .enumerate()
-            .for_each(|(row, ((rgb_row, mask_row), count_row))| {
-                for col in 0..cols {
-                    let cell = row * cols + col;
-                    let taps = &self.merged
-                        [self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
-                    let mut acc = [0.0f32; 3];
-                    let mut k = 0u32;
-                    for &(ci, t) in taps {
-                        let Some(img) = images[ci as usize] else {
-                            continue;
-                        };
-                        let d = img.data;
+        // Camera-major accumulation: each thread walks whole images in pixel order into its own
+        // [cells, 3] sums; the sums of the threads are added at the end.
+        let (acc, hits) = self
+            .cameras
+            .par_iter()
+            .zip(images)
+            .filter_map(|(lut, img)| img.map(|img| (lut, img)))
+            .fold(
+                || (vec![0.0f32; n * 3], vec![0u8; n]),
+                |(mut acc, mut hits), (lut, img)| {
+                    let d = img.data;
+                    for t in &lut.by_pixel {
                         let o = t.offset as usize * 3;
                         let (dx, dy) = (t.dx as usize * 3, t.dy as usize * 3);
                         let (w00, w10) = ((1.0 - t.wx) * (1.0 - t.wy), t.wx * (1.0 - t.wy));
                         let (w01, w11) = ((1.0 - t.wx) * t.wy, t.wx * t.wy);
-                        for (c, a) in acc.iter_mut().enumerate() {
+                        let cell = t.cell as usize;
+                        let a = &mut acc[cell * 3..cell * 3 + 3];
+                        for (c, a) in a.iter_mut().enumerate() {
                             *a += w00 * f32::from(d[o + c])
                                 + w10 * f32::from(d[o + dx + c])
                                 + w01 * f32::from(d[o + dy + c])
                                 + w11 * f32::from(d[o + dx + dy + c]);
                         }
-                        k += 1;
+                        hits[cell] = hits[cell].saturating_add(1);
                     }
-                    if k > 0 {
-                        let inv = 1.0 / k as f32;
-                        for c in 0..3 {
-                            rgb_row[col * 3 + c] = (acc[c] * inv).round().clamp(0.0, 255.0) as u8;
-                        }
-                        mask_row[col] = 255;
-                        count_row[col] = k.min(255) as u8;
-                    }
+                    (acc, hits)
+                },
+            )
+            .reduce(
+                || (vec![0.0f32; n * 3], vec![0u8; n]),
+                |(mut a, mut h), (b, k)| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    h.iter_mut()
+                        .zip(&k)
+                        .for_each(|(x, y)| *x = x.saturating_add(*y));
+                    (a, h)
+                },
+            );
+        let mut rgb = vec![0u8; n * 3];
+        let mut mask = vec![0u8; n];
+        for cell in 0..n {
+            let k = hits[cell];
+            if k > 0 {
+                let inv = 1.0 / f32::from(k);
+                for c in 0..3 {
+                    rgb[cell * 3 + c] = (acc[cell * 3 + c] * inv).round().clamp(0.0, 255.0) as u8;
                 }
-            });
+                mask[cell] = 255;
+            }
+        }
+        let count = hits;
         Ok(IpmImage {
             grid: self.grid,
             rgb,

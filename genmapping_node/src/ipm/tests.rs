@@ -353,7 +353,7 @@ fn cache_rebuilds_only_the_camera_that_changed() {
 #[test]
 fn missing_camera_falls_back_to_the_others() {
     let base = rig("nuscenes");
-    let rig = base.resized(&vec![(160, 90); 6]).unwrap();
+    let rig = base.resized(&[(160, 90); 6]).unwrap();
     let grid = BevGrid::default();
     let lut = IpmLut::build(&rig, &grid, 0.0);
     let imgs: Vec<Vec<u8>> = (0..6).map(|i| vec![40 * i as u8; 160 * 90 * 3]).collect();
@@ -388,13 +388,16 @@ fn missing_camera_falls_back_to_the_others() {
     // Mean of overlapping cameras: a cell seen by two has the mean of their values.
     let two = all.count.iter().position(|&k| k == 2).unwrap();
     let v = all.rgb[two * 3];
-    assert!(v % 20 == 0 && v > 0, "mean of two camera values, got {v}");
+    assert!(
+        v.is_multiple_of(20) && v > 0,
+        "mean of two camera values, got {v}"
+    );
 }
 
 #[test]
 fn inputs_that_do_not_fit_are_errors() {
     let base = rig("nuscenes");
-    let rig = base.resized(&vec![(16, 9); 6]).unwrap();
+    let rig = base.resized(&[(16, 9); 6]).unwrap();
     let lut = IpmLut::build(&rig, &BevGrid::default().downsampled(10), 0.0);
     let data = vec![0u8; 16 * 9 * 3];
     let ok = RgbView {

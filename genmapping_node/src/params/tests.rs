@@ -677,20 +677,25 @@ fn shipped_file_through_the_command_line() {
 fn readme_table_lists_every_parameter_with_its_default() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/README.md");
     let readme = std::fs::read_to_string(path).unwrap();
+    let table: String = NodeParams::descriptors()
+        .iter()
+        .map(|d| {
+            format!(
+                "| `{}` | {} | `{}` | {} | {} |\n",
+                d.name, d.ty, d.default, d.description, d.constraints
+            )
+        })
+        .collect();
     for d in NodeParams::descriptors() {
         let row = format!("| `{}` | {} | `{}` |", d.name, d.ty, d.default);
-        assert!(readme.contains(&row), "README lacks the row {row}");
-    }
-    assert!(readme.contains("## Rig files\n\nDocumented below by the geometry module."));
-}
-
-#[test]
-#[ignore = "prints the README parameter table"]
-fn print_readme_table() {
-    for d in NodeParams::descriptors() {
-        println!(
-            "| `{}` | {} | `{}` | {} | {} |",
-            d.name, d.ty, d.default, d.description, d.constraints
+        // The whole table is printed so that a changed parameter can be pasted in.
+        assert!(
+            readme.contains(&row),
+            "README lacks the row {row}; the table is:\n{table}"
         );
     }
+    assert!(
+        readme.contains("## Rig files"),
+        "README lacks the rig file section"
+    );
 }

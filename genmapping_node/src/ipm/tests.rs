@@ -27,10 +27,11 @@ fn forward_camera(distortion: Distortion) -> RigCamera {
     }
 }
 
-/// Feature maps whose channels are the pixel coordinates u and v: bilinear sampling of a
-/// linear function is exact, so their IPM is the projected pixel of every cell centre.
-fn uv_maps(model: &CameraModel) -> Vec<f32> {
-    let (w, h) = (model.width as usize, model.height as usize);
+/// IPM of feature maps whose channels are the pixel coordinates u and v of `cam` alone:
+/// bilinear sampling of a linear function is exact, so the result holds the projected pixel of
+/// every cell centre (channel 0: u, channel 1: v).
+fn uv_ipm(cam: &RigCamera, grid: &BevGrid) -> MapIpm {
+    let (w, h) = (cam.model.width as usize, cam.model.height as usize);
     let mut data = vec![0.0f32; 2 * w * h];
     for v in 0..h {
         for u in 0..w {
@@ -38,29 +39,26 @@ fn uv_maps(model: &CameraModel) -> Vec<f32> {
             data[w * h + v * w + u] = v as f32;
         }
     }
-    data
+    let rig = Rig {
+        name: "one".into(),
+        cameras: vec![cam.clone()],
+    };
+    let view = MapView {
+        channels: 2,
+        height: h,
+        width: w,
+        data: &data,
+    };
+    IpmLut::build(&rig, grid, 0.0)
+        .apply_maps(&[Some(view)])
+        .unwrap()
 }
 
 #[test]
 fn cells_sample_the_pixel_computed_by_hand() {
     let cam = forward_camera(Distortion::None);
     let grid = BevGrid::default();
-    let lut = IpmLut::build(
-        &Rig {
-            name: "one".into(),
-            cameras: vec![cam.clone()],
-        },
-        &grid,
-        0.0,
-    );
-    let data = uv_maps(&cam.model);
-    let view = MapView {
-        channels: 2,
-        height: 900,
-        width: 1600,
-        data: &data,
-    };
-    let out = lut.apply_maps(&[Some(view)]).unwrap();
+    let out = uv_ipm(&cam, &grid);
     let n = grid.len();
     // Cell (row 106, col 269): centre (x, y) = (10.425, 0.975). Relative to the camera at
     // (1, 0, 1.5): d = (9.425, 0.975, −1.5) → optical (−0.975, 1.5, 9.425);
@@ -107,19 +105,7 @@ fn distorted_camera_samples_the_distorted_pixel() {
         Distortion::from_ros("front", "plumb_bob", &[-0.28, -0.04, 0.001, 0.0005, 0.1]).unwrap();
     let cam = forward_camera(d);
     let grid = BevGrid::default();
-    let rig = Rig {
-        name: "one".into(),
-        cameras: vec![cam.clone()],
-    };
-    let lut = IpmLut::build(&rig, &grid, 0.0);
-    let data = uv_maps(&cam.model);
-    let view = MapView {
-        channels: 2,
-        height: 900,
-        width: 1600,
-        data: &data,
-    };
-    let out = lut.apply_maps(&[Some(view)]).unwrap();
+    let out = uv_ipm(&cam, &grid);
     let n = grid.len();
     // Cell (row 120, col 243): centre (6.525, 3.075): optical (−3.075, 1.5, 5.525) / 5.525.
     let (x, y) = (-3.075 / 5.525_f64, 1.5 / 5.525_f64);

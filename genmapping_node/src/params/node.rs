@@ -29,23 +29,7 @@ pub const DEFAULT_CAMERAS: [&str; 6] = [
 
 /// OSM `highway` values whose centrelines form the prior (DESIGN.md), the default for
 /// `osm.highways`.
-pub const DEFAULT_HIGHWAYS: [&str; 15] = [
-    "motorway",
-    "trunk",
-    "primary",
-    "secondary",
-    "tertiary",
-    "unclassified",
-    "residential",
-    "living_street",
-    "service",
-    "road",
-    "motorway_link",
-    "trunk_link",
-    "primary_link",
-    "secondary_link",
-    "tertiary_link",
-];
+pub use crate::osm::DEFAULT_HIGHWAYS;
 
 /// Largest OSM line thickness accepted, in cells; beyond it the prior is a blob, not a road.
 pub const MAX_THICKNESS_CELLS: i64 = 50;

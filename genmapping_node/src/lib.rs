@@ -7,5 +7,6 @@
 pub mod geometry;
 pub mod grid;
 pub mod ipm;
+pub mod model;
 pub mod osm;
 pub mod params;

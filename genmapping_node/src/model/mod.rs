@@ -1,0 +1,3 @@
+//! The GenMapping network. So far: the selective-scan kernel of its Mamba blocks.
+
+pub mod scan;

@@ -135,15 +135,23 @@ fn exp_neg(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_145_75;
     const LN2_LO: f32 = 1.428_606_8e-6;
     let x = x.max(-87.0);
-    let k = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    // Adding 1.5·2²³ rounds to the nearest integer and leaves it in the low mantissa bits, so
+    // k needs no float→int conversion (which `as` makes saturating and scalar).
+    const MAGIC: f32 = 12_582_912.0;
+    let kk = x * std::f32::consts::LOG2_E + MAGIC;
+    let k = kk - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    let scale =
+        f32::from_bits((kk.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(127)) << 23);
     p * scale
 }
+
+/// Width of the partial sums over the state: one AVX register of f32.
+const LANES: usize = 8;
 
 /// One channel's inputs: its sequences, its row of A, its group's B and C, its skip.
 struct Channel<'a> {
@@ -162,19 +170,35 @@ struct Channel<'a> {
 #[allow(clippy::needless_range_loop)]
 fn channel_forward(ch: &Channel<'_>, y: &mut [f32], h: &mut [f32], mut states: Option<&mut [f32]>) {
     let n = h.len();
+    let full = n / LANES * LANES;
     h.fill(0.0);
     for t in 0..y.len() {
         let (dt, ut) = (ch.delta[t], ch.u[t]);
         let bt = &ch.b[t * n..(t + 1) * n];
         let ct = &ch.c[t * n..(t + 1) * n];
         let dtu = dt * ut;
-        let mut acc = 0.0f32;
-        for i in 0..n {
+        // LANES partial sums: a single running sum is a strict-order reduction the compiler may
+        // not vectorise, and it would keep the whole state loop scalar.
+        let mut acc = [0.0f32; LANES];
+        // Fixed-size chunks: no bounds checks inside, so each chunk is one vector operation.
+        for (((hc, ac), bc), cc) in h[..full]
+            .chunks_exact_mut(LANES)
+            .zip(ch.a[..full].chunks_exact(LANES))
+            .zip(bt[..full].chunks_exact(LANES))
+            .zip(ct[..full].chunks_exact(LANES))
+        {
+            for l in 0..LANES {
+                let hi = exp_neg(dt * ac[l]) * hc[l] + dtu * bc[l];
+                hc[l] = hi;
+                acc[l] += cc[l] * hi;
+            }
+        }
+        for i in full..n {
             let hi = exp_neg(dt * ch.a[i]) * h[i] + dtu * bt[i];
             h[i] = hi;
-            acc += ct[i] * hi;
+            acc[0] += ct[i] * hi;
         }
-        y[t] = acc + ch.d * ut;
+        y[t] = acc.iter().sum::<f32>() + ch.d * ut;
         if let Some(s) = states.as_deref_mut() {
             s[t * n..(t + 1) * n].copy_from_slice(h);
         }
@@ -182,6 +206,7 @@ fn channel_forward(ch: &Channel<'_>, y: &mut [f32], h: &mut [f32], mut states: O
 }
 
 /// The channel `j` of (batch, group) `bg`.
+#[inline(always)]
 fn channel<'a>(s: ScanShape, inp: &ScanInputs<'a>, bg: usize, j: usize) -> Channel<'a> {
     let (l, n, e) = (s.len, s.state, s.channels);
     let (batch, g) = (bg / s.groups, bg % s.groups);
@@ -215,6 +240,8 @@ macro_rules! with_fast_target {
     };
 }
 
+// Inlined into the AVX2 copy below, so that it is compiled for those features.
+#[inline(always)]
 fn group_forward(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32]) {
     let l = s.len;
     let mut h = vec![0.0f32; s.state];
@@ -228,14 +255,10 @@ fn group_forward(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32]) {
     }
 }
 
-fn group_forward_plain(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32]) {
-    group_forward(s, inp, bg, y)
-}
-
 with_fast_target!(
     group_forward_fast,
     group_forward_avx2,
-    group_forward_plain,
+    group_forward,
     (s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32])
 );
 
@@ -265,6 +288,7 @@ struct GroupGrads<'a> {
 }
 
 #[allow(clippy::needless_range_loop)]
+#[inline(always)]
 fn group_backward(s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out: GroupGrads<'_>) {
     let (l, n) = (s.len, s.state);
     let batch = bg / s.groups;
@@ -292,20 +316,23 @@ fn group_backward(s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out
             let ht = &states[t * n..(t + 1) * n];
             let dbt = &mut out.b[t * n..(t + 1) * n];
             let dct = &mut out.c[t * n..(t + 1) * n];
-            let mut d_u = 0.0f32;
-            let mut d_dt = 0.0f32;
+            // Partial sums in LANES, as in the forward, so the state loop vectorises.
+            let mut d_u = [0.0f32; LANES];
+            let mut d_dt = [0.0f32; LANES];
             for i in 0..n {
+                let l = i % LANES;
                 let gh = grad_h[i] + ct[i] * gy;
                 let decay = exp_neg(dt * ch.a[i]);
                 let h_prev = if t > 0 { states[(t - 1) * n + i] } else { 0.0 };
                 dct[i] += gy * ht[i];
                 dbt[i] += gh * dt * ut;
-                d_u += gh * dt * bt[i];
+                d_u[l] += gh * dt * bt[i];
                 let dh_prev = gh * decay * h_prev;
-                d_dt += dh_prev * ch.a[i] + gh * bt[i] * ut;
+                d_dt[l] += dh_prev * ch.a[i] + gh * bt[i] * ut;
                 dac[i] += dh_prev * dt;
                 grad_h[i] = gh * decay;
             }
+            let (d_u, d_dt): (f32, f32) = (d_u.iter().sum(), d_dt.iter().sum());
             duc[t] = d_u + ch.d * gy;
             ddc[t] = d_dt;
             d_skip += gy * ut;
@@ -314,20 +341,10 @@ fn group_backward(s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out
     }
 }
 
-fn group_backward_plain(
-    s: ScanShape,
-    inp: &ScanInputs<'_>,
-    dy: &[f32],
-    bg: usize,
-    out: GroupGrads<'_>,
-) {
-    group_backward(s, inp, dy, bg, out)
-}
-
 with_fast_target!(
     group_backward_fast,
     group_backward_avx2,
-    group_backward_plain,
+    group_backward,
     (s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out: GroupGrads<'_>)
 );
 

@@ -114,7 +114,14 @@ pub(crate) fn load(path: &Path, highways: &HashSet<String>) -> Result<Extract, O
     let mut stats = LoadStats::default();
     match format {
         MapFormat::Pbf => read_pbf(path, file, highways, &mut nodes, &mut raw, &mut stats)?,
-        MapFormat::Xml => read_xml(path, file, highways, &mut nodes, &mut raw, &mut stats)?,
+        MapFormat::Xml => read_xml(
+            path,
+            BufReader::with_capacity(1 << 16, file),
+            highways,
+            &mut nodes,
+            &mut raw,
+            &mut stats,
+        )?,
     }
     nodes.finish();
     let ways = resolve(raw, &nodes, &mut stats);
@@ -360,15 +367,34 @@ struct PendingWay {
     name: Option<String>,
 }
 
+/// Parses OSM XML held in memory (an Overpass response, a cached tile); `label` names it in errors.
+pub(crate) fn parse_xml(
+    label: &Path,
+    bytes: &[u8],
+    highways: &HashSet<String>,
+) -> Result<Extract, OsmError> {
+    let mut nodes = NodeTable::default();
+    let mut raw = Vec::new();
+    let mut stats = LoadStats::default();
+    read_xml(label, bytes, highways, &mut nodes, &mut raw, &mut stats)?;
+    nodes.finish();
+    let ways = resolve(raw, &nodes, &mut stats);
+    Ok(Extract {
+        ways,
+        stats,
+        format: MapFormat::Xml,
+    })
+}
+
 fn read_xml(
     path: &Path,
-    file: File,
+    input: impl std::io::BufRead,
     highways: &HashSet<String>,
     nodes: &mut NodeTable,
     ways: &mut Vec<RawWay>,
     stats: &mut LoadStats,
 ) -> Result<(), OsmError> {
-    let mut reader = quick_xml::Reader::from_reader(BufReader::with_capacity(1 << 16, file));
+    let mut reader = quick_xml::Reader::from_reader(input);
     let mut buf = Vec::new();
     let mut stack: Vec<Open> = Vec::new();
     let mut saw_root = false;

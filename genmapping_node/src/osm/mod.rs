@@ -7,7 +7,11 @@
 mod extract;
 pub mod geodesy;
 mod map;
+pub mod overpass;
 mod raster;
+pub mod tile_cache;
+pub mod tile_manager;
+pub mod tiles;
 
 use std::path::{Path, PathBuf};
 
@@ -17,6 +21,11 @@ pub use extract::{LoadStats, MapFormat, OsmWay};
 pub use geodesy::LatLon;
 pub use map::OsmMap;
 pub use raster::{OsmRaster, ROAD};
+pub use tile_manager::{
+    TileError, TileManager, TileOrigin, TileSourceConfig, TileState, TileStatus, TileSummary,
+    TiledRaster,
+};
+pub use tiles::{TileBbox, TileId};
 
 use crate::grid::BevGrid;
 

@@ -2,6 +2,7 @@
 
 mod cmd_ipm;
 mod cmd_osm;
+mod cmd_osm_tiles;
 mod out;
 
 use anyhow::Result;
@@ -30,6 +31,13 @@ enum Command {
         --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
     )]
     Osm(cmd_osm::OsmArgs),
+    /// Cut an OSM extract into a slippy-map tile folder (`<out>/<z>/<x>/<y>.osm`).
+    #[command(
+        name = "osm-tiles",
+        after_help = "Example:\n  genmapping osm-tiles --map params/osm/helsinki.osm.pbf --out tiles --z 15\n  \
+        genmapping osm --tiles tiles --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
+    )]
+    OsmTiles(cmd_osm_tiles::OsmTilesArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -78,6 +86,7 @@ fn main() {
     let result = match cli.command {
         Command::Ipm(args) => cmd_ipm::run(args),
         Command::Osm(args) => cmd_osm::run(args),
+        Command::OsmTiles(args) => cmd_osm_tiles::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

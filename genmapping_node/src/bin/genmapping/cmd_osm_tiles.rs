@@ -1,0 +1,98 @@
+//! `genmapping osm-tiles`: cut an extract into a slippy-map tile folder of OSM XML files.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use genmapping::osm::tiles::{DEFAULT_ZOOM, MAX_ZOOM, cut_into_tiles, ways_to_osm_xml};
+use genmapping::osm::{DEFAULT_HIGHWAYS, OsmMap, TileId};
+
+/// Arguments of `genmapping osm-tiles`.
+#[derive(Debug, Args)]
+pub struct OsmTilesArgs {
+    /// OSM extract, `.osm.pbf` or `.osm` XML.
+    #[arg(long, value_name = "FILE")]
+    map: PathBuf,
+    /// Output folder; tiles are written as `<out>/<z>/<x>/<y>.osm`.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Zoom level.
+    #[arg(long, default_value_t = DEFAULT_ZOOM)]
+    z: u8,
+    /// `highway` values kept, comma-separated [default: the 15 road classes of DESIGN.md].
+    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    highways: Option<Vec<String>>,
+}
+
+/// Writes `bytes` to `path` by way of a temporary file in the same folder and a rename.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".genmapping-")
+        .suffix(".osm.tmp")
+        .tempfile_in(dir)
+        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
+    tmp.write_all(bytes)
+        .with_context(|| format!("writing {}", path.display()))?;
+    // Temporary files are created private; the tiles are ordinary files.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o644))
+            .with_context(|| format!("setting permissions of {}", path.display()))?;
+    }
+    tmp.persist(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Runs `genmapping osm-tiles`.
+pub fn run(args: OsmTilesArgs) -> Result<()> {
+    anyhow::ensure!(args.z <= MAX_ZOOM, "--z {} is above {MAX_ZOOM}", args.z);
+    let highways = args
+        .highways
+        .unwrap_or_else(|| DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect());
+    let map = OsmMap::load(&args.map, &highways).context("loading the OSM map")?;
+    let mut tiles = cut_into_tiles(map.ways(), args.z);
+    // Tiles of the extract's area without roads are written too (empty), so a reader can tell
+    // "no roads here" from "tile not there".
+    let corners = map
+        .ways()
+        .iter()
+        .flat_map(|w| &w.coords)
+        .fold(None, |acc, c| {
+            let t = TileId::containing(*c, args.z);
+            Some(match acc {
+                None => (t.x, t.x, t.y, t.y),
+                Some((x0, x1, y0, y1)) => (t.x.min(x0), t.x.max(x1), t.y.min(y0), t.y.max(y1)),
+            })
+        });
+    if let Some((x0, x1, y0, y1)) = corners {
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                if let Some(t) = TileId::new(args.z, x, y) {
+                    tiles.entry(t).or_default();
+                }
+            }
+        }
+    }
+    for (tile, ways) in &tiles {
+        let path = args
+            .out
+            .join(tile.z.to_string())
+            .join(tile.x.to_string())
+            .join(format!("{}.osm", tile.y));
+        write_atomic(&path, &ways_to_osm_xml(ways))?;
+    }
+    println!(
+        "osm-tiles: {} ways of {} cut into {} tiles at z = {} → {}",
+        map.ways().len(),
+        args.map.display(),
+        tiles.len(),
+        args.z,
+        args.out.display()
+    );
+    Ok(())
+}

@@ -269,7 +269,7 @@ impl Shared {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn from_extract(&self, tile: TileId) -> Option<Arc<TileData>> {
+    fn extract_tile(&self, tile: TileId) -> Option<Arc<TileData>> {
         let x = self.extract.as_ref()?;
         let (x0, x1, y0, y1) = x.range;
         if tile.z != self.config.zoom
@@ -288,7 +288,7 @@ impl Shared {
 
     /// Makes sure `tile` is present or on its way; `urgent` tiles go to the front of the queue.
     fn want(&self, st: &mut State, tile: TileId, urgent: bool) {
-        if let Some(data) = self.from_extract(tile) {
+        if let Some(data) = self.extract_tile(tile) {
             st.entries.entry(tile).or_insert_with(|| Entry {
                 slot: Slot::Present(data),
                 last_error: None,

@@ -339,8 +339,8 @@ mod tests {
         //   y = (1 − 0.4210944) / 2 · 32768 = 9484.8063 → 9484
         let p = LatLon::new(60.1699, 24.9384);
         let (x, y) = tile_xy(p, 15);
-        assert!((x - 18653.948_586_7).abs() < 1e-6, "{x}");
-        assert!((y - 9484.806_334_2).abs() < 1e-6, "{y}");
+        assert!((x - 18_653.948_586_7).abs() < 1e-6, "{x}");
+        assert!((y - 9_484.806_334_2).abs() < 1e-6, "{y}");
         let t = TileId::containing(p, 15);
         assert_eq!(t, TileId::new(15, 18653, 9484).unwrap());
         assert_eq!(t.to_string(), "15/18653/9484");

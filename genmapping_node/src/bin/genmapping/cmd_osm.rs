@@ -91,7 +91,7 @@ pub fn run(args: OsmArgs) -> Result<()> {
         &raster.data,
     )?;
     println!(
-        "osm: {} ways of {what} near ({}, {}) yaw {}°, {} road cells of {}×{} → {}",
+        "osm: {} ways near ({}, {}) yaw {}°, {} road cells of {}×{} from {what} → {}",
         raster.ways_near,
         args.lat,
         args.lon,

@@ -1,0 +1,226 @@
+//! sqlite3 storage files (`.db3`): tables `topics(id, name, type, serialization_format,
+//! offered_qos_profiles[, type_description_hash])` and `messages(id, topic_id, timestamp, data)`.
+//!
+//! Reading goes in two passes so that a corrupt page costs only the rows behind it: first the
+//! small columns of every row in rowid order (a plain b-tree walk, which stops at a corrupt page
+//! with everything before it in hand), sorted by timestamp; then each payload by its id.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use rusqlite::{Connection, OpenFlags};
+
+use super::error::BagError;
+use super::reader::RawMessage;
+
+/// A row of the `topics` table.
+#[derive(Debug, Clone)]
+pub(crate) struct Db3Topic {
+    pub id: i64,
+    pub name: String,
+    pub type_name: String,
+    pub serialization_format: String,
+    pub offered_qos_profiles: String,
+    pub type_description_hash: String,
+}
+
+/// The index pass: `(timestamp, id, topic_id)` of every readable row, sorted, and the fault
+/// that ended the pass early, if any.
+struct Index {
+    rows: Vec<(u64, i64, i64)>,
+    error: Option<BagError>,
+}
+
+fn sqlite_err(path: &Path, e: impl std::fmt::Display) -> BagError {
+    BagError::Sqlite {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+fn open(path: &Path) -> Result<Connection, BagError> {
+    // Read-only: a reader must never create journals or change the file it inspects.
+    Connection::open_with_flags(
+        path,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(|e| sqlite_err(path, e))
+}
+
+/// Reads the `topics` table (optional columns of older versions default to empty).
+pub(crate) fn read_topics(path: &Path) -> Result<Vec<Db3Topic>, BagError> {
+    let conn = open(path)?;
+    read_topics_from(&conn, path)
+}
+
+fn read_topics_from(conn: &Connection, path: &Path) -> Result<Vec<Db3Topic>, BagError> {
+    let mut stmt = conn
+        .prepare("SELECT * FROM topics ORDER BY id")
+        .map_err(|e| sqlite_err(path, e))?;
+    let names: Vec<String> = stmt.column_names().iter().map(|s| s.to_string()).collect();
+    let col = |name: &str| names.iter().position(|n| n == name);
+    let (Some(id), Some(name), Some(ty)) = (col("id"), col("name"), col("type")) else {
+        return Err(sqlite_err(path, "table topics lacks id, name or type"));
+    };
+    let format = col("serialization_format");
+    let qos = col("offered_qos_profiles");
+    let hash = col("type_description_hash");
+    let text = |row: &rusqlite::Row<'_>, i: Option<usize>| -> rusqlite::Result<String> {
+        match i {
+            Some(i) => Ok(row.get::<_, Option<String>>(i)?.unwrap_or_default()),
+            None => Ok(String::new()),
+        }
+    };
+    let rows = stmt
+        .query_map([], |row| {
+            Ok(Db3Topic {
+                id: row.get(id)?,
+                name: row.get(name)?,
+                type_name: row.get(ty)?,
+                serialization_format: text(row, format)?,
+                offered_qos_profiles: text(row, qos)?,
+                type_description_hash: text(row, hash)?,
+            })
+        })
+        .map_err(|e| sqlite_err(path, e))?;
+    rows.collect::<Result<Vec<_>, _>>()
+        .map_err(|e| sqlite_err(path, format!("table topics: {e}")))
+}
+
+fn read_index(conn: &Connection, path: &Path) -> Result<Index, BagError> {
+    let mut stmt = conn
+        .prepare("SELECT id, topic_id, timestamp FROM messages ORDER BY id")
+        .map_err(|e| sqlite_err(path, e))?;
+    let mut rows = stmt.query([]).map_err(|e| sqlite_err(path, e))?;
+    let mut out = Vec::new();
+    let mut last_id = 0i64;
+    let fault = |row: i64, reason: String| BagError::SqliteRow {
+        path: path.to_path_buf(),
+        row,
+        reason,
+    };
+    let error = loop {
+        let row = match rows.next() {
+            Ok(Some(row)) => row,
+            Ok(None) => break None,
+            Err(e) => {
+                break Some(fault(
+                    last_id.saturating_add(1),
+                    format!("reading the row after id {last_id}: {e}"),
+                ));
+            }
+        };
+        let parsed = (|| -> rusqlite::Result<(i64, i64, i64)> {
+            Ok((row.get(0)?, row.get(1)?, row.get(2)?))
+        })();
+        let (id, topic_id, timestamp) = match parsed {
+            Ok(v) => v,
+            Err(e) => break Some(fault(last_id.saturating_add(1), e.to_string())),
+        };
+        let Ok(timestamp) = u64::try_from(timestamp) else {
+            break Some(fault(id, format!("negative timestamp {timestamp}")));
+        };
+        last_id = id;
+        out.push((timestamp, id, topic_id));
+    };
+    // Stable order for equal stamps: insertion (id) order, as rosbag2 plays them.
+    out.sort_unstable();
+    Ok(Index { rows: out, error })
+}
+
+/// Counts per topic id and the time range of the readable rows (a corrupt tail is logged and
+/// left to the message iterator to report).
+pub(crate) fn summarize(path: &Path) -> Result<(HashMap<i64, u64>, Option<(u64, u64)>), BagError> {
+    let conn = open(path)?;
+    let index = read_index(&conn, path)?;
+    if let Some(err) = &index.error {
+        tracing::warn!("{err} (listing the messages before it)");
+    }
+    let mut counts = HashMap::new();
+    for &(_, _, topic) in &index.rows {
+        *counts.entry(topic).or_default() += 1;
+    }
+    let range = match (index.rows.first(), index.rows.last()) {
+        (Some(first), Some(last)) => Some((first.0, last.0)),
+        _ => None,
+    };
+    Ok((counts, range))
+}
+
+/// The messages of one `.db3` file in timestamp order.
+pub(crate) struct Db3Messages {
+    path: Arc<Path>,
+    conn: Connection,
+    topics: HashMap<i64, Arc<str>>,
+    rows: std::vec::IntoIter<(u64, i64, i64)>,
+    error: Option<BagError>,
+    done: bool,
+}
+
+impl Db3Messages {
+    /// Opens `path` and runs the index pass.
+    pub(crate) fn open(path: &Path) -> Result<Self, BagError> {
+        let conn = open(path)?;
+        let topics = read_topics_from(&conn, path)?
+            .into_iter()
+            .map(|t| (t.id, Arc::from(t.name.as_str())))
+            .collect();
+        let index = read_index(&conn, path)?;
+        Ok(Self {
+            path: Arc::from(path),
+            conn,
+            topics,
+            rows: index.rows.into_iter(),
+            error: index.error,
+            done: false,
+        })
+    }
+
+    fn fetch(&self, id: i64) -> Result<Vec<u8>, BagError> {
+        let fault = |reason: String| BagError::SqliteRow {
+            path: self.path.to_path_buf(),
+            row: id,
+            reason,
+        };
+        let mut stmt = self
+            .conn
+            .prepare_cached("SELECT data FROM messages WHERE id = ?1")
+            .map_err(|e| fault(e.to_string()))?;
+        stmt.query_row([id], |row| row.get::<_, Vec<u8>>(0))
+            .map_err(|e| fault(e.to_string()))
+    }
+}
+
+impl Iterator for Db3Messages {
+    type Item = Result<RawMessage, BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let Some((timestamp, id, topic_id)) = self.rows.next() else {
+            self.done = true;
+            return self.error.take().map(Err);
+        };
+        let result = match self.topics.get(&topic_id) {
+            None => Err(BagError::SqliteRow {
+                path: self.path.to_path_buf(),
+                row: id,
+                reason: format!("topic_id {topic_id} is not in table topics"),
+            }),
+            Some(topic) => self.fetch(id).map(|data| RawMessage {
+                topic: Arc::clone(topic),
+                log_time_ns: timestamp,
+                // rosbag2's sqlite3 schema has no publish time: the receive time stands in.
+                publish_time_ns: timestamp,
+                data,
+                file: Arc::clone(&self.path),
+            }),
+        };
+        if result.is_err() {
+            self.done = true;
+        }
+        Some(result)
+    }
+}

@@ -385,17 +385,19 @@ impl McapMessages {
         self.pos = end;
     }
 
-    /// Delivers the records of one chunk; a fault inside it keeps what preceded it.
+    /// Delivers the messages of one chunk, or none of them if any part of it fails to
+    /// decompress, parse or match its CRC: a chunk is the unit the file checksums, so a
+    /// damaged chunk's messages cannot be trusted (the chunks before it are delivered).
     fn read_chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], off: usize) {
         let compression = header.compression.clone();
-        let reader = match guarded(|| mcap::read::ChunkReader::new(header, data)) {
+        let mut reader = match guarded(|| mcap::read::ChunkReader::new(header, data)) {
             Ok(reader) => reader,
             Err(reason) => {
                 self.fail(off, format!("chunk ({compression}): {reason}"));
                 return;
             }
         };
-        let mut reader = reader;
+        let mut messages = Vec::new();
         loop {
             let next = catch_unwind(AssertUnwindSafe(|| reader.next()));
             let record = match next {
@@ -416,19 +418,20 @@ impl McapMessages {
             match record {
                 Record::Schema { header, .. } => self.add_schema(header.id, header.name),
                 Record::Channel(c) => self.add_channel(c),
-                Record::Message { header, data } => {
-                    self.push(
-                        header.channel_id,
-                        header.log_time,
-                        header.publish_time,
-                        data.into_owned(),
-                        off,
-                    );
-                    if self.done {
-                        return;
-                    }
-                }
+                Record::Message { header, data } => messages.push((header, data.into_owned())),
                 _ => {}
+            }
+        }
+        for (header, data) in messages {
+            self.push(
+                header.channel_id,
+                header.log_time,
+                header.publish_time,
+                data,
+                off,
+            );
+            if self.done {
+                return;
             }
         }
     }

@@ -9,6 +9,8 @@
 //! Faults in the file contents never panic: a corrupt or truncated storage file makes the
 //! message iterator yield every message it could read before the fault, then one
 //! [`BagError`] naming the file and the byte offset (MCAP) or the row (sqlite3), then end.
+//! In MCAP the unit of trust is a chunk (it carries the CRC): a damaged chunk is dropped whole
+//! and reported at its offset, after every message of the chunks before it.
 //!
 //! [`BagWriter`] writes `<dir>/metadata.yaml` and `<dir>/<dir name>_0.mcap`, first into
 //! `<dir>.partial` and renamed into place by [`BagWriter::finish`] (see [`BagWriter`] for what

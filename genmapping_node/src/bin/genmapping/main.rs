@@ -1,5 +1,6 @@
 //! `genmapping`: the project's tools (IPM, OSM prior, and later sim, train, eval, replay, demo).
 
+mod cmd_bag_info;
 mod cmd_ipm;
 mod cmd_osm;
 mod out;
@@ -30,6 +31,12 @@ enum Command {
         --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
     )]
     Osm(cmd_osm::OsmArgs),
+    /// Show the topics, types, message counts and duration of a rosbag2 bag (like `ros2 bag info`).
+    #[command(
+        name = "bag-info",
+        after_help = "Example:\n  genmapping bag-info recordings/drive_0 --check"
+    )]
+    BagInfo(cmd_bag_info::BagInfoArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -78,6 +85,7 @@ fn main() {
     let result = match cli.command {
         Command::Ipm(args) => cmd_ipm::run(args),
         Command::Osm(args) => cmd_osm::run(args),
+        Command::BagInfo(args) => cmd_bag_info::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

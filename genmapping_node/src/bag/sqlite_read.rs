@@ -129,9 +129,12 @@ fn read_index(conn: &Connection, path: &Path) -> Result<Index, BagError> {
     Ok(Index { rows: out, error })
 }
 
+/// Messages per `topics.id`, and the first and last timestamp.
+pub(crate) type Db3Summary = (HashMap<i64, u64>, Option<(u64, u64)>);
+
 /// Counts per topic id and the time range of the readable rows (a corrupt tail is logged and
 /// left to the message iterator to report).
-pub(crate) fn summarize(path: &Path) -> Result<(HashMap<i64, u64>, Option<(u64, u64)>), BagError> {
+pub(crate) fn summarize(path: &Path) -> Result<Db3Summary, BagError> {
     let conn = open(path)?;
     let index = read_index(&conn, path)?;
     if let Some(err) = &index.error {

@@ -55,6 +55,20 @@ fn map(path: &Path) -> Result<Arc<Mmap>, BagError> {
     Ok(Arc::new(map))
 }
 
+/// Our view of a channel from the summary section.
+fn channel_info(c: &mcap::Channel<'_>) -> ChannelInfo {
+    ChannelInfo {
+        topic: Arc::from(c.topic.as_str()),
+        schema_name: c
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default(),
+        encoding: c.message_encoding.clone(),
+        metadata: c.metadata.clone(),
+    }
+}
+
 /// Runs a parser call, turning an error or a panic of the dependency into a reason string:
 /// file contents must never take the process down.
 fn guarded<T>(f: impl FnOnce() -> Result<T, mcap::McapError>) -> Result<T, String> {
@@ -76,19 +90,7 @@ pub(crate) fn summarize(path: &Path) -> Result<McapSummary, BagError> {
         let channels = summary
             .channels
             .iter()
-            .map(|(&id, c)| {
-                let info = ChannelInfo {
-                    topic: Arc::from(c.topic.as_str()),
-                    schema_name: c
-                        .schema
-                        .as_ref()
-                        .map(|s| s.name.clone())
-                        .unwrap_or_default(),
-                    encoding: c.message_encoding.clone(),
-                    metadata: c.metadata.clone(),
-                };
-                (id, info)
-            })
+            .map(|(&id, c)| (id, channel_info(c)))
             .collect();
         let mut counts: HashMap<String, u64> = HashMap::new();
         for (id, n) in &stats.channel_message_counts {
@@ -190,6 +192,10 @@ impl McapMessages {
         let data = map(path)?;
         let mut messages = Self::from_map(path, data);
         if let Ok(Some(summary)) = guarded(|| mcap::read::Summary::read(&messages.data)) {
+            // Channels from the summary too: a writer may put a Channel record only there.
+            for (&id, c) in &summary.channels {
+                messages.channels.insert(id, channel_info(c));
+            }
             let mut chunks: Vec<(u64, u64)> = summary
                 .chunk_indexes
                 .iter()

@@ -136,6 +136,36 @@ fn check_magic(path: &Path, data: &[u8]) -> Result<(), BagError> {
     Ok(())
 }
 
+/// Largest uncompressed chunk accepted (writers aim for ~1 MiB; one huge message makes one
+/// huge chunk, but not this huge).
+const MAX_CHUNK_BYTES: u64 = 4 << 30;
+
+/// Refuses chunk headers whose claimed uncompressed size no real compressor could produce:
+/// the `mcap` crate reserves that size up front, and an absurd claim would abort the process
+/// on allocation failure. Bounds: stored chunks are their own size; lz4 expands at most ~255×;
+/// a zstd block (≤ 128 KiB out) costs at least 4 bytes in, so ≤ 32768×.
+fn plausible_chunk(header: &mcap::records::ChunkHeader) -> Result<(), String> {
+    let packed = header.compressed_size;
+    let claimed = header.uncompressed_size;
+    let slack = 1 << 20;
+    let limit = match header.compression.as_str() {
+        "" => packed,
+        "lz4" => packed.saturating_mul(256).saturating_add(slack),
+        "zstd" => packed.saturating_mul(32_768).saturating_add(slack),
+        // Unsupported compressions fail in the chunk reader with their own message.
+        _ => return Ok(()),
+    }
+    .min(MAX_CHUNK_BYTES);
+    if claimed > limit {
+        return Err(format!(
+            "chunk ({:?}) claims {claimed} uncompressed bytes from {packed} stored (at most \
+             {limit} possible)",
+            header.compression
+        ));
+    }
+    Ok(())
+}
+
 /// A message waiting in the reorder heap: ordered by log time, then by file order.
 struct Pending {
     log_time: u64,
@@ -395,38 +425,51 @@ impl McapMessages {
     /// decompress, parse or match its CRC: a chunk is the unit the file checksums, so a
     /// damaged chunk's messages cannot be trusted (the chunks before it are delivered).
     fn read_chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], off: usize) {
-        let compression = header.compression.clone();
-        let mut reader = match guarded(|| mcap::read::ChunkReader::new(header, data)) {
-            Ok(reader) => reader,
+        let records = match unpack_chunk(&header, data) {
+            Ok(records) => records,
             Err(reason) => {
-                self.fail(off, format!("chunk ({compression}): {reason}"));
+                self.fail(off, format!("chunk ({:?}): {reason}", header.compression));
                 return;
             }
         };
+        // Walk the chunk's records with the same framing checks as the top level.
         let mut messages = Vec::new();
-        loop {
-            let next = catch_unwind(AssertUnwindSafe(|| reader.next()));
-            let record = match next {
-                Ok(None) => break,
-                Ok(Some(Ok(record))) => record,
-                Ok(Some(Err(err))) => {
-                    self.fail(off, format!("inside chunk ({compression}): {err}"));
-                    return;
-                }
-                Err(_) => {
+        let mut pos = 0usize;
+        while pos < records.len() {
+            let Some(head) = records.get(pos..pos + 9) else {
+                self.fail(
+                    off,
+                    format!("chunk ends inside a record header at byte {pos} of its records"),
+                );
+                return;
+            };
+            let op = head[0];
+            let mut len_bytes = [0u8; 8];
+            len_bytes.copy_from_slice(&head[1..9]);
+            let len = u64::from_le_bytes(len_bytes);
+            let left = (records.len() - pos - 9) as u64;
+            if len > left {
+                self.fail(
+                    off,
+                    format!("record (opcode {op:#04x}) at byte {pos} of the chunk claims {len} bytes, {left} left"),
+                );
+                return;
+            }
+            let body = &records[pos + 9..pos + 9 + len as usize];
+            match guarded(|| mcap::read::parse_record(op, body)) {
+                Ok(Record::Schema { header, .. }) => self.add_schema(header.id, header.name),
+                Ok(Record::Channel(c)) => self.add_channel(c),
+                Ok(Record::Message { header, data }) => messages.push((header, data.into_owned())),
+                Ok(_) => {}
+                Err(reason) => {
                     self.fail(
                         off,
-                        format!("inside chunk ({compression}): the parser panicked"),
+                        format!("record (opcode {op:#04x}) at byte {pos} of the chunk: {reason}"),
                     );
                     return;
                 }
-            };
-            match record {
-                Record::Schema { header, .. } => self.add_schema(header.id, header.name),
-                Record::Channel(c) => self.add_channel(c),
-                Record::Message { header, data } => messages.push((header, data.into_owned())),
-                _ => {}
             }
+            pos += 9 + len as usize;
         }
         for (header, data) in messages {
             self.push(
@@ -441,6 +484,48 @@ impl McapMessages {
             }
         }
     }
+}
+
+/// The uncompressed records of a chunk, its size and CRC checked. Output grows with what the
+/// decompressor really produces and stops one byte past the claimed size, so a lying header
+/// cannot make us allocate more than the data itself expands to.
+fn unpack_chunk(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    plausible_chunk(header)?;
+    let claimed = header.uncompressed_size;
+    let mut out = Vec::new();
+    let limit = claimed.saturating_add(1);
+    let result = match header.compression.as_str() {
+        "" => {
+            out.extend_from_slice(data);
+            Ok(())
+        }
+        "zstd" => zstd::stream::read::Decoder::with_buffer(data)
+            .and_then(|d| d.take(limit).read_to_end(&mut out))
+            .map(drop),
+        "lz4" => lz4::Decoder::new(data)
+            .and_then(|d| d.take(limit).read_to_end(&mut out))
+            .map(drop),
+        other => return Err(format!("unsupported compression {other:?}")),
+    };
+    result.map_err(|e| format!("decompressing: {e}"))?;
+    if out.len() as u64 != claimed {
+        return Err(format!(
+            "holds {} uncompressed bytes, its header says {claimed}",
+            out.len()
+        ));
+    }
+    // A CRC of 0 means the writer did not compute one (MCAP spec).
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&out);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "CRC {crc:#010x} of the uncompressed records, the header says {:#010x}",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    Ok(out)
 }
 
 impl Iterator for McapMessages {

@@ -55,32 +55,54 @@ pub(crate) fn read_topics(path: &Path) -> Result<Vec<Db3Topic>, BagError> {
 }
 
 fn read_topics_from(conn: &Connection, path: &Path) -> Result<Vec<Db3Topic>, BagError> {
-    let mut stmt = conn
-        .prepare("SELECT * FROM topics ORDER BY id")
+    guard(path, || read_topics_unguarded(conn, path))
+}
+
+/// Runs sqlite work, turning a panic inside rusqlite (it has `expect`s on file-controlled
+/// strings, e.g. column names) into an error: file contents must never take the process down.
+fn guard<T>(path: &Path, f: impl FnOnce() -> Result<T, BagError>) -> Result<T, BagError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|_| Err(sqlite_err(path, "the sqlite layer panicked on this file")))
+}
+
+fn read_topics_unguarded(conn: &Connection, path: &Path) -> Result<Vec<Db3Topic>, BagError> {
+    // Column names come from PRAGMA as values, never through rusqlite's column-name accessor,
+    // which panics on non-UTF-8 names in a damaged schema.
+    let mut info = conn
+        .prepare("SELECT name FROM pragma_table_info('topics')")
         .map_err(|e| sqlite_err(path, e))?;
-    let names: Vec<String> = stmt.column_names().iter().map(|s| s.to_string()).collect();
-    let col = |name: &str| names.iter().position(|n| n == name);
-    let (Some(id), Some(name), Some(ty)) = (col("id"), col("name"), col("type")) else {
+    let columns: Vec<String> = info
+        .query_map([], |row| row.get::<_, String>(0))
+        .and_then(|rows| rows.collect())
+        .map_err(|e| sqlite_err(path, format!("table topics: {e}")))?;
+    let has = |name: &str| columns.iter().any(|c| c == name);
+    if !(has("id") && has("name") && has("type")) {
         return Err(sqlite_err(path, "table topics lacks id, name or type"));
-    };
-    let format = col("serialization_format");
-    let qos = col("offered_qos_profiles");
-    let hash = col("type_description_hash");
-    let text = |row: &rusqlite::Row<'_>, i: Option<usize>| -> rusqlite::Result<String> {
-        match i {
-            Some(i) => Ok(row.get::<_, Option<String>>(i)?.unwrap_or_default()),
-            None => Ok(String::new()),
+    }
+    // Optional columns of older versions read as empty text.
+    let optional = |name: &str| {
+        if has(name) {
+            format!("COALESCE({name}, '')")
+        } else {
+            "''".to_owned()
         }
     };
+    let sql = format!(
+        "SELECT id, name, type, {}, {}, {} FROM topics ORDER BY id",
+        optional("serialization_format"),
+        optional("offered_qos_profiles"),
+        optional("type_description_hash"),
+    );
+    let mut stmt = conn.prepare(&sql).map_err(|e| sqlite_err(path, e))?;
     let rows = stmt
         .query_map([], |row| {
             Ok(Db3Topic {
-                id: row.get(id)?,
-                name: row.get(name)?,
-                type_name: row.get(ty)?,
-                serialization_format: text(row, format)?,
-                offered_qos_profiles: text(row, qos)?,
-                type_description_hash: text(row, hash)?,
+                id: row.get(0)?,
+                name: row.get(1)?,
+                type_name: row.get(2)?,
+                serialization_format: row.get(3)?,
+                offered_qos_profiles: row.get(4)?,
+                type_description_hash: row.get(5)?,
             })
         })
         .map_err(|e| sqlite_err(path, e))?;
@@ -89,6 +111,10 @@ fn read_topics_from(conn: &Connection, path: &Path) -> Result<Vec<Db3Topic>, Bag
 }
 
 fn read_index(conn: &Connection, path: &Path) -> Result<Index, BagError> {
+    guard(path, || read_index_unguarded(conn, path))
+}
+
+fn read_index_unguarded(conn: &Connection, path: &Path) -> Result<Index, BagError> {
     let mut stmt = conn
         .prepare("SELECT id, topic_id, timestamp FROM messages ORDER BY id")
         .map_err(|e| sqlite_err(path, e))?;
@@ -181,6 +207,10 @@ impl Db3Messages {
     }
 
     fn fetch(&self, id: i64) -> Result<Vec<u8>, BagError> {
+        guard(&self.path, || self.fetch_unguarded(id))
+    }
+
+    fn fetch_unguarded(&self, id: i64) -> Result<Vec<u8>, BagError> {
         let fault = |reason: String| BagError::SqliteRow {
             path: self.path.to_path_buf(),
             row: id,

@@ -33,10 +33,10 @@ fn read(file: &Path) -> usize {
         }
     }
     for t in bag.topics() {
-        if t.type_name == "sensor_msgs/msg/Image" {
-            if let Ok(it) = bag.typed::<Image>(&t.name) {
-                it.for_each(drop);
-            }
+        if t.type_name == "sensor_msgs/msg/Image"
+            && let Ok(it) = bag.typed::<Image>(&t.name)
+        {
+            it.for_each(drop);
         }
     }
     n

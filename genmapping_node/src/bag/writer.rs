@@ -500,6 +500,48 @@ mod tests {
     }
 
     #[test]
+    fn killed_writer_leaves_a_readable_prefix() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("killed");
+        let options = WriterOptions {
+            compression: ChunkCompression::Zstd,
+            chunk_size: Some(4096),
+        };
+        let mut w = BagWriter::create_with(&dir, options).unwrap();
+        let a = w.add_topic::<Header>("/a", Qos::RELIABLE_VOLATILE).unwrap();
+        for i in 0..200u32 {
+            let h = Header {
+                frame_id: format!("{i:05}{}", "k".repeat(200)),
+                ..Default::default()
+            };
+            w.write(&a, u64::from(i), &h).unwrap();
+        }
+        // No destructor runs, as when the process is killed: no summary, no metadata.yaml.
+        std::mem::forget(w);
+        let partial = tmp.path().join("killed.partial");
+        assert!(!partial.join("metadata.yaml").exists() && !dir.exists());
+        let bag = Bag::open(&partial).unwrap();
+        let mut ok = 0u32;
+        let mut errors = 0;
+        for item in bag.messages() {
+            match item {
+                Ok(m) => {
+                    let h: Header = m.decode().unwrap();
+                    assert!(h.frame_id.starts_with(&format!("{ok:05}")));
+                    ok += 1;
+                }
+                Err(e) => {
+                    errors += 1;
+                    assert!(e.to_string().contains("killed_0.mcap"), "{e}");
+                }
+            }
+        }
+        assert!(ok > 100 && ok < 200, "{ok} messages of the flushed chunks");
+        assert_eq!(errors, 1, "the missing footer is reported once");
+        assert_eq!(bag.message_count(), u64::from(ok));
+    }
+
+    #[test]
     fn misuse_is_an_error() {
         let tmp = tempfile::tempdir().unwrap();
         let mut w = BagWriter::create(tmp.path().join("x")).unwrap();

@@ -1,5 +1,6 @@
 //! `genmapping`: the project's tools (IPM, OSM prior, and later sim, train, eval, replay, demo).
 
+mod cmd_bag_info;
 mod cmd_ipm;
 mod cmd_osm;
 mod cmd_osm_tiles;
@@ -38,6 +39,12 @@ enum Command {
         genmapping osm --tiles tiles --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
     )]
     OsmTiles(cmd_osm_tiles::OsmTilesArgs),
+    /// Show the topics, types, message counts and duration of a rosbag2 bag (like `ros2 bag info`).
+    #[command(
+        name = "bag-info",
+        after_help = "Example:\n  genmapping bag-info recordings/drive_0 --check"
+    )]
+    BagInfo(cmd_bag_info::BagInfoArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -87,6 +94,7 @@ fn main() {
         Command::Ipm(args) => cmd_ipm::run(args),
         Command::Osm(args) => cmd_osm::run(args),
         Command::OsmTiles(args) => cmd_osm_tiles::run(args),
+        Command::BagInfo(args) => cmd_bag_info::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -9,3 +9,4 @@ pub mod grid;
 pub mod ipm;
 pub mod osm;
 pub mod params;
+pub mod sim;

@@ -2,6 +2,8 @@
 
 mod cmd_ipm;
 mod cmd_osm;
+mod cmd_render;
+mod cmd_sim;
 mod out;
 
 use anyhow::Result;
@@ -30,6 +32,17 @@ enum Command {
         --lat 60.1699 --lon 24.9384 --yaw-deg 90 --out osm.png"
     )]
     Osm(cmd_osm::OsmArgs),
+    /// Simulate a road world through a rig and write a dataset with exact ground truth.
+    #[command(
+        after_help = "Example:\n  genmapping sim --rig params/rigs/nuscenes.yaml --world procedural \\\n    \
+        --seed 7 --frames 20 --out data/sim-nusc --image-size 800x450"
+    )]
+    Sim(cmd_sim::SimArgs),
+    /// Draw one dataset frame as a mosaic: cameras, IPM, OSM prior and ground truth.
+    #[command(
+        after_help = "Example:\n  genmapping render data/sim-nusc --frame 3 --out mosaic.png"
+    )]
+    Render(cmd_render::RenderArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -78,6 +91,8 @@ fn main() {
     let result = match cli.command {
         Command::Ipm(args) => cmd_ipm::run(args),
         Command::Osm(args) => cmd_osm::run(args),
+        Command::Sim(args) => cmd_sim::run(args),
+        Command::Render(args) => cmd_render::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

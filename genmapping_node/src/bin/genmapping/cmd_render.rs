@@ -1,0 +1,167 @@
+//! `genmapping render`: one dataset frame as a picture a person can check.
+//!
+//! Top: the camera images in rig order. Bottom, four bird's-eye panels drawn with the ego's
+//! forward direction up and its left to the left (the grid turned, not the grid PNG layout):
+//! the IPM image, the OSM prior around the GPS fix, the ground truth, and the ground truth over
+//! the IPM image. The ego's origin is marked in red.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use genmapping::grid::BevGrid;
+use genmapping::ipm::{IpmLut, RgbView};
+use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig};
+use genmapping::sim::Dataset;
+use image::{Rgb, RgbImage, imageops};
+
+use crate::out::write_png;
+
+/// Arguments of `genmapping render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Dataset folder written by `genmapping sim`.
+    dir: PathBuf,
+    /// Frame number (position in the manifest).
+    #[arg(long, default_value_t = 0)]
+    frame: usize,
+    /// Output PNG.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Width of one camera tile, pixels.
+    #[arg(long, default_value_t = 400)]
+    tile: u32,
+}
+
+/// Class colours: background, divider, ped_crossing, boundary.
+pub const CLASS_COLORS: [[u8; 3]; 4] = [[0, 0, 0], [255, 200, 0], [0, 160, 255], [255, 40, 40]];
+
+/// A grid-layout buffer (`px(row, col)`) turned forward-up, left-left, scaled by `scale`.
+fn bev_panel(grid: &BevGrid, scale: u32, px: impl Fn(usize, usize) -> [u8; 3]) -> RgbImage {
+    let (w, h) = (grid.rows as u32, grid.cols as u32);
+    let img = RgbImage::from_fn(w, h, |x, y| {
+        // Image column x: y_max on the left; image row y: x_max at the top.
+        let row = grid.rows - 1 - x as usize;
+        let col = grid.cols - 1 - y as usize;
+        Rgb(px(row, col))
+    });
+    let mut img = imageops::resize(&img, w * scale, h * scale, imageops::FilterType::Nearest);
+    // Ego origin (x = 0, y = 0) as a small red cross.
+    let cx = ((grid.y_max() - 0.0) / grid.resolution) as i64 * scale as i64;
+    let cy = ((grid.x_max() - 0.0) / grid.resolution) as i64 * scale as i64;
+    for d in -6i64..=6 {
+        for (x, y) in [(cx + d, cy), (cx, cy + d)] {
+            if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+                img.put_pixel(x as u32, y as u32, Rgb([255, 0, 0]));
+            }
+        }
+    }
+    img
+}
+
+/// Runs `genmapping render`.
+pub fn run(args: RenderArgs) -> Result<()> {
+    let ds = Dataset::open(&args.dir).with_context(|| format!("opening {}", args.dir.display()))?;
+    let frame = ds.frame(args.frame)?;
+    let grid = ds.grid()?;
+    let rig = ds.rig();
+    // Camera tiles, two rows.
+    let n = frame.images.len().max(1);
+    let per_row = n.div_ceil(2) as u32;
+    let (tw, th) = (args.tile, args.tile * 3 / 4);
+    let scale = 2;
+    let bev_w = grid.rows as u32 * scale;
+    let bev_h = grid.cols as u32 * scale;
+    let width = (per_row * tw).max(4 * bev_w + 30);
+    let height = 2 * th + 10 + bev_h;
+    let mut canvas = RgbImage::from_pixel(width, height, Rgb([30, 30, 30]));
+    for (i, im) in frame.images.iter().enumerate() {
+        let src = RgbImage::from_raw(im.width as u32, im.height as u32, im.rgb.clone())
+            .with_context(|| format!("camera {} image size", im.name))?;
+        let f = (tw as f64 / im.width as f64).min(th as f64 / im.height as f64);
+        let (w, h) = (
+            ((im.width as f64 * f) as u32).max(1),
+            ((im.height as f64 * f) as u32).max(1),
+        );
+        let small = imageops::resize(&src, w, h, imageops::FilterType::Triangle);
+        let (r, c) = (i as u32 / per_row, i as u32 % per_row);
+        let x = c * tw + (tw - w) / 2;
+        let y = r * th + (th - h) / 2;
+        imageops::overlay(&mut canvas, &small, x as i64, y as i64);
+    }
+    // IPM of the frame's images through the stored calibration.
+    let lut = IpmLut::build(rig, &grid, 0.0);
+    let views: Vec<Option<RgbView<'_>>> = frame
+        .images
+        .iter()
+        .map(|im| {
+            Some(RgbView {
+                width: im.width,
+                height: im.height,
+                data: &im.rgb,
+            })
+        })
+        .collect();
+    let ipm = lut.apply_rgb(&views).context("IPM of the frame")?;
+    let cols = grid.cols;
+    let ipm_px = |r: usize, c: usize| {
+        let i = (r * cols + c) * 3;
+        [ipm.rgb[i], ipm.rgb[i + 1], ipm.rgb[i + 2]]
+    };
+    // OSM prior at the GPS fix and the true heading.
+    let prior =
+        OsmPrior::load(ds.osm_path(), &OsmPriorConfig::default()).context("loading osm.osm")?;
+    let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
+    let osm = prior
+        .rasterize(&pose, &grid)
+        .context("rasterizing the OSM prior")?;
+    let gt = &frame.gt;
+    let panels = [
+        bev_panel(&grid, scale, ipm_px),
+        bev_panel(&grid, scale, |r, c| {
+            let v = osm.data[r * cols + c];
+            [v / 2, v, v / 2]
+        }),
+        bev_panel(&grid, scale, |r, c| {
+            CLASS_COLORS[gt[r * cols + c].min(3) as usize]
+        }),
+        bev_panel(&grid, scale, |r, c| {
+            let k = gt[r * cols + c].min(3) as usize;
+            let p = ipm_px(r, c);
+            if k == 0 {
+                p
+            } else {
+                let q = CLASS_COLORS[k];
+                [
+                    ((p[0] as u16 + q[0] as u16) / 2) as u8,
+                    ((p[1] as u16 + q[1] as u16) / 2) as u8,
+                    ((p[2] as u16 + q[2] as u16) / 2) as u8,
+                ]
+            }
+        }),
+    ];
+    for (i, p) in panels.iter().enumerate() {
+        imageops::overlay(
+            &mut canvas,
+            p,
+            (i as u32 * (bev_w + 10)) as i64,
+            (2 * th + 10) as i64,
+        );
+    }
+    write_png(
+        &args.out,
+        canvas.width() as usize,
+        canvas.height() as usize,
+        image::ExtendedColorType::Rgb8,
+        canvas.as_raw(),
+    )?;
+    println!(
+        "render: frame {} of {} ({} cameras, {} OSM road cells) → {}",
+        frame.index,
+        args.dir.display(),
+        frame.images.len(),
+        osm.road_cells(),
+        args.out.display()
+    );
+    Ok(())
+}

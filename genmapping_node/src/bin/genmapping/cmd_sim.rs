@@ -1,0 +1,199 @@
+//! `genmapping sim`: synthetic worlds through a rig, written as a versioned dataset.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use genmapping::geometry::Rig;
+use genmapping::sim::dataset::{CameraEntry, GridSpec};
+use genmapping::sim::osm_out::{OsmErrorModel, write_osm_xml};
+use genmapping::sim::{
+    Corruption, DatasetWriter, FORMAT_VERSION, GT_THICKNESS_CELLS, Manifest, Simulator, World,
+    lanelet2, procedural,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::GridArgs;
+
+/// Which kind of world to simulate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WorldKind {
+    /// A procedural road network made from the seed.
+    Procedural,
+    /// A Lanelet2 map (`--map`, default params/osm/lanelet2_karlsruhe_mapping_example.osm).
+    Lanelet2,
+}
+
+/// Arguments of `genmapping sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Rig YAML (params/rigs/*.yaml).
+    #[arg(long, value_name = "FILE")]
+    rig: PathBuf,
+    /// World kind.
+    #[arg(long, value_enum, default_value = "procedural")]
+    world: WorldKind,
+    /// Lanelet2 map for `--world lanelet2`.
+    #[arg(long, value_name = "FILE")]
+    map: Option<PathBuf>,
+    /// Seed of the world, traffic, lighting and noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Number of frames.
+    #[arg(long, default_value_t = 20)]
+    frames: usize,
+    /// Output dataset folder (created; must be empty or absent).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Frame period, seconds.
+    #[arg(long, default_value_t = genmapping::sim::DEFAULT_FRAME_PERIOD_S)]
+    frame_period: f64,
+    /// Image corruption NAME:LEVEL (brightness, camera_crash, fog, frame_lost, color_quant, snow,
+    /// motion_blur; easy|hard).
+    #[arg(long, value_name = "NAME:LEVEL")]
+    corruption: Option<String>,
+    /// Image size WxH for landscape cameras (portrait cameras get HxW); default native.
+    #[arg(long, value_name = "WxH")]
+    image_size: Option<String>,
+    #[command(flatten)]
+    grid: GridArgs,
+}
+
+/// Parses `WxH`.
+fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--image-size {s:?}: expected WxH, e.g. 800x450"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .with_context(|| format!("--image-size {s:?}: width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .with_context(|| format!("--image-size {s:?}: height"))?;
+    anyhow::ensure!(w > 0 && h > 0, "--image-size {s:?}: empty size");
+    Ok((w, h))
+}
+
+/// The rig at `size` (landscape cameras WxH, portrait cameras HxW).
+pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
+    let Some((w, h)) = size else {
+        return Ok(rig.clone());
+    };
+    let (long, short) = (w.max(h), w.min(h));
+    let sizes: Vec<(u32, u32)> = rig
+        .cameras
+        .iter()
+        .map(|c| {
+            if c.model.width >= c.model.height {
+                (long, short)
+            } else {
+                (short, long)
+            }
+        })
+        .collect();
+    Ok(rig.resized(&sizes)?)
+}
+
+/// Builds the world of the arguments.
+pub fn make_world(kind: WorldKind, map: Option<&Path>, seed: u64, route_m: f64) -> Result<World> {
+    Ok(match kind {
+        WorldKind::Procedural => procedural::generate(seed, route_m),
+        WorldKind::Lanelet2 => {
+            let default = Path::new("params/osm/lanelet2_karlsruhe_mapping_example.osm");
+            let path = map.unwrap_or(default);
+            lanelet2::load_world(path, seed)
+                .with_context(|| format!("loading {}", path.display()))?
+        }
+    })
+}
+
+/// Runs `genmapping sim`.
+pub fn run(args: SimArgs) -> Result<()> {
+    let grid = args.grid.grid()?;
+    anyhow::ensure!(
+        args.frame_period.is_finite() && args.frame_period > 0.0,
+        "--frame-period must be positive"
+    );
+    let corruption: Option<Corruption> = args.corruption.as_deref().map(str::parse).transpose()?;
+    let native = Rig::load(&args.rig).context("loading the rig")?;
+    let size = args.image_size.as_deref().map(parse_size).transpose()?;
+    let rig = resize_rig(&native, size)?;
+    // Ego speed is at most 11 m/s: ask for enough road for every frame.
+    let route = args.frames as f64 * args.frame_period * 11.0 + 20.0;
+    let world = make_world(args.world, args.map.as_deref(), args.seed, route)?;
+    let t0 = Instant::now();
+    let sim = Simulator::new(world, &rig, grid, args.frame_period, args.seed, corruption);
+    tracing::info!(
+        "rays of {} cameras ready in {:.2} s",
+        rig.cameras.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let max = sim.max_frames();
+    if args.frames > max {
+        bail!(
+            "the {} world's ego route allows {max} frames at {} s, not {}",
+            sim.world().kind,
+            args.frame_period,
+            args.frames
+        );
+    }
+    let manifest = Manifest {
+        format: genmapping::sim::dataset::FORMAT_NAME.into(),
+        version: FORMAT_VERSION,
+        rig: rig.name.clone(),
+        world: sim.world().kind.clone(),
+        map: args.map.as_ref().map(|p| p.display().to_string()),
+        seed: args.seed,
+        frame_period_s: args.frame_period,
+        grid: GridSpec::from(grid),
+        cameras: rig
+            .cameras
+            .iter()
+            .map(|c| CameraEntry {
+                name: c.model.name.clone(),
+                width: c.model.width,
+                height: c.model.height,
+            })
+            .collect(),
+        geo_origin: [
+            sim.world().geo_origin.lat_deg,
+            sim.world().geo_origin.lon_deg,
+        ],
+        corruption: corruption.map(|c| c.to_string()),
+        gt_thickness_cells: GT_THICKNESS_CELLS,
+        frames: Vec::new(),
+    };
+    let osm = write_osm_xml(sim.world(), args.seed, &OsmErrorModel::default());
+    let mut writer = DatasetWriter::create(&args.out, manifest, &rig, &osm)?;
+    let bar = ProgressBar::new(args.frames as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message("sim");
+    let (mut t_render, mut t_write) = (0.0, 0.0);
+    for k in 0..args.frames {
+        let t = Instant::now();
+        let frame = sim.frame(k);
+        let t1 = Instant::now();
+        writer.write_frame(&frame)?;
+        t_render += (t1 - t).as_secs_f64();
+        t_write += t1.elapsed().as_secs_f64();
+        bar.inc(1);
+    }
+    bar.finish();
+    let n = args.frames.max(1) as f64;
+    println!(
+        "sim: {} frames of {} ({} cameras) → {}; per frame: render {:.3} s, write {:.3} s",
+        args.frames,
+        rig.name,
+        rig.cameras.len(),
+        args.out.display(),
+        t_render / n,
+        t_write / n
+    );
+    Ok(())
+}

@@ -1,0 +1,562 @@
+//! Procedural road worlds, deterministic from a seed: a main road of straight and curved
+//! pieces with T and X intersections, lane paint, zebra crossings, curbs and sidewalks,
+//! parked and moving vehicles, pedestrians and buildings.
+
+use std::f64::consts::PI;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::geom2::{V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where};
+use super::world::{
+    BoxKind, Corridor, ElementClass, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox,
+    SurfaceModel, World,
+};
+use crate::osm::LatLon;
+
+/// Where the ego starts on its route (metres from the start of the main road), so that the
+/// grid's 30 m behind the ego is already on the road.
+const EGO_START: f64 = 40.0;
+
+/// A lane-line paint style.
+#[derive(Clone, Copy)]
+struct LineStyle {
+    width: f64,
+    /// (dash, gap) lengths in metres, `None` for solid.
+    dash: Option<(f64, f64)>,
+}
+
+/// Mutable state while a world is assembled.
+struct Builder {
+    rng: ChaCha8Rng,
+    next_id: u32,
+    elements: Vec<MapElement>,
+    paint: Vec<PaintQuad>,
+    paint_brightness: f32,
+}
+
+impl Builder {
+    fn id(&mut self) -> u32 {
+        self.next_id += 1;
+        self.next_id
+    }
+
+    fn element(&mut self, class: ElementClass, points: &[V2], closed: bool) {
+        let id = self.id();
+        self.elements.push(MapElement {
+            id,
+            class,
+            points: points.iter().map(|p| [p.x, p.y]).collect(),
+            closed,
+        });
+    }
+
+    /// Paint along `line` (a divider piece) in `style`; `phase` is the dash pattern offset.
+    fn paint_line(&mut self, line: &[V2], style: LineStyle, phase: f64) {
+        let s = arc_lengths(line);
+        let total = *s.last().unwrap_or(&0.0);
+        let intervals: Vec<(f64, f64)> = match style.dash {
+            None => vec![(0.0, total)],
+            Some((dash, gap)) => {
+                let period = dash + gap;
+                let mut out = Vec::new();
+                let mut a = -(phase.rem_euclid(period));
+                while a < total {
+                    let (lo, hi) = (a.max(0.0), (a + dash).min(total));
+                    if hi - lo > 0.05 {
+                        out.push((lo, hi));
+                    }
+                    a += period;
+                }
+                out
+            }
+        };
+        for (lo, hi) in intervals {
+            let n = ((hi - lo) / 1.0).ceil().max(1.0) as usize;
+            let pts: Vec<(V2, V2)> = (0..=n)
+                .map(|k| point_at(line, &s, lo + (hi - lo) * k as f64 / n as f64))
+                .collect();
+            for w in pts.windows(2) {
+                self.quad_strip(w[0], w[1], style.width);
+            }
+        }
+    }
+
+    /// One quad of width `w` between two (point, tangent) samples.
+    fn quad_strip(&mut self, a: (V2, V2), b: (V2, V2), w: f64) {
+        let na = V2::new(-a.1.y, a.1.x) * (w / 2.0);
+        let nb = V2::new(-b.1.y, b.1.x) * (w / 2.0);
+        let c = [a.0 + na, b.0 + nb, b.0 - nb, a.0 - na];
+        let jitter: f32 = self.rng.random_range(-0.05..0.05);
+        self.paint.push(PaintQuad {
+            corners: c.map(|p| [p.x, p.y]),
+            brightness: (self.paint_brightness + jitter).clamp(0.4, 1.0),
+        });
+    }
+
+    /// A zebra crossing centred at `c` with road direction `t`: stripes along `t`, `length`
+    /// long, across ±`half_width`; its outline becomes a closed `ped_crossing` element.
+    fn zebra(&mut self, c: V2, t: V2, length: f64, half_width: f64) {
+        let n = V2::new(-t.y, t.x);
+        let (stripe, gap) = (0.5, 0.5);
+        let usable = 2.0 * half_width - 0.6;
+        let count = ((usable + gap) / (stripe + gap)).floor().max(1.0) as usize;
+        let span = count as f64 * (stripe + gap) - gap;
+        for k in 0..count {
+            let off = -span / 2.0 + stripe / 2.0 + k as f64 * (stripe + gap);
+            let m = c + n * off;
+            self.quad_strip(
+                (m - t * (length / 2.0), t),
+                (m + t * (length / 2.0), t),
+                stripe,
+            );
+        }
+        let h = t * (length / 2.0);
+        let w = n * half_width;
+        let outline = [c - h - w, c + h - w, c + h + w, c - h + w];
+        self.element(ElementClass::PedCrossing, &outline, true);
+    }
+}
+
+/// An intersection on the main road.
+struct Junction {
+    s: f64,
+    side_half_width: f64,
+    crossing_len: f64,
+}
+
+/// Makes a procedural world from `seed` whose ego route is at least `route_m` metres long.
+pub fn generate(seed: u64, route_m: f64) -> World {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991);
+    let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
+    let lane_w: f64 = rng.random_range(3.0..3.6);
+    let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
+    let hw = lanes as f64 * lane_w + strip;
+    let sidewalk: f64 = rng.random_range(2.0..3.5);
+    let need = EGO_START + route_m + 60.0;
+
+    // Main centreline from straight and curved pieces, 1 m apart.
+    let mut pts = vec![V2::zeros()];
+    let mut heading: f64 = rng.random_range(0.0..2.0 * PI);
+    let mut straights: Vec<(f64, f64)> = Vec::new();
+    let mut len = 0.0;
+    let mut first = true;
+    while len < need {
+        let straight = first || rng.random_bool(0.55);
+        first = false;
+        let start = len;
+        let mut p = *pts.last().unwrap_or(&V2::zeros());
+        if straight {
+            let l: f64 = rng.random_range(70.0..130.0);
+            for _ in 0..l.round() as usize {
+                p += V2::new(heading.cos(), heading.sin());
+                pts.push(p);
+            }
+            len += l.round();
+            straights.push((start, len));
+        } else {
+            let r: f64 = rng.random_range(60.0..200.0);
+            let ang: f64 =
+                rng.random_range(0.25..0.9) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let steps = (r * ang.abs()).round().max(1.0) as usize;
+            let dh = ang / steps as f64;
+            for _ in 0..steps {
+                heading += dh;
+                p += V2::new(heading.cos(), heading.sin()) * (r * ang.abs() / steps as f64);
+                pts.push(p);
+            }
+            len += r * ang.abs();
+        }
+    }
+    let main = pts;
+    let main_s = arc_lengths(&main);
+
+    let mut b = Builder {
+        next_id: 0,
+        elements: Vec::new(),
+        paint: Vec::new(),
+        paint_brightness: rng.random_range(0.72..0.9),
+        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
+    };
+
+    // Junctions and mid-block crossings on straight pieces.
+    let mut corridors = vec![Corridor {
+        points: main.clone(),
+        half_width: hw,
+        sidewalk,
+    }];
+    let mut roads = vec![RoadWay {
+        id: 1,
+        highway: if lanes == 2 {
+            "secondary"
+        } else {
+            "residential"
+        }
+        .into(),
+        name: "Main Street".into(),
+        points: main.clone(),
+    }];
+    let mut junctions: Vec<Junction> = Vec::new();
+    let mut crossings_s: Vec<(f64, f64)> = Vec::new(); // (s, length) of mid-block crossings
+    let mut side_paths: Vec<(Vec<V2>, f64)> = Vec::new();
+    for &(a, z) in &straights {
+        if z - a < 70.0 || a < EGO_START {
+            continue;
+        }
+        let s_mid = (a + z) / 2.0 + rng.random_range(-5.0..5.0);
+        if rng.random_bool(0.75) {
+            let (c, t) = point_at(&main, &main_s, s_mid);
+            let n = V2::new(-t.y, t.x);
+            let kind = rng.random_range(0..3); // 0: T left, 1: T right, 2: X
+            let side_lane: f64 = rng.random_range(2.9..3.4);
+            let cross_len: f64 = rng.random_range(3.0..4.5);
+            for dir in [1.0, -1.0] {
+                if (kind == 0 && dir < 0.0) || (kind == 1 && dir > 0.0) {
+                    continue;
+                }
+                let side_len: f64 = rng.random_range(50.0..90.0);
+                let path = densify(&[c, c + n * dir * side_len], 1.0);
+                corridors.push(Corridor {
+                    points: path.clone(),
+                    half_width: side_lane,
+                    sidewalk,
+                });
+                let id = roads.len() as u32 + 1;
+                roads.push(RoadWay {
+                    id,
+                    highway: "residential".into(),
+                    name: format!("Side Street {id}"),
+                    points: path.clone(),
+                });
+                side_paths.push((path, side_lane));
+                // The side road's own crossing at its mouth.
+                let d = hw + 1.0 + cross_len / 2.0;
+                b.zebra(c + n * dir * d, n * dir, cross_len, side_lane);
+            }
+            for dir in [1.0, -1.0] {
+                let sc = s_mid + dir * (side_lane + 1.0 + cross_len / 2.0);
+                let (cc, tc) = point_at(&main, &main_s, sc);
+                b.zebra(cc, tc, cross_len, hw);
+            }
+            junctions.push(Junction {
+                s: s_mid,
+                side_half_width: side_lane,
+                crossing_len: cross_len,
+            });
+        } else if rng.random_bool(0.5) {
+            let cross_len: f64 = rng.random_range(3.0..4.5);
+            let (cc, tc) = point_at(&main, &main_s, s_mid);
+            b.zebra(cc, tc, cross_len, hw);
+            crossings_s.push((s_mid, cross_len));
+        }
+    }
+
+    // Main-road dividers, interrupted through junctions and crossings.
+    let dash = if rng.random_bool(0.5) {
+        (3.0, 6.0)
+    } else {
+        (6.0, 12.0)
+    };
+    let dashed = LineStyle {
+        width: rng.random_range(0.10..0.13),
+        dash: Some(dash),
+    };
+    let solid = LineStyle {
+        width: rng.random_range(0.12..0.15),
+        dash: None,
+    };
+    let centre_style = if lanes == 2 || rng.random_bool(0.4) {
+        solid
+    } else {
+        dashed
+    };
+    let mut lines: Vec<(f64, LineStyle)> = vec![(0.0, centre_style)];
+    if lanes == 2 {
+        lines.push((lane_w, dashed));
+        lines.push((-lane_w, dashed));
+    }
+    let keep_s = |s: f64| {
+        junctions
+            .iter()
+            .all(|j| (s - j.s).abs() > j.side_half_width + 1.0 + j.crossing_len + 0.5)
+            && crossings_s
+                .iter()
+                .all(|&(c, l)| (s - c).abs() > l / 2.0 + 0.5)
+    };
+    for (off, style) in lines {
+        let line = offset(&main, off);
+        // Split by arc length along the main road (index-aligned with `main_s`).
+        let mut piece: Vec<V2> = Vec::new();
+        let mut pieces: Vec<(Vec<V2>, f64)> = Vec::new();
+        let mut piece_start = 0.0;
+        for (i, p) in line.iter().enumerate() {
+            if keep_s(main_s[i]) {
+                if piece.is_empty() {
+                    piece_start = main_s[i];
+                }
+                piece.push(*p);
+            } else if !piece.is_empty() {
+                pieces.push((std::mem::take(&mut piece), piece_start));
+            }
+        }
+        if !piece.is_empty() {
+            pieces.push((piece, piece_start));
+        }
+        for (p, s0) in pieces.into_iter().filter(|(p, _)| p.len() >= 2) {
+            b.element(ElementClass::Divider, &p, false);
+            b.paint_line(&p, style, s0);
+        }
+    }
+    // Side-road centre lines (dashed), from beyond their crossing outwards.
+    for (path, _) in &side_paths {
+        let start = hw + 1.0 + 4.5 + 0.5;
+        let s = arc_lengths(path);
+        let p: Vec<V2> = path
+            .iter()
+            .zip(&s)
+            .filter(|(_, s)| **s > start)
+            .map(|(p, _)| *p)
+            .collect();
+        if p.len() >= 2 {
+            b.element(ElementClass::Divider, &p, false);
+            b.paint_line(&p, dashed, 0.0);
+        }
+    }
+
+    // Curbs: each corridor's edges, minus what lies on another corridor's asphalt.
+    for (ci, c) in corridors.iter().enumerate() {
+        for side in [1.0, -1.0] {
+            let edge = densify(&offset(&c.points, side * c.half_width), 0.5);
+            let pieces = split_where(&edge, |p| {
+                corridors
+                    .iter()
+                    .enumerate()
+                    .all(|(k, o)| k == ci || polyline_distance(p, &o.points) > o.half_width - 1e-3)
+            });
+            for p in pieces {
+                b.element(ElementClass::Boundary, &p, false);
+            }
+        }
+    }
+
+    // Ego lane: right-hand traffic, a lane right of the centre line.
+    let ego_lane = if lanes == 2 && rng.random_bool(0.5) {
+        0.5
+    } else {
+        lanes as f64 - 0.5
+    };
+    let ego_path = offset(&main, -ego_lane * lane_w);
+    let ego_speed: f64 = rng.random_range(6.0..11.0);
+
+    let near_junction = |s: f64, margin: f64| {
+        junctions
+            .iter()
+            .any(|j| (s - j.s).abs() < j.side_half_width + j.crossing_len + margin)
+            || crossings_s.iter().any(|&(c, l)| (s - c).abs() < l + margin)
+    };
+    let mut boxes = Vec::new();
+    let car_colors = [
+        [0.8, 0.8, 0.82],
+        [0.1, 0.1, 0.12],
+        [0.5, 0.05, 0.05],
+        [0.1, 0.2, 0.45],
+        [0.45, 0.45, 0.47],
+        [0.7, 0.65, 0.5],
+        [0.15, 0.35, 0.2],
+    ];
+    let car = |rng: &mut ChaCha8Rng, center: V2, yaw: f64, motion: Option<Motion>| {
+        let van = rng.random_bool(0.15);
+        let color = car_colors[rng.random_range(0..car_colors.len())];
+        SimBox {
+            center,
+            z0: 0.0,
+            size: [
+                rng.random_range(4.0..4.9) + if van { 0.6 } else { 0.0 },
+                rng.random_range(1.7..1.95),
+                if van {
+                    rng.random_range(2.0..2.5)
+                } else {
+                    rng.random_range(1.4..1.65)
+                },
+            ],
+            yaw,
+            color,
+            kind: BoxKind::Vehicle,
+            motion,
+        }
+    };
+    // Parked cars in the parking strips.
+    if strip > 2.0 {
+        for side in [1.0, -1.0] {
+            let mut s = rng.random_range(5.0..20.0);
+            while s < len - 5.0 {
+                if !near_junction(s, 6.0) && rng.random_bool(0.6) {
+                    let (p, t) = point_at(&main, &main_s, s);
+                    let n = V2::new(-t.y, t.x);
+                    let yaw = t.y.atan2(t.x) + if side > 0.0 { PI } else { 0.0 };
+                    boxes.push(car(&mut rng, p + n * side * (hw - 1.15), yaw, None));
+                }
+                s += rng.random_range(5.5..12.0);
+            }
+        }
+    }
+    // Moving traffic: oncoming lanes, the other own-direction lane, and a lead car.
+    let lane_path = |off: f64| {
+        let p = offset(&main, off);
+        let s = arc_lengths(&p);
+        (p, s)
+    };
+    for k in 0..lanes {
+        let off = (k as f64 + 0.5) * lane_w;
+        let (p, s) = lane_path(off);
+        let mut s0 = rng.random_range(0.0..30.0);
+        while s0 < len + 200.0 {
+            let speed = -rng.random_range(6.0..12.0);
+            let (c, t) = point_at(&p, &s, s0);
+            let motion = Motion {
+                path: p.clone(),
+                s: s.clone(),
+                s0,
+                speed,
+            };
+            boxes.push(car(&mut rng, c, t.y.atan2(t.x) + PI, Some(motion)));
+            s0 += rng.random_range(30.0..90.0);
+        }
+    }
+    {
+        let (p, s) = lane_path(-ego_lane * lane_w);
+        let s0 = EGO_START + rng.random_range(14.0..26.0);
+        let (c, t) = point_at(&p, &s, s0);
+        let motion = Motion {
+            path: p.clone(),
+            s: s.clone(),
+            s0,
+            speed: ego_speed,
+        };
+        if rng.random_bool(0.6) {
+            boxes.push(car(&mut rng, c, t.y.atan2(t.x), Some(motion)));
+        }
+    }
+    if lanes == 2 {
+        let other = if ego_lane < 1.0 { 1.5 } else { 0.5 };
+        let (p, s) = lane_path(-other * lane_w);
+        let mut s0 = rng.random_range(0.0..40.0);
+        while s0 < len {
+            let speed = rng.random_range(5.0..12.0);
+            let (c, t) = point_at(&p, &s, s0);
+            let motion = Motion {
+                path: p.clone(),
+                s: s.clone(),
+                s0,
+                speed,
+            };
+            boxes.push(car(&mut rng, c, t.y.atan2(t.x), Some(motion)));
+            s0 += rng.random_range(40.0..100.0);
+        }
+    }
+    // Pedestrians on the sidewalks, some walking.
+    for side in [1.0, -1.0] {
+        let mut s = rng.random_range(0.0..15.0);
+        while s < len {
+            let off = side * (hw + rng.random_range(0.5..(sidewalk - 0.4).max(0.6)));
+            let (p, sp) = lane_path(off);
+            let (c, t) = point_at(&p, &sp, s);
+            let walking = rng.random_bool(0.6);
+            let speed = rng.random_range(0.8..1.5) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let motion = walking.then(|| Motion {
+                path: p.clone(),
+                s: sp.clone(),
+                s0: s,
+                speed,
+            });
+            boxes.push(SimBox {
+                center: c,
+                z0: 0.15,
+                size: [0.45, 0.55, rng.random_range(1.55..1.9)],
+                yaw: t.y.atan2(t.x),
+                color: [
+                    rng.random_range(0.05..0.7),
+                    rng.random_range(0.05..0.6),
+                    rng.random_range(0.05..0.6),
+                ],
+                kind: BoxKind::Pedestrian,
+                motion,
+            });
+            s += rng.random_range(8.0..30.0);
+        }
+    }
+    // Buildings beyond the sidewalks of the main road, clear of every corridor.
+    for side in [1.0, -1.0] {
+        let mut s = rng.random_range(0.0..10.0);
+        while s < len {
+            let l: f64 = rng.random_range(10.0..25.0);
+            let depth: f64 = rng.random_range(8.0..15.0);
+            let setback = hw + sidewalk + rng.random_range(1.0..6.0) + depth / 2.0;
+            let (p, t) = point_at(&main, &main_s, s + l / 2.0);
+            let n = V2::new(-t.y, t.x);
+            let c = p + n * side * setback;
+            let corners = [
+                c + t * (l / 2.0) + n * (depth / 2.0),
+                c + t * (l / 2.0) - n * (depth / 2.0),
+                c - t * (l / 2.0) + n * (depth / 2.0),
+                c - t * (l / 2.0) - n * (depth / 2.0),
+                c,
+            ];
+            let clear = corners.iter().all(|q| {
+                corridors
+                    .iter()
+                    .all(|o| polyline_distance(*q, &o.points) > o.half_width + o.sidewalk + 0.5)
+            });
+            if clear {
+                let tone: f32 = rng.random_range(0.45..0.8);
+                let hue = rng.random_range(0..3);
+                let color = match hue {
+                    0 => [tone, tone * 0.9, tone * 0.75],
+                    1 => [tone * 0.75, tone * 0.4, tone * 0.3],
+                    _ => [tone * 0.85, tone * 0.85, tone * 0.85],
+                };
+                boxes.push(SimBox {
+                    center: c,
+                    z0: 0.0,
+                    size: [l, depth, rng.random_range(5.0..18.0)],
+                    yaw: t.y.atan2(t.x),
+                    color,
+                    kind: BoxKind::Building,
+                    motion: None,
+                });
+            }
+            s += l + rng.random_range(2.0..12.0);
+        }
+    }
+
+    let a: f32 = rng.random_range(0.12..0.22);
+    let grass_gain: f32 = rng.random_range(0.8..1.2);
+    let side_tone: f32 = rng.random_range(0.36..0.5);
+    let palette = Palette {
+        asphalt: [
+            a,
+            a * rng.random_range(0.97..1.02),
+            a * rng.random_range(0.98..1.06),
+        ],
+        sidewalk: [side_tone, side_tone * 0.97, side_tone * 0.93],
+        grass: [0.18 * grass_gain, 0.32 * grass_gain, 0.12 * grass_gain],
+        curb: [0.62, 0.62, 0.6],
+        sky: [0.62, 0.72, 0.88],
+        asphalt_noise: rng.random_range(0.08..0.2),
+    };
+    let origin = LatLon::new(rng.random_range(47.0..54.0), rng.random_range(6.0..14.0));
+    World::new(
+        "procedural",
+        seed,
+        origin,
+        b.elements,
+        SurfaceModel::Corridors(corridors),
+        b.paint,
+        boxes,
+        roads,
+        ego_path,
+        EGO_START,
+        ego_speed,
+        palette,
+    )
+}

@@ -256,7 +256,7 @@ impl Corruption {
             CorruptionKind::MotionBlur => {
                 let len = ((if hard { 0.04 } else { 0.015 }) * width as f64)
                     .round()
-                    .max(2.0) as i64;
+                    .max(3.0) as i64;
                 let ang = unit(h) * std::f64::consts::PI;
                 let (dx, dy) = (ang.cos(), ang.sin());
                 let src = rgb.to_vec();

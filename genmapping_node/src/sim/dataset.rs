@@ -163,6 +163,26 @@ pub fn write_png(
     color: image::ExtendedColorType,
     data: &[u8],
 ) -> Result<(), SimError> {
+    let channels = match color {
+        image::ExtendedColorType::Rgb8 => 3,
+        image::ExtendedColorType::L8 => 1,
+        other => {
+            return Err(SimError::Image {
+                path: path.to_path_buf(),
+                reason: format!("unsupported colour type {other:?}"),
+            });
+        }
+    };
+    // The encoder panics on a buffer of the wrong length; say so as an error instead.
+    if data.len() != width * height * channels {
+        return Err(SimError::Image {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{} bytes for a {width}×{height}×{channels} image",
+                data.len()
+            ),
+        });
+    }
     let file = fs::File::create(path).map_err(io(path))?;
     let enc = PngEncoder::new_with_quality(
         BufWriter::new(file),

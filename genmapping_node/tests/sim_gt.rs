@@ -1,0 +1,146 @@
+//! The ground truth rasterizer follows DESIGN.md: continuous dividers, crossing outlines,
+//! boundary > ped_crossing > divider, 5 cells thick.
+
+use genmapping::grid::BevGrid;
+use genmapping::sim::{ElementClass, MapElement, procedural, rasterize_elements};
+
+fn el(id: u32, class: ElementClass, pts: &[[f64; 2]], closed: bool) -> MapElement {
+    MapElement {
+        id,
+        class,
+        points: pts.to_vec(),
+        closed,
+    }
+}
+
+fn at(g: &BevGrid, gt: &[u8], x: f64, y: f64) -> u8 {
+    let c = ((x - g.x_min) / g.resolution).floor() as usize;
+    let r = ((y - g.y_min) / g.resolution).floor() as usize;
+    gt[r * g.cols + c]
+}
+
+#[test]
+fn dashed_divider_is_continuous_in_ground_truth() {
+    // A procedural world's dividers are single polylines even where the paint is dashed: every
+    // cell along a divider's centre, gaps included, is class 1 (or a higher-priority class).
+    let g = BevGrid::default();
+    let world = procedural::generate(21, 80.0);
+    let s = genmapping::sim::Simulator::new(
+        world,
+        &genmapping::geometry::Rig {
+            name: "none".into(),
+            cameras: vec![],
+        },
+        g,
+        0.5,
+        21,
+        None,
+    );
+    let (gt, els) = s.ground_truth(0);
+    let p = s.pose(0);
+    let (mut checked, mut unpainted) = (0, 0);
+    for e in els.iter().filter(|e| e.class == ElementClass::Divider) {
+        for w in e.points.windows(2) {
+            for k in 0..10 {
+                let f = k as f64 / 10.0;
+                let (x, y) = (
+                    w[0][0] + (w[1][0] - w[0][0]) * f,
+                    w[0][1] + (w[1][1] - w[0][1]) * f,
+                );
+                if x > g.x_min + 0.5
+                    && x < g.x_max() - 0.5
+                    && y > g.y_min + 0.5
+                    && y < g.y_max() - 0.5
+                {
+                    assert!(
+                        at(&g, &gt, x, y) >= 1,
+                        "gap in divider {} at ({x:.2}, {y:.2})",
+                        e.id
+                    );
+                    checked += 1;
+                    let wx = p.x + x * p.yaw.cos() - y * p.yaw.sin();
+                    let wy = p.y + x * p.yaw.sin() + y * p.yaw.cos();
+                    if s.world().paint_at(wx, wy).is_none() {
+                        unpainted += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 500, "only {checked} divider samples in view");
+    // Some of those samples fall in the gaps of dashed paint: the GT bridges them.
+    assert!(unpainted > 50, "only {unpainted} samples in paint gaps");
+}
+
+#[test]
+fn crossing_is_an_outline() {
+    let g = BevGrid::default();
+    let quad = [[5.0, -4.0], [9.0, -4.0], [9.0, 4.0], [5.0, 4.0]];
+    let gt = rasterize_elements(&[el(1, ElementClass::PedCrossing, &quad, true)], &g, 5.0);
+    assert_eq!(at(&g, &gt, 7.0, 0.0), 0, "interior is background");
+    for (x, y) in [(5.0, 0.0), (9.0, 0.0), (7.0, -4.0), (7.0, 4.0)] {
+        assert_eq!(at(&g, &gt, x, y), 2, "edge at ({x}, {y})");
+    }
+    // Closed: the closing edge (5,4)→(5,−4) is drawn too.
+    assert_eq!(at(&g, &gt, 5.0, -2.0), 2);
+}
+
+#[test]
+fn overlap_priority_is_boundary_then_crossing_then_divider() {
+    let g = BevGrid::default();
+    let els = [
+        el(
+            3,
+            ElementClass::Boundary,
+            &[[0.0, -10.0], [0.0, 10.0]],
+            false,
+        ),
+        el(
+            1,
+            ElementClass::Divider,
+            &[[-10.0, 0.0], [10.0, 0.0]],
+            false,
+        ),
+        el(
+            2,
+            ElementClass::PedCrossing,
+            &[[-10.0, 2.0], [10.0, 2.0]],
+            false,
+        ),
+        el(
+            4,
+            ElementClass::Divider,
+            &[[5.0, -10.0], [5.0, 10.0]],
+            false,
+        ),
+    ];
+    let gt = rasterize_elements(&els, &g, 5.0);
+    assert_eq!(at(&g, &gt, 0.0, 0.0), 3, "boundary over divider");
+    assert_eq!(at(&g, &gt, 0.0, 2.0), 3, "boundary over crossing");
+    assert_eq!(at(&g, &gt, 5.0, 2.0), 2, "crossing over divider");
+    assert_eq!(at(&g, &gt, -5.0, 0.0), 1);
+    // Order of the input does not matter.
+    let mut rev = els.to_vec();
+    rev.reverse();
+    assert_eq!(rasterize_elements(&rev, &g, 5.0), gt);
+}
+
+#[test]
+fn lines_are_five_cells_thick_and_unflipped() {
+    let g = BevGrid::default();
+    let gt = rasterize_elements(
+        &[el(
+            1,
+            ElementClass::Boundary,
+            &[[-20.0, 7.5], [20.0, 7.5]],
+            false,
+        )],
+        &g,
+        5.0,
+    );
+    let col = 200;
+    let rows: Vec<usize> = (0..g.rows).filter(|&r| gt[r * g.cols + col] == 3).collect();
+    assert_eq!(rows.len(), 5);
+    // y = +7.5 m is row 150 (row 0 at y = −15): the PNG layout is not flipped.
+    assert!(rows.contains(&150), "{rows:?}");
+}

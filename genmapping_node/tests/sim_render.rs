@@ -105,8 +105,14 @@ fn score(frames: &[SimFrame], rig: &Rig, dr: isize, dc: isize) -> f64 {
 
 fn check_rig(name: &str) {
     let rig = rig(name, 4);
-    let s = sim(3, &rig);
-    let frames: Vec<SimFrame> = [0, 4].iter().map(|&k| s.frame(k)).collect();
+    check(name, &rig, sim(3, &rig));
+}
+
+fn check(name: &str, rig: &Rig, s: Simulator) {
+    let rig = rig.clone();
+    // Frames spread over the route, so straight roads, curves, junctions and crossings all count.
+    let max = s.max_frames();
+    let frames: Vec<SimFrame> = (0..6).map(|i| s.frame(i * (max - 1) / 5)).collect();
     let good = score(&frames, &rig, 0, 0);
     // 2 m diagonally: 10 cells of 0.15 m on each axis (2.1 m).
     let shifted = score(&frames, &rig, 10, 10);

@@ -95,7 +95,8 @@ impl Builder {
     }
 
     /// A zebra crossing centred at `c` with road direction `t`: stripes along `t`, `length`
-    /// long, across ±`half_width`; its outline becomes a closed `ped_crossing` element.
+    /// long, across ±`half_width`, framed by two edge bars across the road (ladder style); its
+    /// outline becomes a closed `ped_crossing` element.
     fn zebra(&mut self, c: V2, t: V2, length: f64, half_width: f64) {
         let n = V2::new(-t.y, t.x);
         let (stripe, gap) = (0.5, 0.5);
@@ -110,6 +111,13 @@ impl Builder {
                 (m + t * (length / 2.0), t),
                 stripe,
             );
+        }
+        // Ladder style: solid bars along both edges across the road, as in Boston and
+        // Singapore, so the painted outline is what the ground truth draws.
+        let bar = 0.3;
+        for side in [-1.0, 1.0] {
+            let m = c + t * (side * length / 2.0);
+            self.quad_strip((m - n * half_width, n), (m + n * half_width, n), bar);
         }
         let h = t * (length / 2.0);
         let w = n * half_width;
@@ -147,7 +155,11 @@ pub fn generate(seed: u64, route_m: f64) -> World {
         let start = len;
         let mut p = *pts.last().unwrap_or(&V2::zeros());
         if straight {
-            let l: f64 = rng.random_range(70.0..130.0);
+            let l: f64 = if pts.len() == 1 {
+                rng.random_range(120.0..170.0)
+            } else {
+                rng.random_range(70.0..130.0)
+            };
             for _ in 0..l.round() as usize {
                 p += V2::new(heading.cos(), heading.sin());
                 pts.push(p);
@@ -175,7 +187,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
         next_id: 0,
         elements: Vec::new(),
         paint: Vec::new(),
-        paint_brightness: rng.random_range(0.72..0.9),
+        paint_brightness: rng.random_range(0.82..0.92),
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
     };
 
@@ -200,7 +212,8 @@ pub fn generate(seed: u64, route_m: f64) -> World {
     let mut crossings_s: Vec<(f64, f64)> = Vec::new(); // (s, length) of mid-block crossings
     let mut side_paths: Vec<(Vec<V2>, f64)> = Vec::new();
     for &(a, z) in &straights {
-        if z - a < 70.0 || a < EGO_START {
+        // The first junction may come soon after the start, never behind the ego.
+        if z - a < 70.0 || (a + z) / 2.0 < EGO_START + 20.0 {
             continue;
         }
         let s_mid = (a + z) / 2.0 + rng.random_range(-5.0..5.0);
@@ -355,14 +368,15 @@ pub fn generate(seed: u64, route_m: f64) -> World {
             || crossings_s.iter().any(|&(c, l)| (s - c).abs() < l + margin)
     };
     let mut boxes = Vec::new();
+    // Car body reflectances: white paint ≈ 0.65, well below fresh road paint (≈ 0.85).
     let car_colors = [
-        [0.8, 0.8, 0.82],
-        [0.1, 0.1, 0.12],
-        [0.5, 0.05, 0.05],
-        [0.1, 0.2, 0.45],
-        [0.45, 0.45, 0.47],
-        [0.7, 0.65, 0.5],
-        [0.15, 0.35, 0.2],
+        [0.65, 0.65, 0.66],
+        [0.06, 0.06, 0.07],
+        [0.35, 0.04, 0.04],
+        [0.06, 0.12, 0.3],
+        [0.42, 0.42, 0.44],
+        [0.5, 0.46, 0.36],
+        [0.1, 0.22, 0.12],
     ];
     let car = |rng: &mut ChaCha8Rng, center: V2, yaw: f64, motion: Option<Motion>| {
         let van = rng.random_bool(0.15);
@@ -508,7 +522,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
                     .all(|o| polyline_distance(*q, &o.points) > o.half_width + o.sidewalk + 0.5)
             });
             if clear {
-                let tone: f32 = rng.random_range(0.45..0.8);
+                let tone: f32 = rng.random_range(0.3..0.6);
                 let hue = rng.random_range(0..3);
                 let color = match hue {
                     0 => [tone, tone * 0.9, tone * 0.75],
@@ -531,7 +545,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
 
     let a: f32 = rng.random_range(0.12..0.22);
     let grass_gain: f32 = rng.random_range(0.8..1.2);
-    let side_tone: f32 = rng.random_range(0.36..0.5);
+    let side_tone: f32 = rng.random_range(0.28..0.36);
     let palette = Palette {
         asphalt: [
             a,

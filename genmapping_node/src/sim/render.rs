@@ -316,6 +316,14 @@ impl Renderer {
                             if glass {
                                 shade *= 0.35;
                             }
+                            // Tyres, sills and the shadow under the body: the lowest 0.4 m of a
+                            // vehicle's sides is dark.
+                            if b.kind == BoxKind::Vehicle
+                                && axis != 2
+                                && (z_rel + 1.0) * b.half[2] < 0.4
+                            {
+                                shade *= 0.15;
+                            }
                             color = b.color.map(|c| c * shade);
                         }
                     }

@@ -173,7 +173,13 @@ impl PlacedBox {
 pub struct Renderer {
     rig: Rig,
     cams: Vec<CameraRays>,
+    /// Display encoding (gamma 1/2.2) of linear values in steps of 1/4096: `powf` per channel
+    /// and pixel was a fifth of the frame time.
+    gamma: Vec<u8>,
 }
+
+/// Steps of the gamma table.
+const GAMMA_STEPS: usize = 4096;
 
 /// Integer hash → [0, 1).
 #[inline]
@@ -230,9 +236,13 @@ impl Renderer {
                 }
             })
             .collect();
+        let gamma = (0..=GAMMA_STEPS)
+            .map(|i| ((i as f32 / GAMMA_STEPS as f32).powf(1.0 / 2.2) * 255.0 + 0.5) as u8)
+            .collect();
         Self {
             rig: rig.clone(),
             cams,
+            gamma,
         }
     }
 
@@ -264,6 +274,7 @@ impl Renderer {
         let pal = world.palette;
         let hc = world.curb_height;
         let seed = world.seed;
+        let gamma = &self.gamma;
         let mut rgb = vec![0u8; w * h * 3];
         let mut depth = vec![f32::INFINITY; w * h];
         let gains = [
@@ -332,13 +343,21 @@ impl Renderer {
                         let t1 = (hc - o[2]) / d[2];
                         if t1 < best_t {
                             let p1 = [o[0] + d[0] * t1, o[1] + d[1] * t1];
-                            let s1 = world.surface_at(p1[0], p1[1]);
+                            let (s1, margin) = world.surface_and_margin(p1[0], p1[1]);
                             let (t, c) = if s1 != Surface::Road {
                                 (t1, raised_color(&pal, s1, p1, seed))
                             } else {
                                 let t0 = -o[2] / d[2];
                                 let p0 = [o[0] + d[0] * t0, o[1] + d[1] * t0];
-                                match world.surface_at(p0[0], p0[1]) {
+                                let step =
+                                    ((p0[0] - p1[0]).powi(2) + (p0[1] - p1[1]).powi(2)).sqrt();
+                                // Well inside the road at p1 means road at p0 too: skip the query.
+                                let s0 = if step < margin {
+                                    Surface::Road
+                                } else {
+                                    world.surface_at(p0[0], p0[1])
+                                };
+                                match s0 {
                                     Surface::Road => (t0, road_color(world, p0, seed)),
                                     // The ray enters the curb's vertical face between the two.
                                     _ => (t1, pal.curb.map(|c| c * 0.8)),
@@ -362,7 +381,7 @@ impl Renderer {
                     let px = &mut row[u * 3..u * 3 + 3];
                     for c in 0..3 {
                         let lin = (color[c] * gains[c] + noise).clamp(0.0, 1.0);
-                        px[c] = (lin.powf(1.0 / 2.2) * 255.0 + 0.5) as u8;
+                        px[c] = gamma[(lin * GAMMA_STEPS as f32) as usize];
                     }
                     drow[u] = best_t as f32;
                 }

@@ -303,6 +303,14 @@ impl World {
     /// What the ground is at (x, y).
     #[inline]
     pub fn surface_at(&self, x: f64, y: f64) -> Surface {
+        self.surface_and_margin(x, y).0
+    }
+
+    /// What the ground is at (x, y), and how far inside the road it is: every point closer
+    /// than the margin (metres) is also road. The margin is 0 off the road and for polygon
+    /// worlds, so callers that use it to skip a second query stay exact.
+    #[inline]
+    pub fn surface_and_margin(&self, x: f64, y: f64) -> (Surface, f64) {
         let p = V2::new(x, y);
         let cand = self.surface_index.query(x, y);
         match &self.surface {
@@ -319,12 +327,13 @@ impl World {
                         walk = c.sidewalk;
                     }
                 }
+                // min over corridors of (distance − half-width) is 1-Lipschitz.
                 if best < 0.0 {
-                    Surface::Road
+                    (Surface::Road, -best)
                 } else if best < walk {
-                    Surface::Sidewalk
+                    (Surface::Sidewalk, 0.0)
                 } else {
-                    Surface::Grass
+                    (Surface::Grass, 0.0)
                 }
             }
             SurfaceModel::Polygons(ps) => {
@@ -332,9 +341,9 @@ impl World {
                     .iter()
                     .any(|&k| in_polygon(p, &ps[self.surface_items[k as usize].0 as usize]));
                 if on_road {
-                    Surface::Road
+                    (Surface::Road, 0.0)
                 } else {
-                    Surface::Sidewalk
+                    (Surface::Sidewalk, 0.0)
                 }
             }
         }

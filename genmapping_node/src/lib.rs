@@ -11,3 +11,4 @@ pub mod ipm;
 pub mod model;
 pub mod osm;
 pub mod params;
+pub mod sim;

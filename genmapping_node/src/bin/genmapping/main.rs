@@ -4,6 +4,8 @@ mod cmd_bag_info;
 mod cmd_ipm;
 mod cmd_osm;
 mod cmd_osm_tiles;
+mod cmd_render;
+mod cmd_sim;
 mod out;
 
 use anyhow::Result;
@@ -45,6 +47,17 @@ enum Command {
         after_help = "Example:\n  genmapping bag-info recordings/drive_0 --check"
     )]
     BagInfo(cmd_bag_info::BagInfoArgs),
+    /// Simulate a road world through a rig and write a dataset with exact ground truth.
+    #[command(
+        after_help = "Example:\n  genmapping sim --rig params/rigs/nuscenes.yaml --world procedural \\\n    \
+        --seed 7 --frames 20 --out data/sim-nusc --image-size 800x450"
+    )]
+    Sim(cmd_sim::SimArgs),
+    /// Draw one dataset frame as a mosaic: cameras, IPM, OSM prior and ground truth.
+    #[command(
+        after_help = "Example:\n  genmapping render data/sim-nusc --frame 3 --out mosaic.png"
+    )]
+    Render(cmd_render::RenderArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -95,6 +108,8 @@ fn main() {
         Command::Osm(args) => cmd_osm::run(args),
         Command::OsmTiles(args) => cmd_osm_tiles::run(args),
         Command::BagInfo(args) => cmd_bag_info::run(args),
+        Command::Sim(args) => cmd_sim::run(args),
+        Command::Render(args) => cmd_render::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

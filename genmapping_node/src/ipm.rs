@@ -110,9 +110,10 @@ struct CameraLut {
     camera: RigCamera,
     /// Samples in ascending cell order.
     taps: Vec<Tap>,
-    /// The same samples in ascending pixel order: image IPM reads megabytes of pixels and a
-    /// kilobyte-sized grid, so walking the image in order is what keeps it fast.
-    by_pixel: Vec<Tap>,
+    /// The same samples split into [`BANDS`] bands of grid rows, each in ascending pixel
+    /// order: image IPM reads megabytes of pixels into a small grid, so walking the image in
+    /// order is what keeps it fast, and bands let threads own disjoint rows of the output.
+    by_pixel: Vec<Vec<Tap>>,
 }
 
 impl CameraLut {
@@ -134,14 +135,28 @@ impl CameraLut {
                 taps.push(bilinear_tap((row * grid.cols + col) as u32, u, v, w, h));
             }
         }
-        let mut by_pixel = taps.clone();
-        by_pixel.sort_unstable_by_key(|t| t.offset);
+        let band_cells = band_rows(grid) * grid.cols;
+        let mut by_pixel = vec![Vec::new(); BANDS];
+        for t in &taps {
+            by_pixel[t.cell as usize / band_cells].push(*t);
+        }
+        for band in &mut by_pixel {
+            band.sort_unstable_by_key(|t| t.offset);
+        }
         Self {
             camera: camera.clone(),
             taps,
             by_pixel,
         }
     }
+}
+
+/// Bands of grid rows that image IPM processes in parallel.
+const BANDS: usize = 8;
+
+/// Rows per band (the last band may be shorter).
+fn band_rows(grid: &BevGrid) -> usize {
+    grid.rows.div_ceil(BANDS).max(1)
 }
 
 /// The bilinear sample at (u, v), with the image border replicated for the outer half pixel.
@@ -356,23 +371,26 @@ impl IpmLut {
             }
         }
         let n = self.grid.len();
-        // Camera-major accumulation: each thread walks whole images in pixel order into its own
-        // [cells, 3] sums; the sums of the threads are added at the end.
-        let (acc, hits) = self
-            .cameras
-            .par_iter()
-            .zip(images)
-            .filter_map(|(lut, img)| img.map(|img| (lut, img)))
-            .fold(
-                || (vec![0.0f32; n * 3], vec![0u8; n]),
-                |(mut acc, mut hits), (lut, img)| {
+        let band_cells = band_rows(&self.grid) * self.grid.cols;
+        let mut rgb = vec![0u8; n * 3];
+        let mut mask = vec![0u8; n];
+        let mut count = vec![0u8; n];
+        rgb.par_chunks_mut(band_cells * 3)
+            .zip(mask.par_chunks_mut(band_cells))
+            .zip(count.par_chunks_mut(band_cells))
+            .enumerate()
+            .for_each(|(band, ((rgb, mask), hits))| {
+                let first = band * band_cells;
+                let mut acc = vec![0.0f32; hits.len() * 3];
+                for (lut, img) in self.cameras.iter().zip(images) {
+                    let Some(img) = img else { continue };
                     let d = img.data;
-                    for t in &lut.by_pixel {
+                    for t in &lut.by_pixel[band] {
                         let o = t.offset as usize * 3;
                         let (dx, dy) = (t.dx as usize * 3, t.dy as usize * 3);
                         let (w00, w10) = ((1.0 - t.wx) * (1.0 - t.wy), t.wx * (1.0 - t.wy));
                         let (w01, w11) = ((1.0 - t.wx) * t.wy, t.wx * t.wy);
-                        let cell = t.cell as usize;
+                        let cell = t.cell as usize - first;
                         let a = &mut acc[cell * 3..cell * 3 + 3];
                         for (c, a) in a.iter_mut().enumerate() {
                             *a += w00 * f32::from(d[o + c])
@@ -382,32 +400,18 @@ impl IpmLut {
                         }
                         hits[cell] = hits[cell].saturating_add(1);
                     }
-                    (acc, hits)
-                },
-            )
-            .reduce(
-                || (vec![0.0f32; n * 3], vec![0u8; n]),
-                |(mut a, mut h), (b, k)| {
-                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                    h.iter_mut()
-                        .zip(&k)
-                        .for_each(|(x, y)| *x = x.saturating_add(*y));
-                    (a, h)
-                },
-            );
-        let mut rgb = vec![0u8; n * 3];
-        let mut mask = vec![0u8; n];
-        for cell in 0..n {
-            let k = hits[cell];
-            if k > 0 {
-                let inv = 1.0 / f32::from(k);
-                for c in 0..3 {
-                    rgb[cell * 3 + c] = (acc[cell * 3 + c] * inv).round().clamp(0.0, 255.0) as u8;
                 }
-                mask[cell] = 255;
-            }
-        }
-        let count = hits;
+                for (cell, &k) in hits.iter().enumerate() {
+                    if k > 0 {
+                        let inv = 1.0 / f32::from(k);
+                        for c in 0..3 {
+                            rgb[cell * 3 + c] =
+                                (acc[cell * 3 + c] * inv).round().clamp(0.0, 255.0) as u8;
+                        }
+                        mask[cell] = 255;
+                    }
+                }
+            });
         Ok(IpmImage {
             grid: self.grid,
             rgb,

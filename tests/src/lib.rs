@@ -42,3 +42,48 @@ pub fn require_test_python() -> PathBuf {
     );
     python
 }
+
+/// Collects the differences between two JSON values into `errors`, numbers compared as f64 with
+/// a relative tolerance of 1e-6 (float32 fields reach Python widened to float64, and print
+/// differently from serde's f32).
+pub fn json_same(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    path: &str,
+    errors: &mut Vec<String>,
+) {
+    match (a, b) {
+        (serde_json::Value::Number(x), serde_json::Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            if (x - y).abs() > 1e-6 * x.abs().max(y.abs()).max(1e-30) {
+                errors.push(format!("{path}: wrote {x}, read {y}"));
+            }
+        }
+        (serde_json::Value::Array(x), serde_json::Value::Array(y)) => {
+            if x.len() != y.len() {
+                errors.push(format!(
+                    "{path}: {} elements written, {} read",
+                    x.len(),
+                    y.len()
+                ));
+                return;
+            }
+            for (k, (x, y)) in x.iter().zip(y).enumerate() {
+                json_same(x, y, &format!("{path}[{k}]"), errors);
+            }
+        }
+        (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+            let kx: Vec<_> = x.keys().collect();
+            let ky: Vec<_> = y.keys().collect();
+            if kx != ky {
+                errors.push(format!("{path}: fields {kx:?} written, {ky:?} read"));
+                return;
+            }
+            for (k, v) in x {
+                json_same(v, &y[k], &format!("{path}.{k}"), errors);
+            }
+        }
+        (x, y) if x != y => errors.push(format!("{path}: wrote {x}, read {y}")),
+        _ => {}
+    }
+}

@@ -19,7 +19,7 @@ use genmapping_msgs::tf2_msgs::TFMessage;
 use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 use serde::Serialize;
 use serde_json::Value;
-use tests::{require_test_python, workspace_root};
+use tests::{json_same, require_test_python, workspace_root};
 
 fn header(sec: i32, nanosec: u32, frame: &str) -> Header {
     Header {
@@ -247,45 +247,6 @@ fn written<T: Serialize>(topic: &'static str, log_time: u64, msg: &T) -> Written
     }
 }
 
-/// Equal JSON, numbers compared as f64 with a relative tolerance (float32 fields reach Python
-/// widened to float64, and print differently from serde's f32).
-fn same(a: &Value, b: &Value, path: &str, errors: &mut Vec<String>) {
-    match (a, b) {
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            if (x - y).abs() > 1e-6 * x.abs().max(y.abs()).max(1e-30) {
-                errors.push(format!("{path}: wrote {x}, rosbags read {y}"));
-            }
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            if x.len() != y.len() {
-                errors.push(format!(
-                    "{path}: {} elements written, {} read",
-                    x.len(),
-                    y.len()
-                ));
-                return;
-            }
-            for (k, (x, y)) in x.iter().zip(y).enumerate() {
-                same(x, y, &format!("{path}[{k}]"), errors);
-            }
-        }
-        (Value::Object(x), Value::Object(y)) => {
-            let kx: Vec<_> = x.keys().collect();
-            let ky: Vec<_> = y.keys().collect();
-            if kx != ky {
-                errors.push(format!("{path}: fields {kx:?} written, {ky:?} read"));
-                return;
-            }
-            for (k, v) in x {
-                same(v, &y[k], &format!("{path}.{k}"), errors);
-            }
-        }
-        (x, y) if x != y => errors.push(format!("{path}: wrote {x}, rosbags read {y}")),
-        _ => {}
-    }
-}
-
 fn write_bag(dir: &Path) -> Vec<Written> {
     let mut w = BagWriter::create(dir).unwrap();
     let images = w
@@ -439,7 +400,7 @@ fn rosbags_reads_every_topic_and_value_of_our_bag() {
     for (k, (w, m)) in expected.iter().zip(messages).enumerate() {
         assert_eq!(m["topic"], w.topic, "message {k}");
         assert_eq!(m["log_time"].as_u64(), Some(w.log_time), "message {k}");
-        same(
+        json_same(
             &w.value,
             &m["value"],
             &format!("#{k} {}", w.topic),
@@ -535,14 +496,14 @@ fn metadata_yaml_has_what_ros2_bag_expects() {
 fn the_comparison_sees_differences() {
     let mut errors = Vec::new();
     let a = serde_json::json!({"data": [1, 2, 3], "x": 0.15, "s": "a"});
-    same(
+    json_same(
         &a,
         &serde_json::json!({"data": [1, 2, 3], "x": 0.15000000596046448, "s": "a"}),
         "",
         &mut errors,
     );
     assert!(errors.is_empty(), "{errors:?}");
-    same(
+    json_same(
         &a,
         &serde_json::json!({"data": [1, 2, 4], "x": 0.16, "s": "b"}),
         "",

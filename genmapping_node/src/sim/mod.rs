@@ -6,6 +6,7 @@
 //! and polylines in `base_link`, the ground truth projected into every camera, the pose and a
 //! GPS fix. [`DatasetWriter`] and [`Dataset`] store and read frames (format in `FORMAT.md`).
 
+pub mod bag_out;
 pub mod corrupt;
 pub mod dataset;
 pub mod geom2;
@@ -16,6 +17,7 @@ pub mod procedural;
 pub mod render;
 pub mod world;
 
+pub use bag_out::SimBagWriter;
 pub use corrupt::{Corruption, CorruptionContext, CorruptionKind, Severity};
 pub use dataset::{Dataset, DatasetWriter, FORMAT_VERSION, Manifest};
 pub use gt::{GT_THICKNESS_CELLS, elements_in_base_link, rasterize_elements};
@@ -78,6 +80,9 @@ pub enum SimError {
     /// An argument that cannot be used (name and reason in the text).
     #[error("{0}")]
     BadArgument(String),
+    /// Writing the frames as a rosbag2 bag failed.
+    #[error(transparent)]
+    Bag(#[from] crate::bag::BagError),
 }
 
 /// The ego pose in the world `map` frame (ENU).

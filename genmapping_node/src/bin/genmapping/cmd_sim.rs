@@ -6,11 +6,12 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use genmapping::geometry::Rig;
+use genmapping::sim::bag_out::ImageFormat;
 use genmapping::sim::dataset::{CameraEntry, GridSpec};
 use genmapping::sim::osm_out::{OsmErrorModel, write_osm_xml};
 use genmapping::sim::{
-    Corruption, DatasetWriter, FORMAT_VERSION, GT_THICKNESS_CELLS, Manifest, Simulator, World,
-    lanelet2, procedural,
+    Corruption, DatasetWriter, FORMAT_VERSION, GT_THICKNESS_CELLS, Manifest, SimBagWriter,
+    Simulator, World, lanelet2, procedural,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -56,6 +57,14 @@ pub struct SimArgs {
     /// Image size WxH for landscape cameras (portrait cameras get HxW); default native.
     #[arg(long, value_name = "WxH")]
     image_size: Option<String>,
+    /// Also write the drive as a rosbag2 bag directory (MCAP) with the camera, calibration, TF,
+    /// GPS and ground-truth topics (must not exist).
+    #[arg(long, value_name = "BAGDIR")]
+    bag: Option<PathBuf>,
+    /// With --bag: record JPEG `CompressedImage`s on `/<cam>/image_raw/compressed` instead of raw
+    /// images.
+    #[arg(long, requires = "bag")]
+    compressed: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -168,6 +177,20 @@ pub fn run(args: SimArgs) -> Result<()> {
     };
     let osm = write_osm_xml(sim.world(), args.seed, &OsmErrorModel::default());
     let mut writer = DatasetWriter::create(&args.out, manifest, &rig, &osm)?;
+    let mut bag = match &args.bag {
+        Some(dir) => {
+            let format = if args.compressed {
+                ImageFormat::Jpeg
+            } else {
+                ImageFormat::Raw
+            };
+            Some(
+                SimBagWriter::create(dir, &rig, format)
+                    .with_context(|| format!("creating the bag {}", dir.display()))?,
+            )
+        }
+        None => None,
+    };
     let bar = ProgressBar::new(args.frames as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
@@ -180,11 +203,18 @@ pub fn run(args: SimArgs) -> Result<()> {
         let frame = sim.frame(k);
         let t1 = Instant::now();
         writer.write_frame(&frame)?;
+        if let Some(bag) = bag.as_mut() {
+            bag.write_frame(&frame)?;
+        }
         t_render += (t1 - t).as_secs_f64();
         t_write += t1.elapsed().as_secs_f64();
         bar.inc(1);
     }
     bar.finish();
+    if let Some(bag) = bag {
+        let dir = bag.finish()?;
+        println!("sim: bag → {}", dir.display());
+    }
     let n = args.frames.max(1) as f64;
     println!(
         "sim: {} frames of {} ({} cameras) → {}; per frame: render {:.3} s, write {:.3} s",

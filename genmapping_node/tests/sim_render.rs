@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use genmapping::geometry::Rig;
 use genmapping::grid::BevGrid;
 use genmapping::ipm::{IpmLut, RgbView};
-use genmapping::sim::{SimFrame, Simulator, procedural};
+use genmapping::sim::{SimFrame, Simulator, lanelet2, procedural};
 
 fn rig(name: &str, scale: u32) -> Rig {
     let path =
@@ -108,6 +108,16 @@ fn check_rig(name: &str) {
     check(name, &rig, sim(3, &rig));
 }
 
+/// The Karlsruhe Lanelet2 world (a real lane-level map) through `name`'s rig.
+fn check_lanelet2(name: &str) {
+    let rig = rig(name, 4);
+    let map = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../params/osm/lanelet2_karlsruhe_mapping_example.osm");
+    let world = lanelet2::load_world(&map, 3).unwrap();
+    let s = Simulator::new(world, &rig, BevGrid::default(), 0.5, 3, None);
+    check(&format!("{name}/lanelet2"), &rig, s);
+}
+
 fn check(name: &str, rig: &Rig, s: Simulator) {
     let rig = rig.clone();
     // Frames spread over the route, so straight roads, curves, junctions and crossings all count.
@@ -135,6 +145,16 @@ fn ground_truth_and_images_agree_nuscenes() {
 #[test]
 fn ground_truth_and_images_agree_argoverse2() {
     check_rig("argoverse2");
+}
+
+#[test]
+fn lanelet2_ground_truth_and_images_agree_nuscenes() {
+    check_lanelet2("nuscenes");
+}
+
+#[test]
+fn lanelet2_ground_truth_and_images_agree_argoverse2() {
+    check_lanelet2("argoverse2");
 }
 
 #[test]

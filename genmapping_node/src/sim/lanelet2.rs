@@ -2,11 +2,19 @@
 //! lanelets the road surface, and the ego drives along a chain of successive lanelets.
 //!
 //! Classes: ways `type=line_thin|line_thick` (any dashed/solid subtype) → divider;
-//! `curbstone|road_border` → boundary; crosswalk lanelets bounded by `pedestrian_marking` →
-//! ped_crossing (their closed outline); `zebra_marking` lines (drawn along the walking
-//! direction) → ped_crossing, the line widened to a 3 m wide closed outline. Road lanelets
-//! (every lanelet except `walkway`, and crosswalks bounded by curbs or walls) make the asphalt;
-//! everything else is raised paving. Coordinates: node `lat`/`lon`, in ENU at the mean node.
+//! `curbstone|road_border` → boundary; crosswalk lanelets bounded by `pedestrian_marking` and
+//! zebra crossings (lanelets bounded by two `zebra_marking` lines, which run along the walking
+//! direction) → ped_crossing, their closed outline.
+//!
+//! Paint follows the map: lines 0.12 m (`line_thin`) or 0.25 m (`line_thick`) wide, or their
+//! `width` tag; dashed where the subtype says so, with the dashes where the map's nodes
+//! tagged `start`/`end` put them and 3 m dashes with 3 m gaps elsewhere; double lines per side;
+//! zebra stripes from bound to bound; broken broad lines along `pedestrian_marking` bounds.
+//!
+//! Surfaces: asphalt (dark) on road lanelets (every lanelet except `walkway`, and crosswalks
+//! bounded by curbs or walls), on parking and exit areas and beside every lane line; grass on
+//! vegetation areas; raised paving everywhere else. Coordinates: node `lat`/`lon`, in ENU at
+//! the mean node.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -35,14 +43,26 @@ struct Way {
 struct Relation {
     left: Option<i64>,
     right: Option<i64>,
+    /// Outer ways of a multipolygon area.
+    outer: Vec<i64>,
     tags: HashMap<String, String>,
 }
 
-/// The parsed file: nodes (lat, lon), ways and lanelet relations.
+/// Where a dash of a dashed line begins or ends (Lanelet2 tags such points `type=start|end`,
+/// or `begin|end` in its documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum DashMark {
+    Start,
+    End,
+}
+
+/// The parsed file: nodes (lat, lon), ways, lanelet relations and multipolygon areas.
 struct Parsed {
     nodes: HashMap<i64, (f64, f64)>,
+    dash_marks: HashMap<i64, DashMark>,
     ways: HashMap<i64, Way>,
     lanelets: Vec<Relation>,
+    areas: Vec<Relation>,
 }
 
 fn attr(e: &quick_xml::events::BytesStart<'_>, key: &[u8]) -> Option<String> {
@@ -65,6 +85,9 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
     let mut nodes = HashMap::new();
     let mut ways = HashMap::new();
     let mut lanelets = Vec::new();
+    let mut areas = Vec::new();
+    let mut dash_marks = HashMap::new();
+    let mut cur_node: Option<i64> = None;
     let mut cur_way: Option<(i64, Way)> = None;
     let mut cur_rel: Option<Relation> = None;
     loop {
@@ -81,11 +104,14 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
                             ways.insert(id, w);
                         }
                     }
+                    b"node" => cur_node = None,
                     b"relation" => {
-                        if let Some(r) = cur_rel.take()
-                            && r.tags.get("type").map(String::as_str) == Some("lanelet")
-                        {
-                            lanelets.push(r);
+                        if let Some(r) = cur_rel.take() {
+                            match r.tags.get("type").map(String::as_str) {
+                                Some("lanelet") => lanelets.push(r),
+                                Some("multipolygon") => areas.push(r),
+                                _ => {}
+                            }
                         }
                     }
                     _ => {}
@@ -106,7 +132,11 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
                 let lon = attr(&e, b"lon").and_then(|v| v.parse::<f64>().ok());
                 match (lat, lon) {
                     (Some(a), Some(o)) if a.abs() <= 90.0 && o.abs() <= 180.0 => {
-                        nodes.insert(id()?, (a, o));
+                        let nid = id()?;
+                        nodes.insert(nid, (a, o));
+                        if !empty {
+                            cur_node = Some(nid);
+                        }
                     }
                     _ => return Err(err(format!("node {} without valid lat/lon", id()?))),
                 }
@@ -134,6 +164,7 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
                     match attr(&e, b"role").as_deref() {
                         Some("left") => rel.left = r,
                         Some("right") => rel.right = r,
+                        Some("outer") => rel.outer.extend(r),
                         _ => {}
                     }
                 }
@@ -146,6 +177,18 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
                     w.tags.insert(k, v);
                 } else if let Some(r) = cur_rel.as_mut() {
                     r.tags.insert(k, v);
+                } else if let Some(n) = cur_node
+                    && k == "type"
+                {
+                    match v.as_str() {
+                        "start" | "begin" => {
+                            dash_marks.insert(n, DashMark::Start);
+                        }
+                        "end" => {
+                            dash_marks.insert(n, DashMark::End);
+                        }
+                        _ => {}
+                    }
                 }
             }
             _ => {}
@@ -156,8 +199,10 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
     }
     Ok(Parsed {
         nodes,
+        dash_marks,
         ways,
         lanelets,
+        areas,
     })
 }
 
@@ -178,6 +223,11 @@ impl Lanelet {
         p
     }
 
+    /// A zebra crossing: Lanelet2 bounds the pedestrians' lanelet by `zebra_marking` lines.
+    fn is_zebra(&self) -> bool {
+        self.bound_types.0 == "zebra_marking" && self.bound_types.1 == "zebra_marking"
+    }
+
     /// Centreline: the mean of both bounds resampled at equal fractions of their length.
     fn centreline(&self) -> Vec<V2> {
         let (sl, sr) = (arc_lengths(&self.left), arc_lengths(&self.right));
@@ -190,6 +240,94 @@ impl Lanelet {
             })
             .collect()
     }
+}
+
+/// Dash and gap of dashed lines whose dashes the map does not place: the medians of the
+/// dashes the Karlsruhe map does place (2.9 m dashes, 3.0 m gaps on narrow lines).
+const DEFAULT_DASH: (f64, f64) = (3.0, 3.0);
+
+/// Painted intervals (arc length from, to) of a line `total` metres long: all of it when
+/// `dash` is `None`, else (dash, gap) repeated from the start.
+fn pattern_spans(total: f64, dash: Option<(f64, f64)>) -> Vec<(f64, f64)> {
+    match dash {
+        None => vec![(0.0, total)],
+        Some((d, g)) => {
+            let mut spans = Vec::new();
+            let mut a = 0.0;
+            while a < total && d + g > 0.0 {
+                spans.push((a, (a + d).min(total)));
+                a += d + g;
+            }
+            spans
+        }
+    }
+}
+
+/// The dashes of `w` as its map places them (nodes tagged as a dash start or end), if any:
+/// an end before any start closes a dash begun before the way, a start never closed runs to
+/// its end.
+fn marked_spans(
+    w: &Way,
+    xy: &HashMap<i64, V2>,
+    marks: &HashMap<i64, DashMark>,
+) -> Option<Vec<(f64, f64)>> {
+    let nodes: Vec<(i64, V2)> = w
+        .nodes
+        .iter()
+        .filter_map(|i| xy.get(i).map(|p| (*i, *p)))
+        .collect();
+    let pts: Vec<V2> = nodes.iter().map(|n| n.1).collect();
+    let s = arc_lengths(&pts);
+    let mut spans = Vec::new();
+    let mut open: Option<f64> = None;
+    let mut any = false;
+    for (k, (id, _)) in nodes.iter().enumerate() {
+        match marks.get(id) {
+            Some(DashMark::Start) => {
+                open = open.or(Some(s[k]));
+                any = true;
+            }
+            Some(DashMark::End) => {
+                match open.take() {
+                    Some(a) => spans.push((a, s[k])),
+                    None if !any => spans.push((0.0, s[k])),
+                    None => {}
+                }
+                any = true;
+            }
+            None => {}
+        }
+    }
+    if let (Some(a), Some(&end)) = (open, s.last()) {
+        spans.push((a, end));
+    }
+    any.then_some(spans)
+}
+
+/// The node ids of a multipolygon's outer ring, its outer ways joined end to end (reversed
+/// where needed); ways that do not connect are left out.
+fn outer_ring(outer: &[i64], ways: &HashMap<i64, Way>) -> Vec<i64> {
+    let mut rest: Vec<Vec<i64>> = outer
+        .iter()
+        .filter_map(|id| ways.get(id))
+        .map(|w| w.nodes.clone())
+        .filter(|n| !n.is_empty())
+        .collect();
+    if rest.is_empty() {
+        return Vec::new();
+    }
+    let mut ring = rest.remove(0);
+    while let Some(k) = rest
+        .iter()
+        .position(|w| w.first() == ring.last() || w.last() == ring.last())
+    {
+        let mut w = rest.remove(k);
+        if w.first() != ring.last() {
+            w.reverse();
+        }
+        ring.extend(w.into_iter().skip(1));
+    }
+    ring
 }
 
 /// Loads the Lanelet2 map at `path` as a world; `seed` picks the route, traffic and colours.
@@ -229,22 +367,15 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
             brightness,
         });
     };
-    let paint_line =
-        |paint: &mut Vec<PaintQuad>, line: &[V2], width: f64, dash: Option<(f64, f64)>| {
+    // Paint along `line` over the arc-length intervals `spans`, in pieces of ≤ 1 m so that
+    // curved lines stay within their width.
+    let paint_spans =
+        |paint: &mut Vec<PaintQuad>, line: &[V2], width: f64, spans: &[(f64, f64)]| {
             let s = arc_lengths(line);
-            let total = *s.last().unwrap_or(&0.0);
-            let mut spans = Vec::new();
-            match dash {
-                None => spans.push((0.0, total)),
-                Some((d, g)) => {
-                    let mut a = 0.0;
-                    while a < total {
-                        spans.push((a, (a + d).min(total)));
-                        a += d + g;
-                    }
+            for &(lo, hi) in spans {
+                if hi - lo < 1e-3 {
+                    continue;
                 }
-            }
-            for (lo, hi) in spans {
                 let k = ((hi - lo) / 1.0).ceil().max(1.0) as usize;
                 let pts: Vec<(V2, V2)> = (0..=k)
                     .map(|i| point_at(line, &s, lo + (hi - lo) * i as f64 / k as f64))
@@ -254,10 +385,28 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
                 }
             }
         };
+    let paint_line =
+        |paint: &mut Vec<PaintQuad>, line: &[V2], width: f64, dash: Option<(f64, f64)>| {
+            let total = *arc_lengths(line).last().unwrap_or(&0.0);
+            paint_spans(paint, line, width, &pattern_spans(total, dash));
+        };
 
-    // Ways: dividers and boundaries, with their paint; zebra lines.
+    // Ways: dividers and boundaries, with their paint.
+    let bound_ways: std::collections::HashSet<i64> = parsed
+        .lanelets
+        .iter()
+        .flat_map(|r| [r.left, r.right])
+        .flatten()
+        .collect();
+    // Asphalt under and beside every lane line: a line on the outer bound of the mapped
+    // lanelets (the neighbouring lane or parking strip is not mapped) or on no lanelet at all
+    // is still paint on a road, not on paving.
+    let mut line_road: Vec<Vec<V2>> = Vec::new();
     let mut ids: Vec<&i64> = parsed.ways.keys().collect();
     ids.sort();
+    // Element ids are way ids; ids that do not fit below 2^30 (this map has 64-bit ones) get
+    // the next free id from 2^30 on, in id order, so ids stay unique and stable.
+    let mut big_id = 1u32 << 30;
     for id in ids {
         let w = &parsed.ways[id];
         let pts = way_pts(w);
@@ -266,7 +415,13 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         }
         let ty = w.tags.get("type").map(String::as_str).unwrap_or("");
         let sub = w.tags.get("subtype").map(String::as_str).unwrap_or("");
-        let eid = u32::try_from(*id).unwrap_or(u32::MAX);
+        let eid = match u32::try_from(*id) {
+            Ok(v) if v < 1 << 30 => v,
+            _ => {
+                big_id += 1;
+                big_id - 1
+            }
+        };
         let push = |elements: &mut Vec<MapElement>, class, p: &[V2], closed| {
             elements.push(MapElement {
                 id: eid,
@@ -278,15 +433,36 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         match ty {
             "line_thin" | "line_thick" => {
                 push(&mut elements, ElementClass::Divider, &pts, false);
-                let width = if ty == "line_thin" { 0.12 } else { 0.25 };
-                let dashed = Some((3.0, 6.0));
+                // Half a lane of asphalt each side of a line that bounds no lanelet, 0.3 m for
+                // lanelet bounds (more could cover a curb beside an edge line).
+                let margin = if bound_ways.contains(id) { 0.3 } else { 1.5 };
+                let piece = densify(&pts, 2.0);
+                let (l, r) = (offset(&piece, margin), offset(&piece, -margin));
+                for k in 0..piece.len() - 1 {
+                    line_road.push(vec![l[k], l[k + 1], r[k + 1], r[k]]);
+                }
+                // Narrow and broad lines (German practice: 0.12 m and 0.25 m); a map `width` tag
+                // wins.
+                let width = w
+                    .tags
+                    .get("width")
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .filter(|v| (0.05..=0.6).contains(v))
+                    .unwrap_or(if ty == "line_thin" { 0.12 } else { 0.25 });
+                let dashed = Some(DEFAULT_DASH);
                 match sub {
-                    "dashed" => paint_line(&mut paint, &pts, width, dashed),
+                    "dashed" => match marked_spans(w, &xy, &parsed.dash_marks) {
+                        // The map places the dashes itself on some lines.
+                        Some(spans) => paint_spans(&mut paint, &pts, width, &spans),
+                        None => paint_line(&mut paint, &pts, width, dashed),
+                    },
                     "solid_solid" | "dashed_solid" | "solid_dashed" => {
+                        // Lanelet2: `dashed_solid` is dashed on the right and solid on the
+                        // left of the line's direction; `solid_dashed` the other way round.
                         let (l, r) = match sub {
                             "solid_solid" => (None, None),
-                            "dashed_solid" => (dashed, None),
-                            _ => (None, dashed),
+                            "dashed_solid" => (None, dashed),
+                            _ => (dashed, None),
                         };
                         paint_line(&mut paint, &offset(&pts, 0.1 + width / 2.0), width, l);
                         paint_line(&mut paint, &offset(&pts, -0.1 - width / 2.0), width, r);
@@ -295,22 +471,6 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
                 }
             }
             "curbstone" | "road_border" => push(&mut elements, ElementClass::Boundary, &pts, false),
-            "zebra_marking" => {
-                let line = densify(&pts, 0.5);
-                let mut outline = offset(&line, 1.5);
-                outline.extend(offset(&line, -1.5).into_iter().rev());
-                push(&mut elements, ElementClass::PedCrossing, &outline, true);
-                // Bars across the walking direction, 0.5 m wide every metre.
-                let s = arc_lengths(&line);
-                let total = *s.last().unwrap_or(&0.0);
-                let mut a = 0.25;
-                while a + 0.5 <= total {
-                    let (c, t) = point_at(&line, &s, a + 0.25);
-                    let nrm = V2::new(-t.y, t.x);
-                    quad(&mut paint, (c - nrm * 1.5, nrm), (c + nrm * 1.5, nrm), 0.5);
-                    a += 1.0;
-                }
-            }
             _ => {}
         }
     }
@@ -346,11 +506,12 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         });
     }
     let mut next_id = 1u32 << 31;
-    let mut road_polys = Vec::new();
+    let mut road_polys = line_road;
     for ll in &lanelets {
-        let marked =
-            ll.bound_types.0 == "pedestrian_marking" && ll.bound_types.1 == "pedestrian_marking";
-        if ll.subtype == "crosswalk" && marked {
+        let bounds = (ll.bound_types.0.as_str(), ll.bound_types.1.as_str());
+        let marked = bounds == ("pedestrian_marking", "pedestrian_marking");
+        let zebra = ll.is_zebra();
+        if (ll.subtype == "crosswalk" && marked) || zebra {
             let p = ll.polygon();
             elements.push(MapElement {
                 id: next_id,
@@ -359,18 +520,64 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
                 closed: true,
             });
             next_id += 1;
-            // Crossing edges painted as the broken lines of a signalled crossing.
-            paint_line(&mut paint, &ll.left, 0.12, Some((0.5, 0.5)));
-            paint_line(&mut paint, &ll.right, 0.12, Some((0.5, 0.5)));
+        }
+        if zebra {
+            // The bounds run along the walking direction and are the ends of the stripes:
+            // 0.5 m stripes with 0.5 m gaps from one bound to the other, 0.25 m clear of
+            // the curbs at both ends.
+            let (sl, sr) = (arc_lengths(&ll.left), arc_lengths(&ll.right));
+            let (ll_, lr_) = (*sl.last().unwrap_or(&0.0), *sr.last().unwrap_or(&0.0));
+            let len = (ll_ + lr_) / 2.0;
+            let (stripe, gap, margin) = (0.5, 0.5, 0.25);
+            let count = ((len - 2.0 * margin + gap) / (stripe + gap))
+                .floor()
+                .max(0.0) as usize;
+            let start = (len - (count as f64 * (stripe + gap) - gap)) / 2.0;
+            for k in 0..count {
+                let (f0, f1) = (
+                    (start + k as f64 * (stripe + gap)) / len,
+                    (start + k as f64 * (stripe + gap) + stripe) / len,
+                );
+                let a = point_at(&ll.left, &sl, f0 * ll_).0;
+                let b = point_at(&ll.left, &sl, f1 * ll_).0;
+                let c = point_at(&ll.right, &sr, f1 * lr_).0;
+                let d = point_at(&ll.right, &sr, f0 * lr_).0;
+                paint.push(PaintQuad {
+                    corners: [a, b, c, d].map(|p| [p.x, p.y]),
+                    brightness,
+                });
+            }
+        } else if ll.subtype == "crosswalk" && marked {
+            // The edges of a signalled crossing: broken broad lines.
+            paint_line(&mut paint, &ll.left, 0.25, Some((0.5, 0.2)));
+            paint_line(&mut paint, &ll.right, 0.25, Some((0.5, 0.2)));
         }
         if ll.subtype != "walkway" && (ll.subtype != "crosswalk" || marked) {
             road_polys.push(ll.polygon());
         }
     }
 
+    // Areas: parking lots and exits are asphalt too, vegetation is grass; the rest (walkways,
+    // traffic islands, keep-out areas, buildings) stays raised paving.
+    let mut grass_polys = Vec::new();
+    for a in &parsed.areas {
+        let ring = outer_ring(&a.outer, &parsed.ways);
+        let poly: Vec<V2> = ring.iter().filter_map(|i| xy.get(i).copied()).collect();
+        if poly.len() < 3 {
+            continue;
+        }
+        match a.tags.get("subtype").map(String::as_str) {
+            Some("parking" | "exit" | "freespace") => road_polys.push(poly),
+            Some("vegetation") => grass_polys.push(poly),
+            _ => {}
+        }
+    }
     // The ego's route: the longest chain of road lanelets linked by shared end nodes.
+    // Zebra crossings are `road` lanelets for pedestrians, not a way for the ego.
     let drivable: Vec<usize> = (0..lanelets.len())
-        .filter(|&i| matches!(lanelets[i].subtype.as_str(), "road" | "highway"))
+        .filter(|&i| {
+            matches!(lanelets[i].subtype.as_str(), "road" | "highway") && !lanelets[i].is_zebra()
+        })
         .collect();
     let mut starts: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
     for &i in &drivable {
@@ -514,10 +721,12 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         }
     }
 
-    let a: f32 = rng.random_range(0.12..0.2);
+    // Albedos: asphalt dark (0.08–0.14), concrete paving lighter but far below paint (0.8–0.92).
+    let a: f32 = rng.random_range(0.08..0.14);
+    let side: f32 = rng.random_range(0.22..0.28);
     let palette = Palette {
         asphalt: [a, a, a * 1.03],
-        sidewalk: [0.32, 0.31, 0.3],
+        sidewalk: [side, side * 0.97, side * 0.94],
         grass: [0.2, 0.33, 0.13],
         curb: [0.62, 0.62, 0.6],
         sky: [0.62, 0.72, 0.88],
@@ -528,7 +737,10 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         seed,
         origin,
         elements,
-        SurfaceModel::Polygons(road_polys),
+        SurfaceModel::Polygons {
+            road: road_polys,
+            grass: grass_polys,
+        },
         paint,
         boxes,
         roads,

@@ -78,8 +78,14 @@ pub struct Corridor {
 pub enum SurfaceModel {
     /// Union of corridors (procedural worlds).
     Corridors(Vec<Corridor>),
-    /// Union of road polygons (Lanelet2 lanelets); everything else is sidewalk.
-    Polygons(Vec<Vec<V2>>),
+    /// Polygons (Lanelet2 maps): asphalt inside any `road` polygon (lanelets, parking areas),
+    /// else grass inside any `grass` polygon (vegetation areas), else raised paving.
+    Polygons {
+        /// Asphalt at z = 0.
+        road: Vec<Vec<V2>>,
+        /// Raised grass verges.
+        grass: Vec<Vec<V2>>,
+    },
 }
 
 /// A convex painted quad on the road (a dash, a piece of solid line, a zebra stripe).
@@ -215,7 +221,8 @@ pub struct World {
     pub palette: Palette,
     paint_index: BucketIndex,
     surface_index: BucketIndex,
-    /// Per surface-index item: (corridor or polygon index, segment index).
+    /// Per surface-index item: (corridor or polygon index, segment index; for polygons 0 for
+    /// road and 1 for grass).
     surface_items: Vec<(u32, u32)>,
 }
 
@@ -270,11 +277,13 @@ impl World {
                     }
                 }
             }
-            SurfaceModel::Polygons(ps) => {
-                for (pi, p) in ps.iter().enumerate() {
-                    if let Some(b) = super::geom2::bounds(p.iter().copied()) {
-                        boxes_s.push(b);
-                        items.push((pi as u32, 0));
+            SurfaceModel::Polygons { road, grass } => {
+                for (kind, ps) in [road, grass].into_iter().enumerate() {
+                    for (pi, p) in ps.iter().enumerate() {
+                        if let Some(b) = super::geom2::bounds(p.iter().copied()) {
+                            boxes_s.push(b);
+                            items.push((pi as u32, kind as u32));
+                        }
                     }
                 }
             }
@@ -336,12 +345,19 @@ impl World {
                     (Surface::Grass, 0.0)
                 }
             }
-            SurfaceModel::Polygons(ps) => {
-                let on_road = cand
-                    .iter()
-                    .any(|&k| in_polygon(p, &ps[self.surface_items[k as usize].0 as usize]));
-                if on_road {
+            SurfaceModel::Polygons { road, grass } => {
+                let inside = |kind: u32| {
+                    let ps = if kind == 0 { road } else { grass };
+                    cand.iter().any(|&k| {
+                        let (pi, kk) = self.surface_items[k as usize];
+                        kk == kind && in_polygon(p, &ps[pi as usize])
+                    })
+                };
+                // Road first: a lanelet drawn over a vegetation area is still asphalt.
+                if inside(0) {
                     (Surface::Road, 0.0)
+                } else if inside(1) {
+                    (Surface::Grass, 0.0)
                 } else {
                     (Surface::Sidewalk, 0.0)
                 }

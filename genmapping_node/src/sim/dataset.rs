@@ -2,7 +2,7 @@
 //! and a reader for training and evaluation.
 
 use std::fs;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use image::ImageEncoder;
@@ -137,22 +137,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
 
 /// Writes `bytes` to `path` by way of a temporary file in the same folder and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".tmp-")
-        .tempfile_in(dir)
-        .map_err(io(dir))?;
-    tmp.write_all(bytes).map_err(io(path))?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        fs::set_permissions(tmp.path(), fs::Permissions::from_mode(0o644)).map_err(io(path))?;
-    }
-    tmp.persist(path).map_err(|e| SimError::Io {
-        path: path.to_path_buf(),
-        source: e.error,
-    })?;
-    Ok(())
+    crate::atomic::write_atomic(path, bytes).map_err(io(path))
 }
 
 /// Encodes an 8-bit PNG (fast compression: datasets are large and written often).

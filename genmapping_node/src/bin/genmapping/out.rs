@@ -1,11 +1,12 @@
 //! Writing the tools' outputs without leaving half-written files behind.
 
+use std::io::Cursor;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 
-/// Writes a PNG (`Rgb8` or `L8`) by way of a temporary file in the same folder, then renames
-/// it, so an interrupted run never leaves a truncated picture under the final name.
+/// Writes a PNG (`Rgb8` or `L8`), creating its folder, by way of a temporary file and a rename,
+/// so an interrupted run never leaves a truncated picture under the final name.
 pub fn write_png(
     path: &Path,
     width: usize,
@@ -13,18 +14,9 @@ pub fn write_png(
     color: image::ExtendedColorType,
     data: &[u8],
 ) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".genmapping-")
-        .suffix(".png.tmp")
-        .tempfile_in(dir)
-        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
-    image::save_buffer_with_format(
-        tmp.path(),
+    let mut png = Vec::new();
+    image::write_buffer_with_format(
+        &mut Cursor::new(&mut png),
         data,
         width as u32,
         height as u32,
@@ -32,14 +24,9 @@ pub fn write_png(
         image::ImageFormat::Png,
     )
     .with_context(|| format!("encoding {}", path.display()))?;
-    // Temporary files are created private; the result is an ordinary file.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o644))
-            .with_context(|| format!("setting permissions of {}", path.display()))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    tmp.persist(path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    genmapping::atomic::write_atomic(path, &png)
+        .with_context(|| format!("writing {}", path.display()))
 }

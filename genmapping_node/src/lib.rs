@@ -12,4 +12,5 @@ pub mod ipm;
 pub mod model;
 pub mod osm;
 pub mod params;
+pub mod ros;
 pub mod sim;

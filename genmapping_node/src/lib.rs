@@ -14,3 +14,4 @@ pub mod osm;
 pub mod params;
 pub mod ros;
 pub mod sim;
+pub mod vectorize;

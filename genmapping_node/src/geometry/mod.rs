@@ -1,6 +1,7 @@
 //! Camera models, rigs and rigid transforms (SE(3) with nalgebra).
 
 mod camera;
+pub mod polyline;
 mod rig;
 
 pub use camera::{CameraModel, Distortion};

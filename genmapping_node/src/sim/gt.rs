@@ -115,13 +115,13 @@ pub fn elements_in_base_link(
             pts.push(f);
         }
         // Densify so that cutting at vertices follows the window edge closely.
-        let dense = super::geom2::densify(
+        let dense = crate::geometry::polyline::densify(
             &pts.iter()
                 .map(|p| nalgebra::Vector2::new(p[0], p[1]))
                 .collect::<Vec<_>>(),
             0.25,
         );
-        for piece in super::geom2::split_where(&dense, |p| inside([p.x, p.y])) {
+        for piece in crate::geometry::polyline::split_where(&dense, |p| inside([p.x, p.y])) {
             out.push(MapElement {
                 id: e.id,
                 class: e.class,

@@ -25,11 +25,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::SimError;
-use super::geom2::{V2, arc_lengths, densify, offset, point_at};
 use super::world::{
     BoxKind, ElementClass, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel,
     World,
 };
+use crate::geometry::polyline::{V2, arc_lengths, densify, offset, point_at};
 use crate::osm::LatLon;
 use crate::osm::geodesy::EnuFrame;
 
@@ -716,7 +716,7 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
             &s,
             s.last().unwrap_or(&0.0) * rng.random_range(0.2..0.8),
         );
-        if super::geom2::polyline_distance(p, &route) > 3.5 {
+        if crate::geometry::polyline::polyline_distance(p, &route) > 3.5 {
             boxes.push(car(&mut rng, p, t.y.atan2(t.x), None));
         }
     }

@@ -9,7 +9,6 @@
 pub mod bag_out;
 pub mod corrupt;
 pub mod dataset;
-pub mod geom2;
 pub mod gt;
 pub mod lanelet2;
 pub mod osm_out;

@@ -7,10 +7,12 @@ use std::f64::consts::PI;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::geom2::{V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where};
 use super::world::{
     BoxKind, Corridor, ElementClass, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox,
     SurfaceModel, World,
+};
+use crate::geometry::polyline::{
+    V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where,
 };
 use crate::osm::LatLon;
 

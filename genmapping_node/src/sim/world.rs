@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::geom2::{BucketIndex, V2, in_convex_quad, in_polygon, seg_distance};
+use crate::geometry::polyline::{BucketIndex, V2, in_convex_quad, in_polygon, seg_distance};
 use crate::osm::LatLon;
 
 /// The map-element classes of DESIGN.md (class ids of the ground truth grid).
@@ -147,7 +147,7 @@ impl SimBox {
         match &self.motion {
             None => (self.center, self.yaw),
             Some(m) => {
-                let (p, d) = super::geom2::point_at(&m.path, &m.s, m.s0 + m.speed * t);
+                let (p, d) = crate::geometry::polyline::point_at(&m.path, &m.s, m.s0 + m.speed * t);
                 let yaw = d.y.atan2(d.x)
                     + if m.speed < 0.0 {
                         std::f64::consts::PI
@@ -247,7 +247,7 @@ impl World {
             .iter()
             .map(|q| {
                 let pts = q.corners.iter().map(|c| V2::new(c[0], c[1]));
-                super::geom2::bounds(pts).unwrap_or_default()
+                crate::geometry::polyline::bounds(pts).unwrap_or_default()
             })
             .collect();
         let paint_index = BucketIndex::build(&paint_boxes, 1.0);
@@ -258,7 +258,7 @@ impl World {
             SurfaceModel::Corridors(cs) => SurfaceModel::Corridors(
                 cs.into_iter()
                     .map(|c| Corridor {
-                        points: super::geom2::simplify(&c.points, 0.02),
+                        points: crate::geometry::polyline::simplify(&c.points, 0.02),
                         ..c
                     })
                     .collect(),
@@ -280,7 +280,7 @@ impl World {
             SurfaceModel::Polygons { road, grass } => {
                 for (kind, ps) in [road, grass].into_iter().enumerate() {
                     for (pi, p) in ps.iter().enumerate() {
-                        if let Some(b) = super::geom2::bounds(p.iter().copied()) {
+                        if let Some(b) = crate::geometry::polyline::bounds(p.iter().copied()) {
                             boxes_s.push(b);
                             items.push((pi as u32, kind as u32));
                         }
@@ -378,14 +378,18 @@ impl World {
 
     /// Ego pose (x, y, yaw) in the world at time `t` seconds.
     pub fn ego_pose_at(&self, t: f64) -> (f64, f64, f64) {
-        let s = super::geom2::arc_lengths(&self.ego_path);
-        let (p, d) = super::geom2::point_at(&self.ego_path, &s, self.ego_s0 + self.ego_speed * t);
+        let s = crate::geometry::polyline::arc_lengths(&self.ego_path);
+        let (p, d) = crate::geometry::polyline::point_at(
+            &self.ego_path,
+            &s,
+            self.ego_s0 + self.ego_speed * t,
+        );
         (p.x, p.y, d.y.atan2(d.x))
     }
 
     /// Number of frames of `period` seconds the ego can drive before its route ends (minus a margin).
     pub fn max_frames(&self, period: f64) -> usize {
-        let s = super::geom2::arc_lengths(&self.ego_path);
+        let s = crate::geometry::polyline::arc_lengths(&self.ego_path);
         let len = s.last().copied().unwrap_or(0.0) - self.ego_s0 - 35.0;
         if len <= 0.0 || self.ego_speed <= 0.0 {
             return 0;

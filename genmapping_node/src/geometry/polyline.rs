@@ -1,4 +1,5 @@
-//! Small 2-D helpers over polylines in the world (`map`) plane.
+//! Small 2-D helpers over polylines in a ground plane (`map` or `base_link`): arc length,
+//! resampling, offsets, distances, simplification, a bucket index.
 
 use nalgebra::Vector2;
 

@@ -6,6 +6,7 @@
 
 pub mod atomic;
 pub mod bag;
+pub mod eval;
 pub mod geometry;
 pub mod grid;
 pub mod ipm;

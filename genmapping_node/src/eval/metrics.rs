@@ -1,0 +1,322 @@
+//! The metrics themselves: accumulated over a whole split, reported per class and as means.
+
+use crate::vectorize::VectorElement;
+
+/// Names of classes 1..=3, in order (one name per class everywhere).
+pub const CLASS_NAMES: [&str; 3] = ["divider", "ped_crossing", "boundary"];
+
+/// Chamfer thresholds of the vector AP, metres.
+pub const AP_THRESHOLDS_M: [f64; 3] = [0.5, 1.0, 1.5];
+
+/// Points per polyline before the Chamfer distance.
+const RESAMPLE_POINTS: usize = 100;
+
+/// Sums of intersections and unions per class over many frames.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IouAccumulator {
+    intersection: [u64; 3],
+    union: [u64; 3],
+    frames: usize,
+}
+
+/// IoU per class and their mean, fractions in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IouReport {
+    /// IoU of divider, ped_crossing, boundary (`NaN` for a class absent from both).
+    pub iou: [f64; 3],
+    /// Mean of the three (classes absent from both prediction and truth are left out).
+    pub miou: f64,
+    /// Frames accumulated.
+    pub frames: usize,
+}
+
+impl IouAccumulator {
+    /// An empty accumulator.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds one frame: predicted and true class maps (0–3 per cell), same layout and length.
+    /// `valid` (if given) restricts the count to cells some camera sees.
+    pub fn add(&mut self, pred: &[u8], truth: &[u8], valid: Option<&[bool]>) {
+        for (i, (&p, &t)) in pred.iter().zip(truth).enumerate() {
+            if valid.is_some_and(|v| !v.get(i).copied().unwrap_or(false)) {
+                continue;
+            }
+            for c in 1..=3u8 {
+                let (a, b) = (p == c, t == c);
+                let k = c as usize - 1;
+                self.intersection[k] += u64::from(a && b);
+                self.union[k] += u64::from(a || b);
+            }
+        }
+        self.frames += 1;
+    }
+
+    /// The IoU so far.
+    pub fn report(&self) -> IouReport {
+        let iou: [f64; 3] = std::array::from_fn(|k| {
+            if self.union[k] == 0 {
+                f64::NAN
+            } else {
+                self.intersection[k] as f64 / self.union[k] as f64
+            }
+        });
+        let present: Vec<f64> = iou.iter().copied().filter(|v| !v.is_nan()).collect();
+        let miou = if present.is_empty() {
+            0.0
+        } else {
+            present.iter().sum::<f64>() / present.len() as f64
+        };
+        IouReport {
+            iou,
+            miou,
+            frames: self.frames,
+        }
+    }
+}
+
+/// `n` points evenly spaced by arc length along a polyline (closed: back to the start).
+pub fn resample(points: &[[f64; 2]], closed: bool, n: usize) -> Vec<[f64; 2]> {
+    let mut pts = points.to_vec();
+    if closed && pts.len() > 1 {
+        pts.push(pts[0]);
+    }
+    if pts.len() < 2 || n < 2 {
+        return vec![pts.first().copied().unwrap_or([0.0, 0.0]); n.max(1)];
+    }
+    let seg = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    let mut cum = vec![0.0];
+    for w in pts.windows(2) {
+        cum.push(cum[cum.len() - 1] + seg(w[0], w[1]));
+    }
+    let total = cum[cum.len() - 1];
+    let mut out = Vec::with_capacity(n);
+    let mut j = 0;
+    for k in 0..n {
+        let s = total * k as f64 / (n - 1) as f64;
+        while j + 2 < cum.len() && cum[j + 1] < s {
+            j += 1;
+        }
+        let len = cum[j + 1] - cum[j];
+        let f = if len > 0.0 { (s - cum[j]) / len } else { 0.0 };
+        let (a, b) = (pts[j], pts[j + 1]);
+        out.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
+    }
+    out
+}
+
+/// Chamfer distance of two resampled point sets: ½ (mean nearest A→B + mean nearest B→A).
+pub fn chamfer_distance(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    let one = |a: &[[f64; 2]], b: &[[f64; 2]]| -> f64 {
+        a.iter()
+            .map(|p| {
+                b.iter()
+                    .map(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .sum::<f64>()
+            / a.len().max(1) as f64
+    };
+    if a.is_empty() || b.is_empty() {
+        return f64::INFINITY;
+    }
+    0.5 * (one(a, b) + one(b, a))
+}
+
+/// One prediction waiting for matching: its frame, score and resampled points.
+#[derive(Debug, Clone)]
+struct Scored {
+    frame: usize,
+    score: f32,
+    points: Vec<[f64; 2]>,
+}
+
+/// Collects predictions and ground truth of many frames for the Chamfer AP.
+#[derive(Debug, Clone, Default)]
+pub struct ApEvaluator {
+    preds: [Vec<Scored>; 3],
+    truth: [Vec<Vec<Vec<[f64; 2]>>>; 3],
+    frames: usize,
+}
+
+/// AP per class and threshold, and their mean.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApReport {
+    /// `ap[class][threshold]`, classes as [`CLASS_NAMES`], thresholds as [`AP_THRESHOLDS_M`].
+    pub ap: [[f64; 3]; 3],
+    /// AP per class, the mean over the thresholds.
+    pub class_ap: [f64; 3],
+    /// Mean over classes and thresholds.
+    pub map: f64,
+}
+
+impl ApEvaluator {
+    /// An empty evaluator.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds one frame's predicted and true elements (metres, same frame).
+    pub fn add(&mut self, pred: &[VectorElement], truth: &[VectorElement]) {
+        let frame = self.frames;
+        for t in &mut self.truth {
+            t.push(Vec::new());
+        }
+        for e in truth.iter().filter(|e| (1..=3).contains(&e.class)) {
+            self.truth[e.class as usize - 1][frame].push(resample(
+                &e.points,
+                e.closed,
+                RESAMPLE_POINTS,
+            ));
+        }
+        for e in pred.iter().filter(|e| (1..=3).contains(&e.class)) {
+            self.preds[e.class as usize - 1].push(Scored {
+                frame,
+                score: e.confidence,
+                points: resample(&e.points, e.closed, RESAMPLE_POINTS),
+            });
+        }
+        self.frames += 1;
+    }
+
+    /// The AP so far (a class with no ground truth scores 0).
+    pub fn report(&self) -> ApReport {
+        let mut ap = [[0.0; 3]; 3];
+        for c in 0..3 {
+            let mut preds: Vec<&Scored> = self.preds[c].iter().collect();
+            // Greedy matching in descending score, as MapTR.
+            preds.sort_by(|a, b| b.score.total_cmp(&a.score));
+            let n_truth: usize = self.truth[c].iter().map(Vec::len).sum();
+            for (ti, &thr) in AP_THRESHOLDS_M.iter().enumerate() {
+                let mut used: Vec<Vec<bool>> =
+                    self.truth[c].iter().map(|f| vec![false; f.len()]).collect();
+                let mut tp = Vec::with_capacity(preds.len());
+                for p in &preds {
+                    let best = self.truth[c][p.frame]
+                        .iter()
+                        .enumerate()
+                        .filter(|(k, _)| !used[p.frame][*k])
+                        .map(|(k, g)| (k, chamfer_distance(&p.points, g)))
+                        .min_by(|a, b| a.1.total_cmp(&b.1));
+                    match best {
+                        Some((k, d)) if d <= thr => {
+                            used[p.frame][k] = true;
+                            tp.push(true);
+                        }
+                        _ => tp.push(false),
+                    }
+                }
+                ap[c][ti] = average_precision(&tp, n_truth);
+            }
+        }
+        let class_ap: [f64; 3] = std::array::from_fn(|c| ap[c].iter().sum::<f64>() / 3.0);
+        ApReport {
+            map: class_ap.iter().sum::<f64>() / 3.0,
+            ap,
+            class_ap,
+        }
+    }
+}
+
+/// Area under the precision–recall curve with the precision envelope (all-point interpolation).
+fn average_precision(tp: &[bool], n_truth: usize) -> f64 {
+    if n_truth == 0 {
+        return 0.0;
+    }
+    let mut recall = Vec::with_capacity(tp.len());
+    let mut precision = Vec::with_capacity(tp.len());
+    let (mut hits, mut seen) = (0usize, 0usize);
+    for &t in tp {
+        seen += 1;
+        hits += usize::from(t);
+        recall.push(hits as f64 / n_truth as f64);
+        precision.push(hits as f64 / seen as f64);
+    }
+    // Envelope: precision at recall r is the best precision at any recall ≥ r.
+    for i in (0..precision.len().saturating_sub(1)).rev() {
+        precision[i] = precision[i].max(precision[i + 1]);
+    }
+    let mut area = 0.0;
+    let mut prev_r = 0.0;
+    for (r, p) in recall.iter().zip(&precision) {
+        area += (r - prev_r) * p;
+        prev_r = *r;
+    }
+    area
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(class: u8, y: f64, score: f32) -> VectorElement {
+        VectorElement {
+            class,
+            points: vec![[-20.0, y], [20.0, y]],
+            closed: false,
+            confidence: score,
+        }
+    }
+
+    #[test]
+    fn iou_sums_over_the_split() {
+        let mut acc = IouAccumulator::new();
+        // Frame 1: divider predicted on 2 cells, true on 3, overlapping on 2.
+        acc.add(&[1, 1, 0, 0], &[1, 1, 1, 0], None);
+        // Frame 2: a boundary exactly right, a divider missed.
+        acc.add(&[3, 0, 0, 0], &[3, 1, 0, 0], None);
+        let r = acc.report();
+        assert_eq!(r.frames, 2);
+        assert!((r.iou[0] - 2.0 / 4.0).abs() < 1e-12, "{:?}", r.iou);
+        assert!(r.iou[1].is_nan());
+        assert!((r.iou[2] - 1.0).abs() < 1e-12);
+        assert!((r.miou - 0.75).abs() < 1e-12);
+        // Cells outside the valid mask do not count.
+        let mut acc = IouAccumulator::new();
+        acc.add(&[1, 0], &[1, 1], Some(&[true, false]));
+        assert!((acc.report().iou[0] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn resampling_and_chamfer_by_hand() {
+        let r = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 11);
+        assert_eq!(r.len(), 11);
+        assert!((r[3][0] - 3.0).abs() < 1e-12);
+        // A closed unit square resampled: first and last point coincide.
+        let sq = resample(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], true, 9);
+        assert!((sq[2][0] - 1.0).abs() < 1e-12 && (sq[2][1] - 0.0).abs() < 1e-12);
+        assert_eq!(sq[0], sq[8]);
+        // Two parallel lines 0.5 m apart: Chamfer 0.5.
+        let a = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 100);
+        let b = resample(&[[0.0, 0.5], [10.0, 0.5]], false, 100);
+        assert!((chamfer_distance(&a, &b) - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ap_matches_greedily_by_score_at_each_threshold() {
+        let mut ev = ApEvaluator::new();
+        // Truth: two dividers at y = 0 and y = 5. Predictions: one 0.3 m off (high score), one
+        // 1.2 m off (lower score), one false positive far away (lowest).
+        ev.add(
+            &[line(1, 0.3, 0.9), line(1, 6.2, 0.6), line(1, -12.0, 0.3)],
+            &[line(1, 0.0, 1.0), line(1, 5.0, 1.0)],
+        );
+        let r = ev.report();
+        // At 0.5 m: 1 TP of 2 truths first → AP 0.5. At 1.0 m: same. At 1.5 m: both → 1.0.
+        assert!((r.ap[0][0] - 0.5).abs() < 1e-12, "{:?}", r.ap[0]);
+        assert!((r.ap[0][1] - 0.5).abs() < 1e-12);
+        assert!((r.ap[0][2] - 1.0).abs() < 1e-12);
+        assert!((r.class_ap[0] - 2.0 / 3.0).abs() < 1e-12);
+        // Classes without truth score 0.
+        assert_eq!(r.class_ap[1], 0.0);
+        assert!((r.map - 2.0 / 9.0).abs() < 1e-12);
+        // A false positive ranked first lowers the AP.
+        let mut ev = ApEvaluator::new();
+        ev.add(
+            &[line(1, -12.0, 0.99), line(1, 0.0, 0.5)],
+            &[line(1, 0.0, 1.0)],
+        );
+        assert!((ev.report().ap[0][0] - 0.5).abs() < 1e-12);
+    }
+}

@@ -183,7 +183,7 @@ impl ApEvaluator {
     /// The AP so far (a class with no ground truth scores 0).
     pub fn report(&self) -> ApReport {
         let mut ap = [[0.0; 3]; 3];
-        for c in 0..3 {
+        for (c, ap_c) in ap.iter_mut().enumerate() {
             let mut preds: Vec<&Scored> = self.preds[c].iter().collect();
             // Greedy matching in descending score, as MapTR.
             preds.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -207,7 +207,7 @@ impl ApEvaluator {
                         _ => tp.push(false),
                     }
                 }
-                ap[c][ti] = average_precision(&tp, n_truth);
+                ap_c[ti] = average_precision(&tp, n_truth);
             }
         }
         let class_ap: [f64; 3] = std::array::from_fn(|c| ap[c].iter().sum::<f64>() / 3.0);

@@ -1,3 +1,5 @@
-//! The ROS 2 node. So far: its TF buffer (plain Rust; ros2-client arrives with the node).
+//! The ROS 2 node. So far its plain-Rust parts: the TF buffer and the camera-set sync
+//! (ros2-client arrives with the node).
 
+pub mod sync;
 pub mod tf;

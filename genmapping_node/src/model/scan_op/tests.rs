@@ -1,0 +1,188 @@
+use super::*;
+use burn::tensor::Device;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Random inputs in the ranges a lite block sees (Δ after softplus ≈ 0.001–0.2, A < 0).
+struct Case {
+    shape: ScanShape,
+    u: Vec<f32>,
+    delta: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+    d: Vec<f32>,
+    /// Weights of the loss `Σ w ⊙ y`, so that ∂loss/∂y is random rather than all ones.
+    w: Vec<f32>,
+}
+
+impl Case {
+    fn random(shape: ScanShape, seed: u64) -> Self {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        let mut v = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+            (0..n).map(|_| r.random_range(lo..hi)).collect()
+        };
+        Self {
+            shape,
+            u: v(shape.seq_len(), -1.0, 1.0),
+            delta: v(shape.seq_len(), 0.001, 0.2),
+            a: v(shape.a_len(), -8.0, -0.5),
+            b: v(shape.bc_len(), -1.0, 1.0),
+            c: v(shape.bc_len(), -1.0, 1.0),
+            d: v(shape.total_channels(), -1.0, 1.0),
+            w: v(shape.seq_len(), -1.0, 1.0),
+        }
+    }
+
+    fn tensors(&self, device: &Device, grad: bool) -> ScanTensors {
+        let s = self.shape;
+        let ke = s.total_channels();
+        let bkln = [s.batch, s.groups, s.len, s.state];
+        let seq = [s.batch, ke, s.len];
+        ScanTensors {
+            u: leaf(&self.u, seq, device, grad),
+            delta: leaf(&self.delta, seq, device, grad),
+            a: leaf(&self.a, [ke, s.state], device, grad),
+            b: leaf(&self.b, bkln, device, grad),
+            c: leaf(&self.c, bkln, device, grad),
+            d: leaf(&self.d, [ke], device, grad),
+        }
+    }
+
+    fn weights(&self, device: &Device) -> Tensor<3> {
+        let s = self.shape;
+        let dims = [s.batch, s.total_channels(), s.len];
+        Tensor::from_data(TensorData::new(self.w.clone(), dims), device)
+    }
+}
+
+fn leaf<const D: usize>(v: &[f32], dims: [usize; D], device: &Device, grad: bool) -> Tensor<D> {
+    let t = Tensor::from_data(TensorData::new(v.to_vec(), dims), device);
+    if grad { t.require_grad() } else { t }
+}
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_into_vec_as::<f32>().unwrap()
+}
+
+fn grad_values<const D: usize>(name: &str, g: Option<Tensor<D>>) -> Vec<f32> {
+    values(g.unwrap_or_else(|| panic!("no gradient for {name}")))
+}
+
+/// Largest `|got − want| / max(1, |want|)`.
+fn max_rel_err(got: &[f32], want: &[f32]) -> f32 {
+    assert_eq!(got.len(), want.len());
+    got.iter()
+        .zip(want)
+        .map(|(g, w)| (g - w).abs() / w.abs().max(1.0))
+        .fold(0.0, f32::max)
+}
+
+fn shape(batch: usize, groups: usize, channels: usize, len: usize, state: usize) -> ScanShape {
+    ScanShape {
+        batch,
+        groups,
+        channels,
+        len,
+        state,
+    }
+}
+
+/// The six gradients (u, Δ, A, B, C, D) of `Σ w ⊙ scan(inputs)`.
+fn grads_of(case: &Case, scan: impl Fn(&ScanTensors) -> Tensor<3>) -> (Vec<f32>, [Vec<f32>; 6]) {
+    let device = Device::default().autodiff();
+    let t = case.tensors(&device, true);
+    let y = scan(&t);
+    let loss = (y.clone() * case.weights(&device)).sum();
+    let grads = loss.backward();
+    (
+        values(y.detach()),
+        [
+            grad_values("u", t.u.grad(&grads)),
+            grad_values("delta", t.delta.grad(&grads)),
+            grad_values("a", t.a.grad(&grads)),
+            grad_values("b", t.b.grad(&grads)),
+            grad_values("c", t.c.grad(&grads)),
+            grad_values("d", t.d.grad(&grads)),
+        ],
+    )
+}
+
+fn check_against_reference(s: ScanShape, seed: u64) {
+    let case = Case::random(s, seed);
+    let (y_op, g_op) = grads_of(&case, |t| selective_scan_op(t.clone()).unwrap());
+    let (y_ref, g_ref) = grads_of(&case, |t| selective_scan_reference(t).unwrap());
+    let e = max_rel_err(&y_op, &y_ref);
+    assert!(e <= 1e-4, "forward of {s:?}: error {e}");
+    for (name, (go, gr)) in ["u", "delta", "a", "b", "c", "d"]
+        .iter()
+        .zip(g_op.iter().zip(&g_ref))
+    {
+        let e = max_rel_err(go, gr);
+        assert!(e <= 1e-3, "∂/∂{name} of {s:?}: error {e}");
+    }
+}
+
+#[test]
+fn plain_device_forward_matches_reference() {
+    let s = shape(2, 4, 3, 29, 5);
+    let case = Case::random(s, 1);
+    let device = Device::default();
+    let t = case.tensors(&device, false);
+    let y = values(selective_scan_op(t.clone()).unwrap());
+    let want = values(selective_scan_reference(&t).unwrap());
+    let e = max_rel_err(&y, &want);
+    assert!(e <= 1e-4, "error {e}");
+}
+
+#[test]
+fn gradients_match_reference_small() {
+    // N = 5 leaves a tail after the kernel's 8-wide lanes; N = 16 fills two.
+    check_against_reference(shape(2, 4, 3, 23, 5), 2);
+    check_against_reference(shape(1, 4, 2, 17, 16), 3);
+    check_against_reference(shape(3, 1, 1, 1, 1), 4);
+}
+
+#[test]
+fn gradients_match_reference_long_sequence() {
+    // L = 5000 as in a lite stage-1 block; E and N small so the naive loop stays bearable.
+    check_against_reference(shape(1, 2, 2, 5000, 4), 5);
+}
+
+#[test]
+fn untracked_inputs_on_autodiff_device_give_the_same_output() {
+    let s = shape(1, 2, 2, 11, 8);
+    let case = Case::random(s, 6);
+    let y_plain = values(selective_scan_op(case.tensors(&Device::default(), false)).unwrap());
+    let ad = Device::default().autodiff();
+    let y_ad = values(selective_scan_op(case.tensors(&ad, false)).unwrap());
+    assert_eq!(y_plain, y_ad);
+}
+
+#[test]
+fn only_tracked_inputs_receive_gradients() {
+    let s = shape(1, 2, 2, 9, 3);
+    let case = Case::random(s, 7);
+    let ad = Device::default().autodiff();
+    let mut t = case.tensors(&ad, false);
+    t.a = t.a.require_grad();
+    let loss = selective_scan_op(t.clone()).unwrap().sum();
+    let grads = loss.backward();
+    assert!(t.a.grad(&grads).is_some());
+    assert!(t.u.grad(&grads).is_none());
+}
+
+#[test]
+fn mismatched_shapes_are_errors() {
+    let case = Case::random(shape(1, 2, 2, 9, 3), 8);
+    let device = Device::default();
+    let mut t = case.tensors(&device, false);
+    t.d = Tensor::zeros([3], &device);
+    assert!(matches!(
+        selective_scan_op(t.clone()),
+        Err(ScanOpError::Shape(_))
+    ));
+    let mut t = case.tensors(&device, false);
+    t.b = Tensor::zeros([1, 3, 9, 3], &device);
+    assert!(matches!(selective_scan_op(t), Err(ScanOpError::Shape(_))));
+}

@@ -1,5 +1,6 @@
 //! The GenMapping network (DESIGN.md "The network"). So far: the selective-scan kernel and its
-//! Burn op.
+//! Burn op, and the SS2D / VSS blocks of the principal branch.
 
 pub mod scan;
 pub mod scan_op;
+pub mod vss;

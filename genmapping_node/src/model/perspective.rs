@@ -1,0 +1,362 @@
+//! The dense perspective branch (paper §III-B2): ERFNet over every camera image with weights
+//! shared across cameras, giving the deep features `F_pv` (encoder output, stride 8) and the
+//! per-camera road map `M_pv` (decoder logits, full input resolution).
+//!
+//! ERFNet (Romera et al., 2017): downsampler blocks (a strided 3×3 conv concatenated with a
+//! 2×2 max-pool), non-bottleneck-1D blocks (factorised 3×1 / 1×3 convs, the second pair
+//! dilated, residual), and a decoder of transposed convs.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, PaddingConfig2d};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+/// Configuration of a [`NonBottleneck1d`] block.
+#[derive(Config, Debug)]
+pub struct NonBottleneck1dConfig {
+    /// Channels in and out.
+    pub channels: usize,
+    /// Dilation of the second pair of factorised convs.
+    #[config(default = 1)]
+    pub dilation: usize,
+    /// Dropout probability before the residual sum.
+    #[config(default = 0.0)]
+    pub dropout: f64,
+}
+
+/// ERFNet's residual block of factorised (3×1, 1×3) convolutions.
+#[derive(Module, Debug)]
+pub struct NonBottleneck1d {
+    /// 3×1 conv.
+    pub conv1_v: Conv2d,
+    /// 1×3 conv.
+    pub conv1_h: Conv2d,
+    /// Norm after the first pair.
+    pub bn1: BatchNorm,
+    /// Dilated 3×1 conv.
+    pub conv2_v: Conv2d,
+    /// Dilated 1×3 conv.
+    pub conv2_h: Conv2d,
+    /// Norm after the second pair.
+    pub bn2: BatchNorm,
+    /// Dropout before the residual sum.
+    pub dropout: Dropout,
+}
+
+/// A `k×1` (vertical) or `1×k` conv with the padding that keeps the map size.
+fn factorised(c: usize, vertical: bool, dilation: usize, device: &Device) -> Conv2d {
+    let (kernel, dil, pad) = if vertical {
+        (
+            [3, 1],
+            [dilation, 1],
+            PaddingConfig2d::Explicit(dilation, 0, dilation, 0),
+        )
+    } else {
+        (
+            [1, 3],
+            [1, dilation],
+            PaddingConfig2d::Explicit(0, dilation, 0, dilation),
+        )
+    };
+    Conv2dConfig::new([c, c], kernel)
+        .with_dilation(dil)
+        .with_padding(pad)
+        .init(device)
+}
+
+impl NonBottleneck1dConfig {
+    /// A new block.
+    pub fn init(&self, device: &Device) -> NonBottleneck1d {
+        let c = self.channels;
+        NonBottleneck1d {
+            conv1_v: factorised(c, true, 1, device),
+            conv1_h: factorised(c, false, 1, device),
+            bn1: BatchNormConfig::new(c).init(device),
+            conv2_v: factorised(c, true, self.dilation, device),
+            conv2_h: factorised(c, false, self.dilation, device),
+            bn2: BatchNormConfig::new(c).init(device),
+            dropout: DropoutConfig::new(self.dropout).init(),
+        }
+    }
+}
+
+impl NonBottleneck1d {
+    /// - input: [N, C, H, W]
+    /// - output: [N, C, H, W]
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let y = relu(self.conv1_v.forward(x.clone()));
+        let y = relu(self.bn1.forward(self.conv1_h.forward(y)));
+        let y = relu(self.conv2_v.forward(y));
+        let y = self.bn2.forward(self.conv2_h.forward(y));
+        relu(self.dropout.forward(y) + x)
+    }
+}
+
+/// Configuration of a [`Downsampler`].
+#[derive(Config, Debug)]
+pub struct DownsamplerConfig {
+    /// Channels in and out; out must exceed in (the pooled input is part of the output).
+    pub channels: [usize; 2],
+}
+
+/// ERFNet's downsampler: `[conv3×3/2 (in → out − in), maxpool2×2(in)]`, BN, ReLU.
+#[derive(Module, Debug)]
+pub struct Downsampler {
+    /// Strided conv giving the new channels.
+    pub conv: Conv2d,
+    /// Pool keeping the input channels.
+    pub pool: MaxPool2d,
+    /// Norm over the concatenation.
+    pub bn: BatchNorm,
+}
+
+impl DownsamplerConfig {
+    /// A new downsampler.
+    ///
+    /// # Panics
+    /// If the output has no more channels than the input.
+    pub fn init(&self, device: &Device) -> Downsampler {
+        let [cin, cout] = self.channels;
+        assert!(
+            cout > cin,
+            "Downsampler needs more output than input channels, got {cin} → {cout}"
+        );
+        Downsampler {
+            conv: Conv2dConfig::new([cin, cout - cin], [3, 3])
+                .with_stride([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(device),
+            pool: MaxPool2dConfig::new([2, 2]).init(),
+            bn: BatchNormConfig::new(cout).init(device),
+        }
+    }
+}
+
+impl Downsampler {
+    /// - input: [N, C_in, H, W], H and W even
+    /// - output: [N, C_out, H/2, W/2]
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let y = Tensor::cat(vec![self.conv.forward(x.clone()), self.pool.forward(x)], 1);
+        relu(self.bn.forward(y))
+    }
+}
+
+/// Configuration of an [`Upsampler`].
+#[derive(Config, Debug)]
+pub struct UpsamplerConfig {
+    /// Channels in and out.
+    pub channels: [usize; 2],
+}
+
+/// ERFNet's upsampler: transposed conv 3×3/2 (output padding 1, so exactly ×2), BN, ReLU.
+#[derive(Module, Debug)]
+pub struct Upsampler {
+    /// The transposed conv.
+    pub conv: ConvTranspose2d,
+    /// Its norm.
+    pub bn: BatchNorm,
+}
+
+impl UpsamplerConfig {
+    /// A new upsampler.
+    pub fn init(&self, device: &Device) -> Upsampler {
+        Upsampler {
+            conv: ConvTranspose2dConfig::new(self.channels, [3, 3])
+                .with_stride([2, 2])
+                .with_padding([1, 1])
+                .with_padding_out([1, 1])
+                .init(device),
+            bn: BatchNormConfig::new(self.channels[1]).init(device),
+        }
+    }
+}
+
+impl Upsampler {
+    /// - input: [N, C_in, H, W]
+    /// - output: [N, C_out, 2H, 2W]
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        relu(self.bn.forward(self.conv.forward(x)))
+    }
+}
+
+/// Configuration of the [`PerspectiveBranch`].
+#[derive(Config, Debug)]
+pub struct PerspectiveBranchConfig {
+    /// Widths of the three encoder stages (ERFNet: 16, 64, 128).
+    #[config(default = "[16, 64, 128]")]
+    pub widths: [usize; 3],
+    /// Non-bottleneck-1D blocks at stride 4 (ERFNet: 5).
+    #[config(default = 5)]
+    pub stage2_blocks: usize,
+    /// Dilations of the stride-8 blocks; ERFNet runs this cycle twice.
+    #[config(default = "vec![2, 4, 8, 16, 2, 4, 8, 16]")]
+    pub stage3_dilations: Vec<usize>,
+    /// Dropout of the stride-4 blocks.
+    #[config(default = 0.03)]
+    pub dropout2: f64,
+    /// Dropout of the stride-8 blocks.
+    #[config(default = 0.3)]
+    pub dropout3: f64,
+    /// Classes of `M_pv` (road marking vs background).
+    #[config(default = 2)]
+    pub classes: usize,
+}
+
+/// ERFNet encoder and decoder, shared by all cameras.
+#[derive(Module, Debug)]
+pub struct PerspectiveBranch {
+    /// Encoder: downsamplers and non-bottleneck-1D blocks, stride 8 at the end.
+    pub down: Vec<Downsampler>,
+    /// Blocks at stride 4.
+    pub stage2: Vec<NonBottleneck1d>,
+    /// Dilated blocks at stride 8.
+    pub stage3: Vec<NonBottleneck1d>,
+    /// Decoder upsamplers, stride 8 → 4 → 2.
+    pub up: Vec<Upsampler>,
+    /// Two blocks after each upsampler.
+    pub decoder_blocks: Vec<NonBottleneck1d>,
+    /// Last transposed conv 2×2/2 to full resolution and the class logits.
+    pub output: ConvTranspose2d,
+}
+
+/// What the perspective branch gives per camera.
+#[derive(Debug, Clone)]
+pub struct PerspectiveOutput {
+    /// Deep features `F_pv`: [B, cams, widths[2], H/8, W/8].
+    pub features: Tensor<5>,
+    /// Road-map logits `M_pv`: [B, cams, classes, H, W].
+    pub logits: Tensor<5>,
+}
+
+impl PerspectiveBranchConfig {
+    /// A new branch.
+    ///
+    /// # Panics
+    /// If the widths do not grow strictly from the 3 input channels.
+    pub fn init(&self, device: &Device) -> PerspectiveBranch {
+        let [w1, w2, w3] = self.widths;
+        assert!(
+            3 < w1 && w1 < w2 && w2 < w3,
+            "PerspectiveBranch needs widths growing from 3, got {:?}",
+            self.widths
+        );
+        let nb = |c: usize, d: usize, p: f64| {
+            NonBottleneck1dConfig::new(c)
+                .with_dilation(d)
+                .with_dropout(p)
+                .init(device)
+        };
+        PerspectiveBranch {
+            down: [[3, w1], [w1, w2], [w2, w3]]
+                .into_iter()
+                .map(|c| DownsamplerConfig::new(c).init(device))
+                .collect(),
+            stage2: (0..self.stage2_blocks)
+                .map(|_| nb(w2, 1, self.dropout2))
+                .collect(),
+            stage3: self
+                .stage3_dilations
+                .iter()
+                .map(|&d| nb(w3, d, self.dropout3))
+                .collect(),
+            up: [[w3, w2], [w2, w1]]
+                .into_iter()
+                .map(|c| UpsamplerConfig::new(c).init(device))
+                .collect(),
+            decoder_blocks: [w2, w2, w1, w1]
+                .into_iter()
+                .map(|c| nb(c, 1, 0.0))
+                .collect(),
+            output: ConvTranspose2dConfig::new([w1, self.classes], [2, 2])
+                .with_stride([2, 2])
+                .init(device),
+        }
+    }
+}
+
+impl PerspectiveBranch {
+    /// Runs every camera through the same network.
+    ///
+    /// - input `images`: [B, cams, 3, H, W], H and W multiples of 8, any number of cameras
+    /// - output: features [B, cams, C₃, H/8, W/8] and logits [B, cams, classes, H, W]
+    pub fn forward(&self, images: Tensor<5>) -> PerspectiveOutput {
+        let [b, cams, c, h, w] = images.dims();
+        // Cameras become batch entries: one pass, the same weights for all.
+        let mut x = images.reshape([b * cams, c, h, w]);
+        x = self.down[0].forward(x);
+        x = self.down[1].forward(x);
+        for blk in &self.stage2 {
+            x = blk.forward(x);
+        }
+        x = self.down[2].forward(x);
+        for blk in &self.stage3 {
+            x = blk.forward(x);
+        }
+        let features = x.clone();
+        for (i, up) in self.up.iter().enumerate() {
+            x = up.forward(x);
+            for blk in &self.decoder_blocks[2 * i..2 * i + 2] {
+                x = blk.forward(x);
+            }
+        }
+        let logits = self.output.forward(x);
+        let [_, cf, hf, wf] = features.dims();
+        let [_, cl, hl, wl] = logits.dims();
+        PerspectiveOutput {
+            features: features.reshape([b, cams, cf, hf, wf]),
+            logits: logits.reshape([b, cams, cl, hl, wl]),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    fn small() -> PerspectiveBranchConfig {
+        PerspectiveBranchConfig::new()
+            .with_widths([4, 8, 16])
+            .with_stage2_blocks(1)
+            .with_stage3_dilations(vec![2, 4])
+    }
+
+    #[test]
+    fn shapes_for_six_and_seven_cameras() {
+        let device = Device::default();
+        let branch = small().init(&device);
+        for cams in [6, 7] {
+            let x = Tensor::<5>::random([1, cams, 3, 16, 40], Distribution::Default, &device);
+            let out = branch.forward(x);
+            assert_eq!(out.features.dims(), [1, cams, 16, 2, 5]);
+            assert_eq!(out.logits.dims(), [1, cams, 2, 16, 40]);
+        }
+    }
+
+    #[test]
+    fn cameras_are_independent_and_share_weights() {
+        // The same image in two camera slots gives the same output in both, and what one camera
+        // sees does not leak into another's output (BatchNorm runs on inference statistics).
+        let device = Device::default();
+        let branch = small().init(&device);
+        let img = Tensor::<5>::random([1, 1, 3, 16, 16], Distribution::Default, &device);
+        let other = Tensor::<5>::random([1, 1, 3, 16, 16], Distribution::Default, &device);
+        let out = branch.forward(Tensor::cat(vec![img.clone(), other, img], 1));
+        let diff = (out.logits.clone().narrow(1, 0, 1) - out.logits.narrow(1, 2, 1))
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+        assert!(diff == 0.0, "camera 0 and 2 differ by {diff}");
+    }
+
+    #[test]
+    fn the_default_config_is_erfnet() {
+        let branch = PerspectiveBranchConfig::new().init(&Device::default());
+        assert_eq!(branch.stage2.len(), 5);
+        assert_eq!(branch.stage3.len(), 8);
+        assert_eq!(branch.decoder_blocks.len(), 4);
+    }
+}

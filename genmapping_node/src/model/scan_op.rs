@@ -161,6 +161,8 @@ pub fn selective_scan_op(t: ScanTensors) -> Result<Tensor<3>, ScanOpError> {
 
 /// Tries each compiled-in inner backend and checkpointing strategy in turn: the autodiff
 /// primitive is typed by both, and the dispatch tensor only says which at run time.
+// NdArray is deprecated upstream; DESIGN.md keeps its feature for compatibility.
+#[cfg_attr(feature = "ndarray", allow(deprecated))]
 fn autodiff_dispatch(t: ScanTensors, shape: ScanShape) -> Result<Tensor<3>, ScanOpError> {
     macro_rules! try_backend {
         ($b:ty) => {
@@ -172,7 +174,8 @@ fn autodiff_dispatch(t: ScanTensors, shape: ScanShape) -> Result<Tensor<3>, Scan
             }
         };
     }
-    #[cfg(feature = "flex")]
+    // Not gated on this crate's `flex` feature: the workspace dependency enables burn's flex
+    // unconditionally, so flex tensors exist in every build (the default device among them).
     try_backend!(burn::backend::Flex);
     #[cfg(feature = "ndarray")]
     try_backend!(burn::backend::NdArray);

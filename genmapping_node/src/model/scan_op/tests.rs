@@ -89,8 +89,12 @@ fn shape(batch: usize, groups: usize, channels: usize, len: usize, state: usize)
 }
 
 /// The six gradients (u, Δ, A, B, C, D) of `Σ w ⊙ scan(inputs)`.
-fn grads_of(case: &Case, scan: impl Fn(&ScanTensors) -> Tensor<3>) -> (Vec<f32>, [Vec<f32>; 6]) {
-    let device = Device::default().autodiff();
+fn grads_of(
+    base: &Device,
+    case: &Case,
+    scan: impl Fn(&ScanTensors) -> Tensor<3>,
+) -> (Vec<f32>, [Vec<f32>; 6]) {
+    let device = base.clone().autodiff();
     let t = case.tensors(&device, true);
     let y = scan(&t);
     let loss = (y.clone() * case.weights(&device)).sum();
@@ -109,9 +113,13 @@ fn grads_of(case: &Case, scan: impl Fn(&ScanTensors) -> Tensor<3>) -> (Vec<f32>,
 }
 
 fn check_against_reference(s: ScanShape, seed: u64) {
+    check_against_reference_on(&Device::default(), s, seed);
+}
+
+fn check_against_reference_on(base: &Device, s: ScanShape, seed: u64) {
     let case = Case::random(s, seed);
-    let (y_op, g_op) = grads_of(&case, |t| selective_scan_op(t.clone()).unwrap());
-    let (y_ref, g_ref) = grads_of(&case, |t| selective_scan_reference(t).unwrap());
+    let (y_op, g_op) = grads_of(base, &case, |t| selective_scan_op(t.clone()).unwrap());
+    let (y_ref, g_ref) = grads_of(base, &case, |t| selective_scan_reference(t).unwrap());
     let e = max_rel_err(&y_op, &y_ref);
     assert!(e <= 1e-4, "forward of {s:?}: error {e}");
     for (name, (go, gr)) in ["u", "delta", "a", "b", "c", "d"]
@@ -147,6 +155,14 @@ fn gradients_match_reference_small() {
 fn gradients_match_reference_long_sequence() {
     // L = 5000 as in a lite stage-1 block; E and N small so the naive loop stays bearable.
     check_against_reference(shape(1, 2, 2, 5000, 4), 5);
+}
+
+/// The default device is flex; this reaches the op's `Autodiff<NdArray>` arm.
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)] // NdArray is deprecated upstream; the feature is kept (DESIGN.md).
+#[test]
+fn gradients_match_reference_on_ndarray() {
+    check_against_reference_on(&Device::ndarray(), shape(2, 4, 3, 23, 5), 9);
 }
 
 #[test]

@@ -318,6 +318,15 @@ fn online_tiles_give_the_single_extract_rasters_and_fill_the_cache() {
     // Prefetch ran ahead of the patches: wait for it, then the cache holds one file per tile.
     let wanted = m.wanted_tiles(&EgoPose::new(60.1680, 24.9510, -0.8), &grid);
     assert!(m.wait_for(&wanted, Duration::from_secs(20)));
+    // Look-ahead requests of earlier fixes may still be in flight: count once none is pending.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while m.summary().pending > 0 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "prefetch never settled"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let fetched: Vec<TileId> = m
         .status()
         .into_iter()

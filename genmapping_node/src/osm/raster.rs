@@ -62,7 +62,12 @@ pub(crate) fn query_radius(grid: &BevGrid, thickness_cells: u32) -> f64 {
 }
 
 /// Clips segment `a`–`b` to the rectangle [lo, hi]² per axis (Liang–Barsky); `None` if outside.
-fn clip(a: [f64; 2], b: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> Option<([f64; 2], [f64; 2])> {
+pub(crate) fn clip(
+    a: [f64; 2],
+    b: [f64; 2],
+    lo: [f64; 2],
+    hi: [f64; 2],
+) -> Option<([f64; 2], [f64; 2])> {
     let d = [b[0] - a[0], b[1] - a[1]];
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     for k in 0..2 {

@@ -182,25 +182,7 @@ pub fn tiles_in_circle(centre: LatLon, radius_m: f64, z: u8) -> Vec<TileId> {
 /// Whether segment `a`–`b` (tile units) meets the square of tile (`tx`, `ty`) grown by `eps`.
 fn segment_meets_tile(a: (f64, f64), b: (f64, f64), tx: f64, ty: f64, eps: f64) -> bool {
     let (lo, hi) = ([tx - eps, ty - eps], [tx + 1.0 + eps, ty + 1.0 + eps]);
-    let (p0, d) = ([a.0, a.1], [b.0 - a.0, b.1 - a.1]);
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for k in 0..2 {
-        for (p, q) in [(-d[k], p0[k] - lo[k]), (d[k], hi[k] - p0[k])] {
-            if p == 0.0 {
-                if q < 0.0 {
-                    return false;
-                }
-            } else {
-                let t = q / p;
-                if p < 0.0 {
-                    t0 = t0.max(t);
-                } else {
-                    t1 = t1.min(t);
-                }
-            }
-        }
-    }
-    t0 <= t1
+    super::raster::clip([a.0, a.1], [b.0, b.1], lo, hi).is_some()
 }
 
 /// The tiles at zoom `z` that the segments of `way` touch.

@@ -81,6 +81,40 @@ pub struct ScanInputs<'a> {
     pub d: &'a [f32],
 }
 
+/// Owned copies of the inputs of a selective scan, in the layouts of [`ScanInputs`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanBuffers {
+    /// Sizes.
+    pub shape: ScanShape,
+    /// Input sequence u.
+    pub u: Vec<f32>,
+    /// Step sizes Δ.
+    pub delta: Vec<f32>,
+    /// State matrix A.
+    pub a: Vec<f32>,
+    /// Input projection B_t.
+    pub b: Vec<f32>,
+    /// Output projection C_t.
+    pub c: Vec<f32>,
+    /// Skip D.
+    pub d: Vec<f32>,
+}
+
+impl ScanBuffers {
+    /// The buffers borrowed as kernel inputs.
+    pub fn view(&self) -> ScanInputs<'_> {
+        ScanInputs {
+            shape: self.shape,
+            u: &self.u,
+            delta: &self.delta,
+            a: &self.a,
+            b: &self.b,
+            c: &self.c,
+            d: &self.d,
+        }
+    }
+}
+
 /// Gradients of a selective scan with respect to every input, in the inputs' layouts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScanGrads {

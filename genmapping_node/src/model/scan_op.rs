@@ -18,7 +18,7 @@ use burn::backend::{Autodiff, Backend, DispatchKindConversion, DispatchTensor, T
 use burn::tensor::{Tensor, TensorData};
 use thiserror::Error;
 
-use super::scan::{ScanError, ScanInputs, ScanShape, selective_scan, selective_scan_backward};
+use super::scan::{ScanBuffers, ScanError, ScanShape, selective_scan, selective_scan_backward};
 
 /// Why the scan op could not run.
 #[derive(Debug, Error)]
@@ -96,32 +96,6 @@ impl ScanTensors {
     }
 }
 
-/// Host copies of the inputs: the kernel's buffers, and the state of the backward node.
-#[derive(Debug, Clone)]
-struct HostInputs {
-    shape: ScanShape,
-    u: Vec<f32>,
-    delta: Vec<f32>,
-    a: Vec<f32>,
-    b: Vec<f32>,
-    c: Vec<f32>,
-    d: Vec<f32>,
-}
-
-impl HostInputs {
-    fn view(&self) -> ScanInputs<'_> {
-        ScanInputs {
-            shape: self.shape,
-            u: &self.u,
-            delta: &self.delta,
-            a: &self.a,
-            b: &self.b,
-            c: &self.c,
-            d: &self.d,
-        }
-    }
-}
-
 /// Reads a tensor back as f32 values in row-major order.
 fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, ScanOpError> {
     let read = |msg: String| ScanOpError::Read { name, msg };
@@ -130,8 +104,8 @@ fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, Sc
         .map_err(|e| read(format!("{e:?}")))
 }
 
-fn read_all(t: ScanTensors, shape: ScanShape) -> Result<HostInputs, ScanOpError> {
-    Ok(HostInputs {
+fn read_all(t: ScanTensors, shape: ScanShape) -> Result<ScanBuffers, ScanOpError> {
+    Ok(ScanBuffers {
         shape,
         u: host("u", t.u)?,
         delta: host("delta", t.delta)?,
@@ -219,7 +193,7 @@ where
     let (d, gd) = d.into_parts();
     let device = u.device();
     // The inner primitives as plain tensors, only to read them back synchronously.
-    let host = HostInputs {
+    let host = ScanBuffers {
         shape,
         u: host("u", Tensor::<3>::from_primitive::<B>(u))?,
         delta: host("delta", Tensor::<3>::from_primitive::<B>(delta))?,
@@ -292,9 +266,9 @@ where
     B: Backend,
     DispatchTensor: DispatchKindConversion<B>,
 {
-    type State = HostInputs;
+    type State = ScanBuffers;
 
-    fn backward(self, ops: Ops<HostInputs, 6>, grads: &mut Gradients, _: &mut Checkpointer) {
+    fn backward(self, ops: Ops<ScanBuffers, 6>, grads: &mut Gradients, _: &mut Checkpointer) {
         let dy = grads.consume::<B>(&ops.node);
         let device = dy.device();
         let host_in = ops.state;

@@ -19,46 +19,24 @@ impl Rng {
     }
 }
 
-struct Case {
-    shape: ScanShape,
-    u: Vec<f32>,
-    delta: Vec<f32>,
-    a: Vec<f32>,
-    b: Vec<f32>,
-    c: Vec<f32>,
-    d: Vec<f32>,
-}
-
-impl Case {
-    fn random(shape: ScanShape, seed: u64) -> Self {
-        let mut r = Rng(seed);
-        Self {
-            shape,
-            u: r.vec(shape.seq_len(), -1.0, 1.0),
-            // softplus outputs of a lite block sit around 0.001–0.1 (dt_min/dt_max of Mamba).
-            delta: r.vec(shape.seq_len(), 0.001, 0.2),
-            a: r.vec(shape.a_len(), -8.0, -0.5),
-            b: r.vec(shape.bc_len(), -1.0, 1.0),
-            c: r.vec(shape.bc_len(), -1.0, 1.0),
-            d: r.vec(shape.total_channels(), -1.0, 1.0),
-        }
-    }
-    fn inputs(&self) -> ScanInputs<'_> {
-        ScanInputs {
-            shape: self.shape,
-            u: &self.u,
-            delta: &self.delta,
-            a: &self.a,
-            b: &self.b,
-            c: &self.c,
-            d: &self.d,
-        }
+/// Random inputs of `shape`, deterministic from `seed`.
+fn random(shape: ScanShape, seed: u64) -> ScanBuffers {
+    let mut r = Rng(seed);
+    ScanBuffers {
+        shape,
+        u: r.vec(shape.seq_len(), -1.0, 1.0),
+        // softplus outputs of a lite block sit around 0.001–0.1 (dt_min/dt_max of Mamba).
+        delta: r.vec(shape.seq_len(), 0.001, 0.2),
+        a: r.vec(shape.a_len(), -8.0, -0.5),
+        b: r.vec(shape.bc_len(), -1.0, 1.0),
+        c: r.vec(shape.bc_len(), -1.0, 1.0),
+        d: r.vec(shape.total_channels(), -1.0, 1.0),
     }
 }
 
 /// The recurrence exactly as written, one step at a time, in f64 with `f64::exp`.
 #[allow(clippy::needless_range_loop)]
-fn reference(case: &Case) -> Vec<f64> {
+fn reference(case: &ScanBuffers) -> Vec<f64> {
     let s = case.shape;
     let (l, n, e, k) = (s.len, s.state, s.channels, s.groups);
     let mut y = vec![0.0f64; s.seq_len()];
@@ -123,8 +101,8 @@ fn forward_matches_the_sequential_reference() {
             2,
         ),
     ] {
-        let case = Case::random(shape, seed);
-        let y = selective_scan(&case.inputs()).unwrap();
+        let case = random(shape, seed);
+        let y = selective_scan(&case.view()).unwrap();
         let want = reference(&case);
         let worst = y
             .iter()
@@ -136,16 +114,16 @@ fn forward_matches_the_sequential_reference() {
 }
 
 /// A scalar loss with a random weight per output, so every output's gradient matters.
-fn loss(case: &Case, w: &[f64]) -> f64 {
+fn loss(case: &ScanBuffers, w: &[f64]) -> f64 {
     reference(case).iter().zip(w).map(|(y, w)| y * w).sum()
 }
 
 fn check_gradient(
     name: &str,
-    case: &mut Case,
+    case: &mut ScanBuffers,
     w: &[f64],
     analytic: &[f32],
-    pick: fn(&mut Case) -> &mut Vec<f32>,
+    pick: fn(&mut ScanBuffers) -> &mut Vec<f32>,
     indices: &[usize],
 ) {
     for &i in indices {
@@ -169,13 +147,13 @@ fn check_gradient(
 }
 
 fn gradients_match(shape: ScanShape, seed: u64, samples: usize) {
-    let mut case = Case::random(shape, seed);
+    let mut case = random(shape, seed);
     let mut r = Rng(seed + 100);
     let w: Vec<f64> = (0..shape.seq_len())
         .map(|_| r.range(-1.0, 1.0) as f64)
         .collect();
     let dy: Vec<f32> = w.iter().map(|&v| v as f32).collect();
-    let grads = selective_scan_backward(&case.inputs(), &dy).unwrap();
+    let grads = selective_scan_backward(&case.view(), &dy).unwrap();
     let mut pick_idx = |len: usize| -> Vec<usize> {
         (0..samples)
             .map(|_| ((r.next() * len as f32) as usize).min(len - 1))
@@ -229,11 +207,11 @@ fn wrong_buffer_sizes_are_errors() {
         len: 10,
         state: 3,
     };
-    let case = Case::random(shape, 3);
-    let mut inp = case.inputs();
+    let case = random(shape, 3);
+    let mut inp = case.view();
     inp.b = &case.b[1..];
     let e = selective_scan(&inp).unwrap_err();
     assert_eq!((e.name, e.want), ("b", shape.bc_len()));
-    let e = selective_scan_backward(&case.inputs(), &[0.0; 3]).unwrap_err();
+    let e = selective_scan_backward(&case.view(), &[0.0; 3]).unwrap_err();
     assert_eq!(e.name, "dy");
 }

@@ -511,6 +511,131 @@ impl IpmLut {
     }
 }
 
+/// IPM as a gather table: every output cell is a weighted sum of at most `taps` source values,
+/// so a tensor library can run (and differentiate) it as one gather and one sum.
+///
+/// The source is the cameras' maps concatenated in rig order, each [h, w] row-major (one
+/// channel; every channel uses the same table). Weights already include the bilinear factors
+/// and the 1/n mean over the cameras that see the cell; unused slots have weight 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SparseIpm {
+    /// Output cells (grid rows · cols).
+    pub cells: usize,
+    /// Slots per cell K.
+    pub taps: usize,
+    /// Length of the concatenated source (Σ h·w over cameras).
+    pub source_len: usize,
+    /// Tensor of shape [K, cells]: index into the source.
+    pub index: Vec<u32>,
+    /// Tensor of shape [K, cells]: weight of that source value.
+    pub weight: Vec<f32>,
+    /// Tensor of shape [cells]: how many of the present cameras see each cell.
+    pub count: Vec<u8>,
+}
+
+impl SparseIpm {
+    /// The same table with the grid mirrored top to bottom (y → −y on a grid symmetric about
+    /// y = 0): output row r takes what row `rows − 1 − r` took.
+    pub fn flip_rows(&self, rows: usize) -> Self {
+        let cols = self.cells / rows.max(1);
+        let mut out = self.clone();
+        for k in 0..self.taps {
+            for r in 0..rows {
+                let src = k * self.cells + (rows - 1 - r) * cols;
+                let dst = k * self.cells + r * cols;
+                out.index[dst..dst + cols].copy_from_slice(&self.index[src..src + cols]);
+                out.weight[dst..dst + cols].copy_from_slice(&self.weight[src..src + cols]);
+            }
+        }
+        for r in 0..rows {
+            let (src, dst) = ((rows - 1 - r) * cols, r * cols);
+            out.count[dst..dst + cols].copy_from_slice(&self.count[src..src + cols]);
+        }
+        out
+    }
+
+    /// Applies the table to a one-channel source in plain Rust (the reference for the tensor
+    /// form, and what tests compare against).
+    pub fn apply(&self, source: &[f32]) -> Vec<f32> {
+        let mut out = vec![0.0f32; self.cells];
+        for k in 0..self.taps {
+            let idx = &self.index[k * self.cells..(k + 1) * self.cells];
+            let w = &self.weight[k * self.cells..(k + 1) * self.cells];
+            for (o, (&i, &w)) in out.iter_mut().zip(idx.iter().zip(w)) {
+                if w != 0.0 {
+                    *o += w * source[i as usize];
+                }
+            }
+        }
+        out
+    }
+}
+
+impl IpmLut {
+    /// The table as a [`SparseIpm`] over the cameras marked present (rig order); a cell seen
+    /// only by absent cameras gets no taps, as in [`IpmLut::apply_maps`].
+    pub fn sparse(&self, present: &[bool]) -> SparseIpm {
+        let is_present = |ci: usize| present.get(ci).copied().unwrap_or(false);
+        let mut offsets = Vec::with_capacity(self.cameras.len());
+        let mut source_len = 0usize;
+        for lut in &self.cameras {
+            offsets.push(source_len);
+            source_len += lut.camera.model.width as usize * lut.camera.model.height as usize;
+        }
+        let n = self.grid.len();
+        let mut count = vec![0u8; n];
+        let mut max_cams = 0usize;
+        for (cell, c) in count.iter_mut().enumerate() {
+            let taps =
+                &self.merged[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
+            let k = taps
+                .iter()
+                .filter(|(ci, _)| is_present(*ci as usize))
+                .count();
+            *c = k.min(255) as u8;
+            max_cams = max_cams.max(k);
+        }
+        let taps = 4 * max_cams.max(1);
+        let mut index = vec![0u32; taps * n];
+        let mut weight = vec![0.0f32; taps * n];
+        for cell in 0..n {
+            let k = count[cell] as usize;
+            if k == 0 {
+                continue;
+            }
+            let inv = 1.0 / k as f32;
+            let cell_taps =
+                &self.merged[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
+            let mut slot = 0;
+            for &(ci, t) in cell_taps {
+                if !is_present(ci as usize) {
+                    continue;
+                }
+                let base = (offsets[ci as usize] + t.offset as usize) as u32;
+                let corners = [
+                    (base, (1.0 - t.wx) * (1.0 - t.wy)),
+                    (base + t.dx, t.wx * (1.0 - t.wy)),
+                    (base + t.dy, (1.0 - t.wx) * t.wy),
+                    (base + t.dx + t.dy, t.wx * t.wy),
+                ];
+                for (i, w) in corners {
+                    index[slot * n + cell] = i;
+                    weight[slot * n + cell] = w * inv;
+                    slot += 1;
+                }
+            }
+        }
+        SparseIpm {
+            cells: n,
+            taps,
+            source_len,
+            index,
+            weight,
+            count,
+        }
+    }
+}
+
 /// Keeps an [`IpmLut`] per grid and rebuilds only the cameras whose calibration or pose change.
 #[derive(Debug, Default)]
 pub struct IpmCache {

@@ -462,3 +462,50 @@ fn plane_height_moves_the_footprint() {
     assert!((a - (1.0 + 1.5 / 0.45)).abs() < 0.16, "{a}");
     assert!((b - (1.0 + 1.0 / 0.45)).abs() < 0.16, "{b}");
 }
+
+#[test]
+fn sparse_table_equals_feature_ipm_with_a_camera_absent() {
+    // The gather table is what the network runs; it must give exactly what apply_maps gives,
+    // also when a camera is missing and the others take over its cells.
+    let rig = rig("nuscenes").resized(&[(22, 8); 6]).unwrap();
+    let grid = BevGrid::default().downsampled(8);
+    let lut = IpmLut::build(&rig, &grid, 0.0);
+    let maps: Vec<Vec<f32>> = (0..rig.cameras.len())
+        .map(|k| {
+            (0..8 * 22)
+                .map(|i| (i * 7 + k * 131) as f32 % 17.0)
+                .collect()
+        })
+        .collect();
+    let present = [true, false, true, true, true, true];
+    let views: Vec<_> = maps
+        .iter()
+        .zip(present)
+        .map(|(m, p)| {
+            p.then_some(MapView {
+                channels: 1,
+                height: 8,
+                width: 22,
+                data: m,
+            })
+        })
+        .collect();
+    let reference = lut.apply_maps(&views).unwrap();
+    let sparse = lut.sparse(&present);
+    assert_eq!(sparse.count, reference.count);
+    assert_eq!(sparse.source_len, 6 * 8 * 22);
+    let source: Vec<f32> = maps.concat();
+    let out = sparse.apply(&source);
+    for (cell, (a, b)) in out.iter().zip(&reference.data).enumerate() {
+        assert!((a - b).abs() < 1e-4, "cell {cell}: {a} vs {b}");
+    }
+    // Mirrored table = mirrored output.
+    let flipped = sparse.flip_rows(grid.rows).apply(&source);
+    for r in 0..grid.rows {
+        for c in 0..grid.cols {
+            let a = flipped[r * grid.cols + c];
+            let b = out[(grid.rows - 1 - r) * grid.cols + c];
+            assert_eq!(a, b, "row {r} col {c}");
+        }
+    }
+}

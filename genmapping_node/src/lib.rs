@@ -15,4 +15,5 @@ pub mod osm;
 pub mod params;
 pub mod ros;
 pub mod sim;
+pub mod train;
 pub mod vectorize;

@@ -1,0 +1,270 @@
+//! [`MapModel`]: the network behind a plain-data face. The pipeline hands it a rig, the camera
+//! images and the OSM raster, and gets class probabilities back; no Burn type crosses it.
+
+use std::path::Path;
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::activation::softmax;
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
+
+use super::ModelError;
+use super::config::{FEATURE_STRIDE, NetworkConfig};
+use super::gather::BevGather;
+use super::input::{FrameInputs, InputTables, prepare};
+use super::network::{GenMapping, NetworkInput};
+use crate::geometry::Rig;
+use crate::grid::BevGrid;
+use crate::ipm::RgbView;
+use crate::osm::OsmRaster;
+
+/// The weights built into the binaries (`params/weights/genmapping_lite.bpk`), if any.
+pub const EMBEDDED_WEIGHTS: Option<&[u8]> = None;
+
+/// What the network predicts for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The grid.
+    pub grid: BevGrid,
+    /// Class probabilities [4, rows, cols] (softmax; background, divider, ped_crossing,
+    /// boundary).
+    pub probs: Vec<f32>,
+    /// Cameras that see each cell [rows, cols]; 0 marks cells no camera sees.
+    pub count: Vec<u8>,
+    /// The IPM image fed to the network [rows, cols, 3], RGB8, for debugging.
+    pub ipm_rgb: Vec<u8>,
+    /// Milliseconds preparing the inputs (IPM, resizing, tables).
+    pub prepare_ms: f64,
+    /// Milliseconds in the network.
+    pub forward_ms: f64,
+}
+
+/// A GenMapping network ready to infer on a plain (non-autodiff) device.
+#[derive(Debug)]
+pub struct MapModel {
+    net: GenMapping,
+    config: NetworkConfig,
+    device: Device,
+    grid: BevGrid,
+    plane_height: f64,
+    tables: InputTables,
+}
+
+impl MapModel {
+    /// A model from a network already built (e.g. by training).
+    pub fn from_network(
+        config: NetworkConfig,
+        net: GenMapping,
+        grid: BevGrid,
+        device: Device,
+    ) -> Self {
+        Self {
+            net,
+            config,
+            device,
+            grid,
+            plane_height: 0.0,
+            tables: InputTables::new(),
+        }
+    }
+
+    /// A model with fresh (untrained) weights, for timing and shape checks.
+    pub fn untrained(config: NetworkConfig) -> Self {
+        let device = Device::default();
+        let net = GenMapping::new(&config, &device);
+        Self::from_network(config, net, BevGrid::default(), device)
+    }
+
+    /// Parameter counts per branch.
+    pub fn param_counts(&self) -> super::network::ParamCounts {
+        self.net.param_counts()
+    }
+
+    /// The module tree, one line per layer.
+    pub fn describe(&self) -> String {
+        self.net.to_string()
+    }
+
+    /// Loads `config` (`lite`, `paper` or a YAML path) with `weights` (a burnpack file), or the
+    /// embedded default weights when `weights` is `None`.
+    pub fn load(config: &str, weights: Option<&Path>) -> Result<Self, ModelError> {
+        let cfg = NetworkConfig::named(config)?;
+        let device = Device::default();
+        let net = GenMapping::new(&cfg, &device);
+        let net = match weights {
+            Some(path) => load_weights_file(net, path)?,
+            None => {
+                let bytes = EMBEDDED_WEIGHTS.ok_or_else(|| ModelError::Weights {
+                    source_name: "embedded".into(),
+                    reason: "no default weights are built into this binary; pass a weights file"
+                        .into(),
+                })?;
+                load_weights_bytes(net, bytes, "embedded")?
+            }
+        };
+        Ok(Self::from_network(cfg, net, BevGrid::default(), device))
+    }
+
+    /// Predicts on another grid and ground-plane height from now on.
+    pub fn set_grid(&mut self, grid: BevGrid, plane_height: f64) {
+        if grid != self.grid || plane_height != self.plane_height {
+            self.grid = grid;
+            self.plane_height = plane_height;
+            self.tables = InputTables::new();
+        }
+    }
+
+    /// The network configuration.
+    pub fn config(&self) -> &NetworkConfig {
+        &self.config
+    }
+
+    /// The grid predictions are made on.
+    pub fn grid(&self) -> &BevGrid {
+        &self.grid
+    }
+
+    /// The network itself.
+    pub fn network(&self) -> &GenMapping {
+        &self.net
+    }
+
+    /// Predicts one frame: `images` in rig order (`None`: missing), each at its camera's size in
+    /// `rig`; `osm` on the model's grid or `None` for an empty prior.
+    pub fn predict(
+        &mut self,
+        rig: &Rig,
+        images: &[Option<RgbView<'_>>],
+        osm: Option<&OsmRaster>,
+    ) -> Result<Prediction, ModelError> {
+        let t0 = Instant::now();
+        let inputs = prepare(
+            &self.config,
+            &self.grid,
+            self.plane_height,
+            rig,
+            images,
+            osm,
+            &mut self.tables,
+            false,
+        )?;
+        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        let probs = self.forward_probs(&inputs)?;
+        let forward_ms = t1.elapsed().as_secs_f64() * 1e3;
+        let ipm_rgb = denormalize_ipm(&inputs);
+        Ok(Prediction {
+            grid: self.grid,
+            probs,
+            count: inputs.count,
+            ipm_rgb,
+            prepare_ms,
+            forward_ms,
+        })
+    }
+
+    /// Class probabilities [4, rows, cols] for prepared inputs.
+    pub fn forward_probs(&self, inputs: &FrameInputs) -> Result<Vec<f32>, ModelError> {
+        let logits = self
+            .net
+            .forward(to_network_input(&[inputs], &self.device))?
+            .logits;
+        softmax(logits, 1)
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| ModelError::Readback(format!("{e:?}")))
+    }
+}
+
+/// Uploads prepared frames as one batch (all from the same rig and config).
+pub fn to_network_input(frames: &[&FrameInputs], device: &Device) -> NetworkInput {
+    let b = frames.len();
+    let first = frames[0];
+    let (rows, cols) = (first.grid.rows, first.grid.cols);
+    let (w, h) = first.image_size;
+    let cams = first.cameras;
+    let cat = |f: &dyn Fn(&FrameInputs) -> &[f32]| -> Vec<f32> {
+        frames.iter().flat_map(|fr| f(fr).iter().copied()).collect()
+    };
+    let ipm = Tensor::<4>::from_data(
+        TensorData::new(cat(&|f| &f.ipm), [b, 3, rows, cols]),
+        device,
+    );
+    let osm = Tensor::<4>::from_data(
+        TensorData::new(cat(&|f| &f.osm), [b, 1, rows, cols]),
+        device,
+    );
+    let images = Tensor::<5>::from_data(
+        TensorData::new(cat(&|f| &f.images), [b, cams, 3, h, w]),
+        device,
+    );
+    let fine = first.grid.downsampled(FEATURE_STRIDE);
+    let tables: Vec<_> = frames.iter().map(|f| &f.feature_ipm).collect();
+    let feature_ipm = BevGather::new(&tables, fine.rows, fine.cols, device);
+    NetworkInput {
+        ipm,
+        osm,
+        images,
+        feature_ipm,
+    }
+}
+
+fn denormalize_ipm(inputs: &FrameInputs) -> Vec<u8> {
+    let n = inputs.grid.len();
+    let mut rgb = vec![0u8; n * 3];
+    for cell in 0..n {
+        if inputs.count[cell] == 0 {
+            continue;
+        }
+        for ch in 0..3 {
+            let v = inputs.ipm[ch * n + cell] * super::input::PIXEL_STD + super::input::PIXEL_MEAN;
+            rgb[cell * 3 + ch] = (v * 255.0).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    rgb
+}
+
+/// Loads a burnpack file into `net`; the error names the file and why it does not fit.
+pub fn load_weights_file(net: GenMapping, path: &Path) -> Result<GenMapping, ModelError> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::Weights {
+        source_name: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    load_weights_bytes(net, &bytes, &path.display().to_string())
+}
+
+/// Loads burnpack bytes into `net`.
+pub fn load_weights_bytes(
+    net: GenMapping,
+    bytes: &[u8],
+    source_name: &str,
+) -> Result<GenMapping, ModelError> {
+    let err = |reason: String| ModelError::Weights {
+        source_name: source_name.to_owned(),
+        reason,
+    };
+    // The burnpack reader trusts sizes in the header; a crafted file must not take the
+    // process down.
+    let record = std::panic::catch_unwind(|| {
+        ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
+    })
+    .map_err(|_| err("the burnpack reader panicked on this file".into()))?
+    .map_err(|e| err(format!("{e:?}")))?;
+    net.try_load_record(record)
+        .map_err(|e| err(format!("does not fit the network: {e:?}")))
+}
+
+/// Saves `net` to a burnpack file, through a temporary file and a rename.
+pub fn save_weights(net: &GenMapping, path: &Path) -> Result<(), ModelError> {
+    let err = |reason: String| ModelError::Weights {
+        source_name: path.display().to_string(),
+        reason,
+    };
+    let bytes = net
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| err(format!("{e:?}")))?;
+    crate::atomic::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
+}

@@ -1,0 +1,341 @@
+//! What the network is fed, prepared in plain Rust from one frame: the IPM image, the camera
+//! images at the config's size, the OSM raster and the gather tables of feature and map IPM.
+//! Training and inference both come through here, so they see exactly the same inputs.
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+use super::ModelError;
+use super::config::{FEATURE_STRIDE, NetworkConfig};
+use crate::geometry::Rig;
+use crate::grid::BevGrid;
+use crate::ipm::{IpmCache, RgbView, SparseIpm};
+use crate::osm::OsmRaster;
+
+/// Mean subtracted from every colour channel (values in [0, 1]).
+pub const PIXEL_MEAN: f32 = 0.45;
+/// Divisor after subtracting the mean.
+pub const PIXEL_STD: f32 = 0.25;
+
+/// The network's inputs for one frame, plain data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameInputs {
+    /// The BEV grid.
+    pub grid: BevGrid,
+    /// IPM image [3, rows, cols], normalized; 0 where no camera sees.
+    pub ipm: Vec<f32>,
+    /// Cameras that see each cell [rows, cols].
+    pub count: Vec<u8>,
+    /// OSM prior [rows, cols], 1 on road, else 0 (all 0 without a prior).
+    pub osm: Vec<f32>,
+    /// Camera images [cams, 3, h, w] at the config's size, normalized; 0 for a missing camera.
+    pub images: Vec<f32>,
+    /// Cameras in the rig.
+    pub cameras: usize,
+    /// Size of each image (width, height).
+    pub image_size: (usize, usize),
+    /// Gather table of feature IPM onto the grid at 1/8 resolution.
+    pub feature_ipm: SparseIpm,
+    /// Gather table of map IPM (config-size perspective maps → the full grid), for CVML.
+    pub map_ipm: Option<SparseIpm>,
+}
+
+impl FrameInputs {
+    /// Mirrors everything BEV top to bottom (y → −y), as Bidirectional Data Augmentation's
+    /// flip does; the camera images are untouched, the tables see to their placement.
+    pub fn flip_rows(&mut self) {
+        let (rows, cols) = (self.grid.rows, self.grid.cols);
+        flip_plane_rows(&mut self.ipm, rows, cols);
+        flip_plane_rows(&mut self.count, rows, cols);
+        flip_plane_rows(&mut self.osm, rows, cols);
+        let fine = self.grid.downsampled(FEATURE_STRIDE);
+        self.feature_ipm = self.feature_ipm.flip_rows(fine.rows);
+        if let Some(m) = &self.map_ipm {
+            self.map_ipm = Some(m.flip_rows(rows));
+        }
+    }
+}
+
+/// Mirrors every [rows, cols] plane of a [.., rows, cols] buffer top to bottom.
+pub fn flip_plane_rows<T: Copy>(data: &mut [T], rows: usize, cols: usize) {
+    for plane in data.chunks_mut(rows * cols) {
+        for r in 0..rows / 2 {
+            let (top, bottom) = plane.split_at_mut((rows - 1 - r) * cols);
+            top[r * cols..(r + 1) * cols].swap_with_slice(&mut bottom[..cols]);
+        }
+    }
+}
+
+/// The rig turned by `theta` about the vertical axis of `base_link`: its IPM shows the ground
+/// rotated by `theta` (the rotation half of BiDA's forward augmentation).
+pub fn rotate_rig(rig: &Rig, theta: f64) -> Rig {
+    let turn = Isometry3::from_parts(
+        nalgebra::Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    );
+    let mut out = rig.clone();
+    for cam in &mut out.cameras {
+        cam.base_link_from_camera = turn * cam.base_link_from_camera;
+    }
+    out
+}
+
+/// The look-up tables behind [`prepare`], kept between frames so a steady rig costs nothing.
+#[derive(Debug, Default)]
+pub struct InputTables {
+    image: IpmCache,
+    feature: IpmCache,
+    map: IpmCache,
+}
+
+impl InputTables {
+    /// Empty tables; the first frame builds them.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Prepares one frame: `images` in rig order (`None`: missing camera), each at its camera's
+/// size in `rig`; `osm` on the same grid.
+#[allow(clippy::too_many_arguments)]
+pub fn prepare(
+    cfg: &NetworkConfig,
+    grid: &BevGrid,
+    plane_height: f64,
+    rig: &Rig,
+    images: &[Option<RgbView<'_>>],
+    osm: Option<&OsmRaster>,
+    tables: &mut InputTables,
+    with_map_ipm: bool,
+) -> Result<FrameInputs, ModelError> {
+    let n = rig.cameras.len();
+    if images.len() != n {
+        return Err(ModelError::Input(format!(
+            "{} images for a rig of {n} cameras",
+            images.len()
+        )));
+    }
+    if n == 0 {
+        return Err(ModelError::Input("the rig has no cameras".into()));
+    }
+    let cells = grid.len();
+    // Image IPM at the cameras' own resolution.
+    let ipm_img = tables
+        .image
+        .get(rig, grid, plane_height)
+        .apply_rgb(images)?;
+    let mut ipm = vec![0.0f32; 3 * cells];
+    for cell in 0..cells {
+        if ipm_img.count[cell] == 0 {
+            continue;
+        }
+        for ch in 0..3 {
+            ipm[ch * cells + cell] = normalize(ipm_img.rgb[cell * 3 + ch]);
+        }
+    }
+    let osm_plane = match osm {
+        Some(r) => {
+            if r.grid != *grid {
+                return Err(ModelError::Input(format!(
+                    "OSM raster grid {}x{} differs from the model grid {}x{}",
+                    r.grid.cols, r.grid.rows, grid.cols, grid.rows
+                )));
+            }
+            r.data
+                .iter()
+                .map(|&v| if v > 0 { 1.0 } else { 0.0 })
+                .collect()
+        }
+        None => vec![0.0; cells],
+    };
+    // Camera images at the config size.
+    let (w, h) = (cfg.camera_width, cfg.camera_height);
+    let mut cams = vec![0.0f32; n * 3 * h * w];
+    let present: Vec<bool> = images.iter().map(Option::is_some).collect();
+    for (k, img) in images.iter().enumerate() {
+        if let Some(img) = img {
+            resize_area(img, w, h, &mut cams[k * 3 * h * w..(k + 1) * 3 * h * w]);
+        }
+    }
+    let small = rig
+        .resized(&vec![(w as u32, h as u32); n])
+        .map_err(|e| ModelError::Input(e.to_string()))?;
+    let (fw, fh) = (w / FEATURE_STRIDE, h / FEATURE_STRIDE);
+    let feat_rig = small
+        .resized(&vec![(fw as u32, fh as u32); n])
+        .map_err(|e| ModelError::Input(e.to_string()))?;
+    let fine = grid.downsampled(FEATURE_STRIDE);
+    let feature_ipm = tables
+        .feature
+        .get(&feat_rig, &fine, plane_height)
+        .sparse(&present);
+    let map_ipm = with_map_ipm.then(|| tables.map.get(&small, grid, plane_height).sparse(&present));
+    Ok(FrameInputs {
+        grid: *grid,
+        ipm,
+        count: ipm_img.count,
+        osm: osm_plane,
+        images: cams,
+        cameras: n,
+        image_size: (w, h),
+        feature_ipm,
+        map_ipm,
+    })
+}
+
+fn normalize(v: u8) -> f32 {
+    (f32::from(v) / 255.0 - PIXEL_MEAN) / PIXEL_STD
+}
+
+/// Area-averaging resize of an RGB8 image into a normalized [3, h, w] buffer: every output
+/// pixel is the mean of the source pixels under it, so pixel centres follow DESIGN.md's rule
+/// `u′ = (u + 0.5)·s − 0.5` and nothing aliases when shrinking 1600×900 to 176×64.
+pub fn resize_area(img: &RgbView<'_>, w: usize, h: usize, out: &mut [f32]) {
+    let spans = |src: usize, dst: usize| -> Vec<(usize, usize)> {
+        (0..dst)
+            .map(|j| {
+                let a = j * src / dst;
+                let b = ((j + 1) * src).div_ceil(dst).max(a + 1).min(src);
+                (a, b)
+            })
+            .collect()
+    };
+    let xs = spans(img.width, w);
+    let ys = spans(img.height, h);
+    let plane = w * h;
+    for (oy, &(y0, y1)) in ys.iter().enumerate() {
+        for (ox, &(x0, x1)) in xs.iter().enumerate() {
+            let mut acc = [0u32; 3];
+            for y in y0..y1 {
+                let row = &img.data[(y * img.width + x0) * 3..(y * img.width + x1) * 3];
+                for px in row.chunks_exact(3) {
+                    acc[0] += u32::from(px[0]);
+                    acc[1] += u32::from(px[1]);
+                    acc[2] += u32::from(px[2]);
+                }
+            }
+            let inv = 1.0 / (255.0 * ((y1 - y0) * (x1 - x0)) as f32);
+            for ch in 0..3 {
+                out[ch * plane + oy * w + ox] = (acc[ch] as f32 * inv - PIXEL_MEAN) / PIXEL_STD;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn rig() -> Rig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml");
+        Rig::load(&path).unwrap()
+    }
+
+    #[test]
+    fn area_resize_averages_blocks() {
+        // 4×2 image, left half 0, right half 255 → 2×1 image [0, 255] before normalization.
+        let mut data = vec![0u8; 4 * 2 * 3];
+        for y in 0..2 {
+            for x in 2..4 {
+                for c in 0..3 {
+                    data[(y * 4 + x) * 3 + c] = 255;
+                }
+            }
+        }
+        let view = RgbView {
+            width: 4,
+            height: 2,
+            data: &data,
+        };
+        let mut out = vec![0.0; 3 * 2];
+        resize_area(&view, 2, 1, &mut out);
+        let lo = (0.0 - PIXEL_MEAN) / PIXEL_STD;
+        let hi = (1.0 - PIXEL_MEAN) / PIXEL_STD;
+        for c in 0..3 {
+            assert!((out[c * 2] - lo).abs() < 1e-6);
+            assert!((out[c * 2 + 1] - hi).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn flipping_twice_is_the_identity_and_mirrors_rows() {
+        let mut v: Vec<u32> = (0..2 * 3 * 4).collect();
+        let orig = v.clone();
+        flip_plane_rows(&mut v, 3, 4);
+        assert_eq!(&v[0..4], &orig[8..12]);
+        assert_eq!(&v[12..16], &orig[20..24]);
+        flip_plane_rows(&mut v, 3, 4);
+        assert_eq!(v, orig);
+    }
+
+    #[test]
+    fn rotating_the_rig_rotates_the_footprint() {
+        // A quarter turn maps the front camera's cells (x > 0, y ≈ 0) to the left (y > 0).
+        let rig = rig();
+        let grid = BevGrid::default();
+        let turned = rotate_rig(&rig, std::f64::consts::FRAC_PI_2);
+        let lut = crate::ipm::IpmLut::build(&turned, &grid, 0.0);
+        let front = rig
+            .cameras
+            .iter()
+            .position(|c| c.model.name == "CAM_FRONT")
+            .unwrap();
+        let mut present = vec![false; rig.cameras.len()];
+        present[front] = true;
+        let t = lut.sparse(&present);
+        let (mut sy, mut sx, mut k) = (0.0, 0.0, 0.0);
+        for r in 0..grid.rows {
+            for c in 0..grid.cols {
+                if t.count[r * grid.cols + c] > 0 {
+                    let (x, y) = grid.cell_center(r, c);
+                    sx += x;
+                    sy += y;
+                    k += 1.0;
+                }
+            }
+        }
+        assert!(k > 100.0);
+        assert!(
+            sy / k > 5.0 && (sx / k).abs() < 3.0,
+            "mean {} {}",
+            sx / k,
+            sy / k
+        );
+    }
+
+    #[test]
+    fn prepare_checks_counts_and_marks_missing_cameras() {
+        let rig = rig();
+        let cfg = NetworkConfig::named("lite").unwrap();
+        let grid = BevGrid::default();
+        let mut tables = InputTables::new();
+        let img = vec![128u8; 1600 * 900 * 3];
+        let view = RgbView {
+            width: 1600,
+            height: 900,
+            data: &img,
+        };
+        let mut images = vec![Some(view); 6];
+        images[2] = None;
+        let inp = prepare(&cfg, &grid, 0.0, &rig, &images, None, &mut tables, true).unwrap();
+        assert_eq!(inp.images.len(), 6 * 3 * 64 * 176);
+        let plane = 3 * 64 * 176;
+        assert!(inp.images[2 * plane..3 * plane].iter().all(|&v| v == 0.0));
+        assert!(inp.images[..plane].iter().all(|&v| v != 0.0));
+        assert_eq!(inp.feature_ipm.cells, 25 * 50);
+        assert_eq!(inp.map_ipm.as_ref().unwrap().cells, grid.len());
+        let err = prepare(
+            &cfg,
+            &grid,
+            0.0,
+            &rig,
+            &images[..5],
+            None,
+            &mut tables,
+            false,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("5 images"), "{err}");
+    }
+}

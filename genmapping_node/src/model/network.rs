@@ -1,0 +1,359 @@
+//! The whole GenMapping network (paper §III-B, DESIGN.md "The network"): a VM-UNet over the IPM
+//! image, the ERFNet perspective branch and the OSM prior branch, joined by Triple-Enhanced
+//! Merging between the encoder and the decoder.
+
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::module::avg_pool2d;
+use burn::tensor::ops::{AvgPoolOptions, PadMode};
+use burn::tensor::{Device, Tensor};
+
+use super::ModelError;
+use super::config::{DEEPEST_STRIDE, FEATURE_STRIDE, NetworkConfig};
+use super::gather::BevGather;
+use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
+use super::prior::{PriorBranch, PriorBranchConfig};
+use super::vss::{VssBlock, VssBlockConfig};
+
+/// Output classes: background, divider, ped_crossing, boundary.
+pub const CLASSES: usize = 4;
+
+/// Classes of the perspective road map `M_pv`: background, marking.
+pub const PV_CLASSES: usize = 2;
+
+/// `CB`: a 1×1 convolution, ReLU and BatchNorm (paper Eq. 8–10).
+#[derive(Module, Debug)]
+pub struct ConvBlock {
+    /// The 1×1 convolution.
+    pub conv: Conv2d,
+    /// Normalization after the activation.
+    pub norm: BatchNorm,
+}
+
+impl ConvBlock {
+    fn new(cin: usize, cout: usize, device: &Device) -> Self {
+        Self {
+            conv: Conv2dConfig::new([cin, cout], [1, 1]).init(device),
+            norm: BatchNormConfig::new(cout).init(device),
+        }
+    }
+
+    /// [B, cin, H, W] → [B, cout, H, W].
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.norm.forward(relu(self.conv.forward(x)))
+    }
+}
+
+/// 2×2 patch merging: [B, H, W, C] → [B, H/2, W/2, 2C].
+#[derive(Module, Debug)]
+pub struct PatchMerging {
+    /// LayerNorm over the 4C concatenated channels.
+    pub norm: LayerNorm,
+    /// 4C → 2C.
+    pub reduce: Linear,
+}
+
+impl PatchMerging {
+    fn new(c: usize, device: &Device) -> Self {
+        Self {
+            norm: LayerNormConfig::new(4 * c).init(device),
+            reduce: LinearConfig::new(4 * c, 2 * c)
+                .with_bias(false)
+                .init(device),
+        }
+    }
+
+    /// Halves the resolution, doubles the channels.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let [b, h, w, c] = x.dims();
+        let x = x
+            .reshape([b, h / 2, 2, w / 2, 2, c])
+            .permute([0, 1, 3, 2, 4, 5])
+            .reshape([b, h / 2, w / 2, 4 * c]);
+        self.reduce.forward(self.norm.forward(x))
+    }
+}
+
+/// Patch expanding by `p`: [B, H, W, C] → [B, pH, pW, C·2/p²·…] (see `out`).
+#[derive(Module, Debug)]
+pub struct PatchExpand {
+    /// C → p²·out.
+    pub expand: Linear,
+    /// LayerNorm over the output channels.
+    pub norm: LayerNorm,
+    /// Upsampling factor p.
+    pub factor: usize,
+    /// Output channels.
+    pub out: usize,
+}
+
+impl PatchExpand {
+    fn new(c: usize, factor: usize, out: usize, device: &Device) -> Self {
+        Self {
+            expand: LinearConfig::new(c, factor * factor * out)
+                .with_bias(false)
+                .init(device),
+            norm: LayerNormConfig::new(out).init(device),
+            factor,
+            out,
+        }
+    }
+
+    /// Multiplies the resolution by the factor.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let [b, h, w, _] = x.dims();
+        let p = self.factor;
+        let x = self
+            .expand
+            .forward(x)
+            .reshape([b, h, w, p, p, self.out])
+            .permute([0, 1, 3, 2, 4, 5])
+            .reshape([b, h * p, w * p, self.out]);
+        self.norm.forward(x)
+    }
+}
+
+/// One stage of VSS blocks (channels last).
+#[derive(Module, Debug)]
+pub struct VssStage {
+    /// The blocks, in order.
+    pub blocks: Vec<VssBlock>,
+}
+
+impl VssStage {
+    fn new(dim: usize, depth: usize, cfg: &NetworkConfig, device: &Device) -> Self {
+        Self {
+            blocks: (0..depth)
+                .map(|_| {
+                    VssBlockConfig::new(dim)
+                        .with_d_state(cfg.d_state)
+                        .with_expand(cfg.expand)
+                        .init(device)
+                })
+                .collect(),
+        }
+    }
+
+    fn forward(&self, mut x: Tensor<4>) -> Result<Tensor<4>, ModelError> {
+        for b in &self.blocks {
+            x = b.forward(x)?;
+        }
+        Ok(x)
+    }
+}
+
+/// The perspective branch with the `L_d` that brings its IPM'd features to the deepest scale.
+#[derive(Module, Debug)]
+pub struct PerspectiveFusion {
+    /// ERFNet over every camera.
+    pub branch: PerspectiveBranch,
+    /// The convolution of `L_d` (after 4×4 average pooling): C_pv → 8·dim.
+    pub reduce: Conv2d,
+    /// `CB([F_ms, Pad(L_d(IPM(F_pv)))])`.
+    pub merge: ConvBlock,
+}
+
+/// The GenMapping network.
+#[derive(Module, Debug)]
+pub struct GenMapping {
+    /// Patch embedding: 4×4 conv, stride 4, 3 → dim.
+    pub patch_embed: Conv2d,
+    /// LayerNorm after the embedding.
+    pub embed_norm: LayerNorm,
+    /// Encoder stages at strides 4, 8, 16, 32.
+    pub encoder: Vec<VssStage>,
+    /// Merging between encoder stages.
+    pub merges: Vec<PatchMerging>,
+    /// Sparse prior branch and `CB(F_en + F_o)`.
+    pub prior: Option<PriorBranch>,
+    /// `CB` of the shallow merge.
+    pub prior_merge: Option<ConvBlock>,
+    /// Dense perspective branch and its merge.
+    pub perspective: Option<PerspectiveFusion>,
+    /// Decoder stages at strides 32, 16, 8, 4.
+    pub decoder: Vec<VssStage>,
+    /// Expanding between decoder stages.
+    pub expands: Vec<PatchExpand>,
+    /// ×4 expanding back to the IPM resolution.
+    pub final_expand: PatchExpand,
+    /// Class logits.
+    pub head: Linear,
+}
+
+/// The network's inputs for a batch.
+#[derive(Debug, Clone)]
+pub struct NetworkInput {
+    /// IPM image [B, 3, rows, cols], normalized.
+    pub ipm: Tensor<4>,
+    /// OSM raster [B, 1, rows, cols], 0 or 1.
+    pub osm: Tensor<4>,
+    /// Camera images [B, cams, 3, h, w] at the config's size, normalized.
+    pub images: Tensor<5>,
+    /// Feature IPM onto the grid at 1/8 of the IPM resolution.
+    pub feature_ipm: BevGather,
+}
+
+/// The network's outputs.
+#[derive(Debug, Clone)]
+pub struct NetworkOutput {
+    /// BEV class logits `M_bev` [B, 4, rows, cols].
+    pub logits: Tensor<4>,
+    /// Perspective road-map logits `M_pv` [B, cams, 2, h, w], when the branch is on.
+    pub pv_logits: Option<Tensor<5>>,
+}
+
+impl GenMapping {
+    /// A network with fresh weights for `cfg`.
+    pub fn new(cfg: &NetworkConfig, device: &Device) -> Self {
+        let c = cfg.dim;
+        let widths = [c, 2 * c, 4 * c, 8 * c];
+        let deep = cfg.deep_channels();
+        let prior = cfg.use_prior.then(|| {
+            let [a, b, cc] = cfg.prior_d8;
+            let [d, e] = cfg.prior_d4;
+            PriorBranchConfig::new()
+                .with_d8([a, b, cc])
+                .with_d4([d, e, deep])
+                .init(device)
+        });
+        let perspective = cfg.use_perspective.then(|| {
+            let cpv = cfg.perspective_widths[2];
+            PerspectiveFusion {
+                branch: PerspectiveBranchConfig::new()
+                    .with_widths(cfg.perspective_widths)
+                    .with_stage2_blocks(cfg.perspective_stage2_blocks)
+                    .with_stage3_dilations(cfg.perspective_stage3_dilations.clone())
+                    .with_dropout2(cfg.perspective_dropout[0])
+                    .with_dropout3(cfg.perspective_dropout[1])
+                    .with_classes(PV_CLASSES)
+                    .init(device),
+                reduce: Conv2dConfig::new([cpv, deep], [1, 1]).init(device),
+                merge: ConvBlock::new(2 * deep, deep, device),
+            }
+        });
+        Self {
+            patch_embed: Conv2dConfig::new([3, c], [4, 4])
+                .with_stride([4, 4])
+                .init(device),
+            embed_norm: LayerNormConfig::new(c).init(device),
+            encoder: (0..4)
+                .map(|i| VssStage::new(widths[i], cfg.encoder_depths[i], cfg, device))
+                .collect(),
+            merges: (0..3)
+                .map(|i| PatchMerging::new(widths[i], device))
+                .collect(),
+            prior_merge: prior.is_some().then(|| ConvBlock::new(deep, deep, device)),
+            prior,
+            perspective,
+            decoder: (0..4)
+                .map(|i| VssStage::new(widths[3 - i], cfg.decoder_depths[i], cfg, device))
+                .collect(),
+            expands: (0..3)
+                .map(|i| PatchExpand::new(widths[3 - i], 2, widths[2 - i], device))
+                .collect(),
+            final_expand: PatchExpand::new(c, 4, c, device),
+            head: LinearConfig::new(c, CLASSES).init(device),
+        }
+    }
+
+    /// One forward pass.
+    pub fn forward(&self, input: NetworkInput) -> Result<NetworkOutput, ModelError> {
+        let [b, _, rows, cols] = input.ipm.dims();
+        let pad_to = |v: usize| v.div_ceil(DEEPEST_STRIDE) * DEEPEST_STRIDE;
+        let (pr, pc) = (pad_to(rows), pad_to(cols));
+        let pad = |t: Tensor<4>| t.pad((0, pc - cols, 0, pr - rows), PadMode::Constant(0.0));
+
+        // Principal encoder, channels last.
+        let x = self
+            .patch_embed
+            .forward(pad(input.ipm))
+            .permute([0, 2, 3, 1]);
+        let mut x = self.embed_norm.forward(x);
+        let mut skips = Vec::with_capacity(3);
+        for (i, stage) in self.encoder.iter().enumerate() {
+            x = stage.forward(x)?;
+            if i < 3 {
+                skips.push(x.clone());
+                x = self.merges[i].forward(x);
+            }
+        }
+        // Triple-Enhanced Merging at the deepest scale, channels first.
+        let mut deep = x.permute([0, 3, 1, 2]);
+        let [_, _, dh, dw] = deep.dims();
+        if let (Some(prior), Some(cb)) = (&self.prior, &self.prior_merge) {
+            let f_o = prior.forward(pad(input.osm));
+            deep = cb.forward(deep + f_o);
+        }
+        let mut pv_logits = None;
+        if let Some(pv) = &self.perspective {
+            let out = pv.branch.forward(input.images);
+            let f_pv = input.feature_ipm.apply(out.features); // [B, C_pv, rows/8, cols/8]
+            let pool = DEEPEST_STRIDE / FEATURE_STRIDE;
+            let pooled = avg_pool2d(f_pv, AvgPoolOptions::new([pool, pool]));
+            let reduced = pv.reduce.forward(pooled);
+            let [_, _, rh, rw] = reduced.dims();
+            let padded = reduced.pad(
+                (0, dw.saturating_sub(rw), 0, dh.saturating_sub(rh)),
+                PadMode::Constant(0.0),
+            );
+            let padded = padded.narrow(2, 0, dh).narrow(3, 0, dw);
+            deep = pv.merge.forward(Tensor::cat(vec![deep, padded], 1));
+            pv_logits = Some(out.logits);
+        }
+        // Decoder with skips.
+        let mut x = deep.permute([0, 2, 3, 1]);
+        for (i, stage) in self.decoder.iter().enumerate() {
+            x = stage.forward(x)?;
+            if i < 3 {
+                x = self.expands[i].forward(x) + skips[2 - i].clone();
+            }
+        }
+        let x = self.final_expand.forward(x);
+        let logits = self
+            .head
+            .forward(x)
+            .permute([0, 3, 1, 2])
+            .narrow(2, 0, rows)
+            .narrow(3, 0, cols);
+        debug_assert_eq!(logits.dims()[0], b);
+        Ok(NetworkOutput { logits, pv_logits })
+    }
+}
+
+/// Parameter counts of the network and of each branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ParamCounts {
+    /// Principal branch (embedding, encoder, decoder, head).
+    pub principal: usize,
+    /// Dense perspective branch including its `L_d` and merge.
+    pub perspective: usize,
+    /// Sparse prior branch including its merge.
+    pub prior: usize,
+}
+
+impl ParamCounts {
+    /// Sum over branches.
+    pub fn total(&self) -> usize {
+        self.principal + self.perspective + self.prior
+    }
+}
+
+impl GenMapping {
+    /// Parameters per branch.
+    pub fn param_counts(&self) -> ParamCounts {
+        let total = self.num_params();
+        let perspective = self.perspective.as_ref().map_or(0, |p| p.num_params());
+        let prior = self.prior.as_ref().map_or(0, |p| p.num_params())
+            + self.prior_merge.as_ref().map_or(0, |p| p.num_params());
+        ParamCounts {
+            principal: total - perspective - prior,
+            perspective,
+            prior,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,185 @@
+use std::path::Path;
+
+use burn::module::Module;
+use burn::tensor::Device;
+use rand::{Rng, SeedableRng};
+
+use super::*;
+use crate::geometry::Rig;
+use crate::grid::BevGrid;
+use crate::ipm::RgbView;
+use crate::model::infer::{load_weights_file, save_weights, to_network_input};
+use crate::model::input::{FrameInputs, InputTables, prepare};
+
+fn tiny() -> NetworkConfig {
+    let text = include_str!("../../../../params/models/lite.yaml")
+        .replace("name: lite", "name: tiny")
+        .replace("dim: 24", "dim: 8")
+        .replace("d_state: 8", "d_state: 4")
+        .replace("camera_width: 176", "camera_width: 48")
+        .replace("camera_height: 64", "camera_height: 24")
+        .replace(
+            "perspective_widths: [8, 16, 32]",
+            "perspective_widths: [4, 8, 16]",
+        )
+        .replace("prior_d8: [8, 16, 32]", "prior_d8: [4, 4, 4]")
+        .replace("prior_d4: [64, 128]", "prior_d4: [8, 8]");
+    NetworkConfig::parse(&text, "tiny").unwrap()
+}
+
+fn small_grid() -> BevGrid {
+    BevGrid::new([-12.0, 12.0], [-6.0, 6.0], 0.25).unwrap()
+}
+
+fn load_rig(name: &str, w: u32, h: u32) -> Rig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../params/rigs/{name}.yaml"));
+    let rig = Rig::load(&path).unwrap();
+    let n = rig.cameras.len();
+    rig.resized(&vec![(w, h); n]).unwrap()
+}
+
+fn random_images(n: usize, w: usize, h: usize, seed: u64) -> Vec<Vec<u8>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| (0..w * h * 3).map(|_| rng.random::<u8>()).collect())
+        .collect()
+}
+
+fn inputs(cfg: &NetworkConfig, rig: &Rig, imgs: &[Vec<u8>], w: usize, h: usize) -> FrameInputs {
+    let views: Vec<_> = imgs
+        .iter()
+        .map(|d| {
+            Some(RgbView {
+                width: w,
+                height: h,
+                data: d,
+            })
+        })
+        .collect();
+    let mut tables = InputTables::new();
+    prepare(
+        cfg,
+        &small_grid(),
+        0.0,
+        rig,
+        &views,
+        None,
+        &mut tables,
+        false,
+    )
+    .unwrap()
+}
+
+#[test]
+fn shapes_for_six_and_seven_camera_rigs() {
+    let device = Device::default();
+    let cfg = tiny();
+    let net = GenMapping::new(&cfg, &device);
+    for (rig, cams) in [("nuscenes", 6), ("argoverse2", 7)] {
+        let rig = load_rig(rig, 160, 90);
+        assert_eq!(rig.cameras.len(), cams);
+        let imgs = random_images(cams, 160, 90, 1);
+        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+        let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
+        let grid = small_grid();
+        assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
+        assert_eq!(
+            out.pv_logits.unwrap().dims(),
+            [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
+        );
+    }
+}
+
+#[test]
+fn a_rig_change_changes_the_feature_ipm_and_nothing_else() {
+    let device = Device::default();
+    let cfg = tiny();
+    let net = GenMapping::new(&cfg, &device);
+    let rig = load_rig("nuscenes", 160, 90);
+    let mut moved = rig.clone();
+    moved.cameras[1].base_link_from_camera.translation.vector.y += 0.8;
+    let imgs = random_images(6, 160, 90, 2);
+    let a = to_network_input(&[&inputs(&cfg, &rig, &imgs, 160, 90)], &device);
+    let b = to_network_input(&[&inputs(&cfg, &moved, &imgs, 160, 90)], &device);
+    let pv = &net.perspective.as_ref().unwrap().branch;
+    // The perspective branch works in camera space: identical features for both rigs.
+    let fa = pv.forward(a.images.clone()).features;
+    let fb = pv.forward(b.images.clone()).features;
+    assert_eq!(
+        (fa.clone() - fb).abs().max().into_scalar::<f32>(),
+        0.0,
+        "perspective features depend on the rig"
+    );
+    // Their IPM onto the grid moves with the camera.
+    let ga = a.feature_ipm.apply(fa.clone());
+    let gb = b.feature_ipm.apply(fa);
+    assert!((ga - gb).abs().max().into_scalar::<f32>() > 1e-3);
+    // And no weight depends on the rig: the same network serves both.
+    let before = net.clone().into_record().into_bytes().unwrap().to_vec();
+    let _ = net.forward(a).unwrap();
+    let _ = net.forward(b).unwrap();
+    let after = net.clone().into_record().into_bytes().unwrap().to_vec();
+    assert_eq!(before, after);
+}
+
+#[test]
+fn save_then_load_is_bit_exact() {
+    let device = Device::default();
+    let cfg = tiny();
+    let net = GenMapping::new(&cfg, &device);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("w.bpk");
+    save_weights(&net, &path).unwrap();
+    let fresh = GenMapping::new(&cfg, &device);
+    let loaded = load_weights_file(fresh, &path).unwrap();
+    let rig = load_rig("nuscenes", 160, 90);
+    let imgs = random_images(6, 160, 90, 3);
+    let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+    let x = net
+        .forward(to_network_input(&[&inp], &device))
+        .unwrap()
+        .logits;
+    let y = loaded
+        .forward(to_network_input(&[&inp], &device))
+        .unwrap()
+        .logits;
+    let xa: Vec<f32> = x.into_data().try_into_vec().unwrap();
+    let ya: Vec<f32> = y.into_data().try_into_vec().unwrap();
+    assert!(xa.iter().zip(&ya).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
+#[test]
+fn weights_that_do_not_fit_are_an_error_naming_the_file() {
+    let device = Device::default();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("other.bpk");
+    save_weights(&GenMapping::new(&tiny(), &device), &path).unwrap();
+    let lite = GenMapping::new(&NetworkConfig::named("lite").unwrap(), &device);
+    let err = load_weights_file(lite, &path).unwrap_err().to_string();
+    assert!(err.contains("other.bpk"), "{err}");
+    let garbage = dir.path().join("garbage.bpk");
+    std::fs::write(&garbage, b"not a burnpack file at all").unwrap();
+    let err = load_weights_file(GenMapping::new(&tiny(), &device), &garbage)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("garbage.bpk"), "{err}");
+}
+
+#[test]
+fn branches_can_be_switched_off() {
+    let device = Device::default();
+    let mut cfg = tiny();
+    cfg.use_prior = false;
+    cfg.use_perspective = false;
+    let net = GenMapping::new(&cfg, &device);
+    assert!(net.prior.is_none() && net.perspective.is_none());
+    let counts = net.param_counts();
+    assert_eq!(counts.prior + counts.perspective, 0);
+    let full = GenMapping::new(&tiny(), &device).param_counts();
+    assert!(full.prior > 0 && full.perspective > 0);
+    assert_eq!(full.principal, counts.principal);
+    let rig = load_rig("nuscenes", 160, 90);
+    let inp = inputs(&cfg, &rig, &random_images(6, 160, 90, 4), 160, 90);
+    let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
+    assert!(out.pv_logits.is_none());
+}

@@ -1,9 +1,11 @@
 //! Evaluation: semantic IoU (HDMapNet convention) and Chamfer-distance AP of vector maps
-//! (MapTR convention), as NOTES.md states them.
+//! (MapTR convention), as NOTES.md states them, and the evaluation of a model over a dataset.
 
-mod metrics;
+pub mod metrics;
+pub mod run;
 
 pub use metrics::{
     AP_THRESHOLDS_M, ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport,
     chamfer_distance, resample,
 };
+pub use run::{EvalError, EvalOptions, EvalReport, argmax, evaluate, generalization_ratio};

@@ -1,0 +1,170 @@
+//! Training: a network overfits four simulated frames, checkpoints resume, the CLI writes its
+//! weights and log, and every branch of a trained network matters.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use genmapping::model::MapModel;
+use genmapping::train::{TrainOptions, sidecar, train};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A small network for a small grid: the behaviour under test does not depend on width.
+const TINY: &str = "name: tiny
+camera_width: 64
+camera_height: 32
+dim: 8
+encoder_depths: [1, 1, 1, 1]
+decoder_depths: [1, 1, 1, 1]
+d_state: 4
+expand: 2
+perspective_widths: [4, 8, 16]
+perspective_stage2_blocks: 1
+perspective_stage3_dilations: [2]
+# No dropout: this network is meant to memorise.
+perspective_dropout: [0.0, 0.0]
+prior_d8: [4, 8, 8]
+prior_d4: [16, 32]
+use_prior: true
+use_perspective: true
+";
+
+fn sim(out: &Path, seed: u64, frames: usize) {
+    let status = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .current_dir(root())
+        .args([
+            "sim",
+            "--rig",
+            "params/rigs/nuscenes.yaml",
+            "--world",
+            "procedural",
+        ])
+        .args(["--seed", &seed.to_string(), "--frames", &frames.to_string()])
+        .args([
+            "--image-size",
+            "320x180",
+            "--range-x",
+            "-16,16",
+            "--range-y",
+            "-8,8",
+        ])
+        .args(["--resolution", "0.25", "--out"])
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success(), "genmapping sim failed");
+}
+
+fn tiny_config(dir: &Path) -> String {
+    let p = dir.join("tiny.yaml");
+    std::fs::write(&p, TINY).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn overfits_four_frames_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("ds");
+    sim(&data, 5, 4);
+    let out = dir.path().join("w.bpk");
+    let mut opts = TrainOptions::new(vec![data.clone()], out.clone());
+    opts.config = tiny_config(dir.path());
+    opts.augment = false;
+    opts.lr = 3e-3;
+    opts.min_lr = 1e-3;
+    opts.epochs = 100;
+    opts.seed = 1;
+    let mut losses = Vec::new();
+    let report = train(&opts, |s| losses.push(s.loss), |_| {}).unwrap();
+    assert!(report.validated_on_training_frames);
+    assert_eq!(report.log.len(), 100);
+    let first = losses[..4].iter().sum::<f32>() / 4.0;
+    let last = losses[losses.len() - 4..].iter().sum::<f32>() / 4.0;
+    assert!(
+        last <= 0.1 * first,
+        "loss fell only from {first} to {last} in {} steps",
+        losses.len()
+    );
+    // The log: one row per epoch, the first "loss" column is the total loss.
+    let csv = std::fs::read_to_string(sidecar(&out, ".csv")).unwrap();
+    let lines: Vec<_> = csv.lines().collect();
+    assert_eq!(lines.len(), 101);
+    let header: Vec<_> = lines[0].split(',').collect();
+    let col = header.iter().position(|h| h.contains("loss")).unwrap();
+    assert_eq!(header[col], "loss");
+    let last_row: Vec<_> = lines[100].split(',').collect();
+    let logged: f64 = last_row[col].parse().unwrap();
+    assert!((logged - report.log[99].loss).abs() < 1e-5);
+    // Memorised frames are mapped well.
+    assert!(
+        report.log[99].val_miou > 0.5,
+        "mIoU {}",
+        report.log[99].val_miou
+    );
+
+    // Resume: two more epochs continue from epoch 60 and keep the history.
+    let mut more = opts.clone();
+    more.resume = Some(out.clone());
+    more.epochs = 102;
+    let mut steps = Vec::new();
+    let resumed = train(&more, |s| steps.push(s.step), |_| {}).unwrap();
+    assert_eq!(resumed.log.len(), 102);
+    assert_eq!(steps.first(), Some(&(100 * 4 + 1)));
+    assert!(resumed.log[101].loss < 2.0 * report.log[99].loss);
+
+    // Every branch matters in the trained network: blanking its input changes the logits.
+    let model = MapModel::load(&opts.config, Some(&out)).unwrap();
+    let deltas = genmapping::train::branch_sensitivity(&model, &data, 0).unwrap();
+    for (name, d) in [
+        ("IPM image", deltas[0]),
+        ("perspective images", deltas[1]),
+        ("OSM raster", deltas[2]),
+    ] {
+        assert!(
+            d > 1e-4,
+            "zeroing the {name} changed the logits by only {d}"
+        );
+    }
+}
+
+#[test]
+fn the_cli_trains_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("ds");
+    sim(&data, 9, 2);
+    let out = dir.path().join("cli.bpk");
+    let cfg = tiny_config(dir.path());
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args(["train", "--config", &cfg, "--epochs", "2", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("validation used the training frames"),
+        "{stdout}"
+    );
+    assert!(out.exists() && sidecar(&out, ".csv").exists());
+    assert!(sidecar(&out, ".state.json").exists() && sidecar(&out, ".optim.bpk").exists());
+    // A folder that is not a dataset is named in the error.
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args(["train", "--config", &cfg, "--data"])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(dir.path().join("x.bpk"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(&*dir.path().to_string_lossy()), "{err}");
+    assert!(!dir.path().join("x.bpk").exists());
+}

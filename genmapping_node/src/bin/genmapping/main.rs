@@ -1,11 +1,14 @@
-//! `genmapping`: the project's tools (IPM, OSM prior, and later sim, train, eval, replay, demo).
+//! `genmapping`: the project's tools (IPM, OSM prior, sim, train, model, …).
 
 mod cmd_bag_info;
+mod cmd_eval;
 mod cmd_ipm;
+mod cmd_model;
 mod cmd_osm;
 mod cmd_osm_tiles;
 mod cmd_render;
 mod cmd_sim;
+mod cmd_train;
 mod out;
 
 use anyhow::Result;
@@ -58,6 +61,21 @@ enum Command {
         after_help = "Example:\n  genmapping render data/sim-nusc --frame 3 --out mosaic.png"
     )]
     Render(cmd_render::RenderArgs),
+    /// Train the network on simulated datasets.
+    #[command(
+        after_help = "Example:\n  genmapping train --data data/sim-a,data/sim-b --config lite \\\n    \
+        --epochs 10 --batch 1 --out weights/lite.bpk"
+    )]
+    Train(cmd_train::TrainArgs),
+    /// Evaluate a model on a simulated dataset: IoU, mIoU, vector AP, speed, generalization ratio.
+    #[command(
+        after_help = "Example:\n  genmapping eval --data data/sim-av2 --weights weights/lite.bpk --json eval.json\n  \
+        genmapping eval --ratio --train-data data/sim-nusc --data data/sim-av2"
+    )]
+    Eval(cmd_eval::EvalArgs),
+    /// Print a network configuration, its parameter counts per branch and a timed forward pass.
+    #[command(after_help = "Example:\n  genmapping model --config lite")]
+    Model(cmd_model::ModelArgs),
 }
 
 /// BEV grid overrides shared by every tool that writes a grid.
@@ -110,6 +128,9 @@ fn main() {
         Command::BagInfo(args) => cmd_bag_info::run(args),
         Command::Sim(args) => cmd_sim::run(args),
         Command::Render(args) => cmd_render::run(args),
+        Command::Train(args) => cmd_train::run(args),
+        Command::Model(args) => cmd_model::run(args),
+        Command::Eval(args) => cmd_eval::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

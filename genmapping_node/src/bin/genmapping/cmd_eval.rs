@@ -1,0 +1,115 @@
+//! `genmapping eval`: IoU, mIoU, vector AP and speed of a model on a simulated dataset, and the
+//! generalization ratio between two datasets.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use genmapping::eval::{EvalOptions, EvalReport, evaluate};
+use genmapping::model::MapModel;
+use genmapping::sim::Corruption;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Arguments of `genmapping eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Dataset written by `genmapping sim`.
+    #[arg(long)]
+    data: PathBuf,
+    /// Weights file; default: the weights built into this binary.
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Network configuration: `lite`, `paper` or a YAML file.
+    #[arg(long, default_value = "lite")]
+    config: String,
+    /// Write the result as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Evaluate with an empty OSM prior.
+    #[arg(long)]
+    no_osm: bool,
+    /// Corrupt the images on the fly, NAME:LEVEL (e.g. fog:hard).
+    #[arg(long)]
+    corruption: Option<String>,
+    /// Print the generalization ratio M_A→B / M_A with --train-data as A and --data as B.
+    #[arg(long, requires = "train_data")]
+    ratio: bool,
+    /// Dataset A of the ratio (the kind of data the model was trained on).
+    #[arg(long)]
+    train_data: Option<PathBuf>,
+    /// Evaluate at most this many frames of each dataset.
+    #[arg(long)]
+    max_frames: Option<usize>,
+}
+
+fn print(name: &str, r: &EvalReport) {
+    let iou = r.iou.iou;
+    let ap = r.ap.class_ap;
+    println!(
+        "{name}: mIoU {:.4} (divider {:.4}, ped_crossing {:.4}, boundary {:.4}); mAP {:.4} (divider {:.4}, ped_crossing {:.4}, boundary {:.4}); {} frames, {:.2} fps",
+        r.iou.miou, iou[0], iou[1], iou[2], r.ap.map, ap[0], ap[1], ap[2], r.frames, r.fps
+    );
+}
+
+/// Runs `genmapping eval`.
+pub fn run(args: EvalArgs) -> Result<()> {
+    let mut model = MapModel::load(&args.config, args.weights.as_deref())?;
+    let corruption = args
+        .corruption
+        .as_deref()
+        .map(|c| c.parse::<Corruption>())
+        .transpose()
+        .context("--corruption")?;
+    let opts = EvalOptions {
+        no_osm: args.no_osm,
+        corruption,
+        max_frames: args.max_frames,
+    };
+    let run_one = |model: &mut MapModel, data: &PathBuf| -> Result<EvalReport> {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} eval {prefix} [{bar:30}] {pos}/{len} frames, ETA {eta}",
+            )
+            .context("progress template")?
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(data.display().to_string());
+        let r = evaluate(model, data, &opts, |k, n| {
+            bar.set_length(n as u64);
+            bar.set_position(k as u64);
+        })
+        .with_context(|| format!("evaluating on {}", data.display()))?;
+        bar.finish_and_clear();
+        Ok(r)
+    };
+    if args.ratio {
+        let a_dir = args
+            .train_data
+            .as_ref()
+            .context("--ratio needs --train-data")?;
+        let a = run_one(&mut model, a_dir)?;
+        let b = run_one(&mut model, &args.data)?;
+        print(&format!("A {}", a_dir.display()), &a);
+        print(&format!("B {}", args.data.display()), &b);
+        let ratio = b.iou.miou / a.iou.miou;
+        println!("generalization ratio M_A→B / M_A = {ratio:.4}");
+        if let Some(path) = &args.json {
+            let v = serde_json::json!({"a": a.to_json(), "b": b.to_json(), "ratio": ratio});
+            write_json(path, &v)?;
+        }
+        return Ok(());
+    }
+    let r = run_one(&mut model, &args.data)?;
+    print(&args.data.display().to_string(), &r);
+    if let Some(path) = &args.json {
+        write_json(path, &serde_json::to_value(r.to_json())?)?;
+    }
+    Ok(())
+}
+
+fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(v)?;
+    genmapping::atomic::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}

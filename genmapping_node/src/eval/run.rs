@@ -8,7 +8,6 @@ use serde::Serialize;
 
 use super::{ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport};
 use crate::geometry::{Rig, RigCamera};
-use crate::ipm::RgbView;
 use crate::model::{MapModel, ModelError};
 use crate::osm::{EgoPose, OsmPrior, OsmPriorConfig};
 use crate::sim::dataset::Dataset;
@@ -176,17 +175,7 @@ pub fn evaluate(
             }
             None => None,
         };
-        let views: Vec<_> = frame
-            .images
-            .iter()
-            .map(|img| {
-                Some(RgbView {
-                    width: img.width,
-                    height: img.height,
-                    data: &img.rgb,
-                })
-            })
-            .collect();
+        let views = frame.views();
         let pred = model.predict(&rig, &views, raster.as_ref())?;
         model_s += t0.elapsed().as_secs_f64();
         let classes = argmax(&pred.probs, 4, grid.len());

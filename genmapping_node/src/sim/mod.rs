@@ -146,6 +146,22 @@ pub struct SimFrame {
     pub perspective_gt: Vec<Vec<u8>>,
 }
 
+impl SimFrame {
+    /// The camera images as borrowed views, rig order, every camera present.
+    pub fn views(&self) -> Vec<Option<crate::ipm::RgbView<'_>>> {
+        self.images
+            .iter()
+            .map(|img| {
+                Some(crate::ipm::RgbView {
+                    width: img.width,
+                    height: img.height,
+                    data: &img.rgb,
+                })
+            })
+            .collect()
+    }
+}
+
 /// Standard deviation of the simulated GPS noise, metres.
 pub const GPS_SIGMA_M: f64 = 0.5;
 

@@ -11,7 +11,6 @@ use rand_chacha::ChaCha8Rng;
 
 use super::TrainError;
 use crate::grid::BevGrid;
-use crate::ipm::RgbView;
 use crate::model::config::NetworkConfig;
 use crate::model::input::{FrameInputs, InputTables, flip_plane_rows, prepare, rotate_rig};
 use crate::osm::{EgoPose, OsmPrior, OsmPriorConfig};
@@ -118,17 +117,7 @@ pub fn make_sample(
     let rig = rotate_rig(src.dataset.rig(), aug.rotation);
     // A camera blacked out by CameraCrash/FrameLost still delivers an (all-black) image, and
     // the network sees it as the live node would: every camera is present.
-    let views: Vec<Option<RgbView<'_>>> = frame
-        .images
-        .iter()
-        .map(|img| {
-            Some(RgbView {
-                width: img.width,
-                height: img.height,
-                data: &img.rgb,
-            })
-        })
-        .collect();
+    let views = frame.views();
     // The augmented grid shows the original ground turned by +rotation, so the prior is
     // rasterized at heading yaw − rotation (cell c ↔ ENU t + R(yaw) R(−rotation) c).
     let raster = match &src.osm {

@@ -239,16 +239,7 @@ pub fn train(
         .map(|d| Source::open(d, opts.no_osm))
         .collect::<Result<_, _>>()?;
     check_same_rig(&sources)?;
-    let all: Vec<FrameRef> = sources
-        .iter()
-        .enumerate()
-        .flat_map(|(s, src)| {
-            (0..src.dataset.len()).map(move |f| FrameRef {
-                source: s,
-                frame: f,
-            })
-        })
-        .collect();
+    let all = frames_of(&sources);
     if all.is_empty() {
         return Err(TrainError::Options("the datasets hold no frames".into()));
     }
@@ -268,16 +259,7 @@ pub fn train(
     let val_refs: Vec<FrameRef> = if val_sources.is_empty() {
         val_frames
     } else {
-        val_sources
-            .iter()
-            .enumerate()
-            .flat_map(|(s, src)| {
-                (0..src.dataset.len()).map(move |f| FrameRef {
-                    source: s,
-                    frame: f,
-                })
-            })
-            .collect()
+        frames_of(&val_sources)
     };
     let sources = Arc::new(sources);
     let val_sources = if val_sources.is_empty() {
@@ -439,6 +421,20 @@ fn scalar(t: &Tensor<1>) -> Result<f32, TrainError> {
         .ok()
         .and_then(|v| v.first().copied())
         .ok_or_else(|| TrainError::Options("a loss tensor could not be read back".into()))
+}
+
+/// Every frame of every source, in order.
+fn frames_of(sources: &[Source]) -> Vec<FrameRef> {
+    sources
+        .iter()
+        .enumerate()
+        .flat_map(|(s, src)| {
+            (0..src.dataset.len()).map(move |f| FrameRef {
+                source: s,
+                frame: f,
+            })
+        })
+        .collect()
 }
 
 fn check_same_rig(sources: &[Source]) -> Result<(), TrainError> {

@@ -155,6 +155,55 @@ fn the_cli_trains_and_refuses_bad_input() {
     );
     assert!(out.exists() && sidecar(&out, ".csv").exists());
     assert!(sidecar(&out, ".state.json").exists() && sidecar(&out, ".optim.bpk").exists());
+    // Evaluation of those weights: JSON fields as documented, fractions in [0, 1].
+    let json = dir.path().join("eval.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args([
+            "eval",
+            "--config",
+            &cfg,
+            "--corruption",
+            "fog:easy",
+            "--data",
+        ])
+        .arg(&data)
+        .arg("--weights")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["frames"], 2);
+    let unit = |x: &serde_json::Value| x.as_f64().is_some_and(|x| (0.0..=1.0).contains(&x));
+    assert!(unit(&v["miou"]) && unit(&v["map"]), "{v}");
+    for class in ["divider", "ped_crossing", "boundary"] {
+        assert!(unit(&v["iou"][class]) && unit(&v["ap"][class]), "{v}");
+    }
+    assert!(v["fps"].as_f64().unwrap() > 0.0);
+    // The ratio of a dataset to itself is exactly 1.
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args(["eval", "--config", &cfg, "--ratio", "--train-data"])
+        .arg(&data)
+        .arg("--data")
+        .arg(&data)
+        .arg("--weights")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("M_A→B / M_A = 1.0000"), "{stdout}");
+    // Without weights and with nothing embedded, the error says what to pass.
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args(["eval", "--config", &cfg, "--data"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("weights"));
     // A folder that is not a dataset is named in the error.
     let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
         .args(["train", "--config", &cfg, "--data"])

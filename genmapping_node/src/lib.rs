@@ -13,6 +13,7 @@ pub mod ipm;
 pub mod model;
 pub mod osm;
 pub mod params;
+pub mod pipeline;
 pub mod ros;
 pub mod sim;
 pub mod vectorize;

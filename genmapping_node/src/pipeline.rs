@@ -1,0 +1,391 @@
+//! `Frame → MapOutput`: the one path from synced camera images to a map, used alike by the
+//! node, replay, the demo and evaluation (DESIGN.md), so that what a test computes offline is
+//! what the node publishes.
+//!
+//! One frame: the OSM prior around the fix (when a map, a fix and a heading are there), the
+//! network's prediction (its IPM included), per-cell argmax over the four classes (background
+//! where no camera sees), and the vectorized elements with their confidences.
+
+use std::time::Instant;
+
+use thiserror::Error;
+
+use crate::geometry::Rig;
+use crate::grid::BevGrid;
+use crate::ipm::{IpmImage, RgbView};
+use crate::osm::{EgoPose, LatLon, OsmPrior, OsmRaster};
+use crate::params::ModelParams;
+use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
+
+/// Number of classes of the maps: background, divider, ped_crossing, boundary.
+pub const NUM_CLASSES: usize = 4;
+
+/// Class names by id, as used for topics, marker namespaces and reports.
+pub const CLASS_NAMES: [&str; NUM_CLASSES] = ["background", "divider", "ped_crossing", "boundary"];
+
+/// Why a frame could not be turned into a map.
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    /// The frame's images do not match its rig.
+    #[error("frame has {images} images for {cameras} rig cameras")]
+    CameraCount {
+        /// Images in the frame.
+        images: usize,
+        /// Cameras in the rig.
+        cameras: usize,
+    },
+    /// The frame has no image at all.
+    #[error("frame has no camera image")]
+    NoImages,
+    /// The model failed on the frame.
+    #[error("model: {0}")]
+    Model(String),
+    /// This build has no network to load.
+    #[error(
+        "no network in this build: the model facade (genmapping::model::MapModel) is not \
+         merged yet, so config {config:?} cannot be loaded"
+    )]
+    NoModel {
+        /// The configuration asked for.
+        config: String,
+    },
+    /// The model's prediction does not have the shape of the grid.
+    #[error(
+        "model returned {got} probabilities and {count} coverage cells for a {rows}×{cols} grid"
+    )]
+    PredictionShape {
+        /// Probabilities returned.
+        got: usize,
+        /// Coverage cells returned.
+        count: usize,
+        /// Grid rows.
+        rows: usize,
+        /// Grid columns.
+        cols: usize,
+    },
+}
+
+/// What the network returns for one frame (plain data, the model facade's output).
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    /// Softmax class probabilities, shape [4, rows, cols], row-major.
+    pub probs: Vec<f32>,
+    /// The IPM image the network saw.
+    pub ipm: IpmImage,
+    /// Cameras seeing each cell (0: unseen), grid layout.
+    pub count: Vec<u8>,
+    /// Time of the forward pass alone, milliseconds.
+    pub forward_ms: f64,
+}
+
+/// The network as the pipeline uses it: rig + images + prior in, class probabilities out.
+pub trait MapPredictor: Send {
+    /// The grid the predictions cover.
+    fn grid(&self) -> BevGrid;
+    /// Predicts one frame; `images` holds one entry per rig camera (`None`: missing).
+    fn predict(
+        &mut self,
+        rig: &Rig,
+        images: &[Option<RgbView<'_>>],
+        osm: Option<&OsmRaster>,
+    ) -> Result<Prediction, PipelineError>;
+}
+
+/// One synced frame: everything the map of one instant is made from.
+#[derive(Debug, Clone)]
+pub struct Frame<'a> {
+    /// Stamp of the synced images, nanoseconds.
+    pub stamp_ns: i64,
+    /// The cameras with their calibration and pose at this stamp.
+    pub rig: &'a Rig,
+    /// One image per rig camera, in rig order; `None` for a camera missing from this frame.
+    pub images: Vec<Option<RgbView<'a>>>,
+    /// GPS fix, if there is a usable one.
+    pub fix: Option<LatLon>,
+    /// Heading of `base_link` in ENU (radians, counter-clockwise from east), if known.
+    pub yaw: Option<f64>,
+}
+
+/// Whether the OSM prior went into a frame, and if not, why.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PriorState {
+    /// Drawn around the fix.
+    Used {
+        /// Road cells in the raster.
+        road_cells: usize,
+        /// Ways found near the fix.
+        ways_near: usize,
+    },
+    /// No OSM map is configured.
+    NoMap,
+    /// No usable GPS fix.
+    NoFix,
+    /// A fix but no heading yet (no TF heading frame, not moved far enough).
+    NoHeading,
+    /// Rasterizing failed (bad fix numbers).
+    Failed(String),
+}
+
+impl PriorState {
+    /// Whether the prior was drawn.
+    pub fn is_used(&self) -> bool {
+        matches!(self, PriorState::Used { .. })
+    }
+
+    /// A short description for diagnostics.
+    pub fn describe(&self) -> String {
+        match self {
+            PriorState::Used {
+                road_cells,
+                ways_near,
+            } => format!("prior drawn: {road_cells} road cells from {ways_near} ways"),
+            PriorState::NoMap => "no OSM map configured (osm.map_file): empty prior".into(),
+            PriorState::NoFix => "no GPS fix: empty prior".into(),
+            PriorState::NoHeading => {
+                "no heading yet (no heading-frame TF, GPS has not moved far enough): empty prior"
+                    .into()
+            }
+            PriorState::Failed(e) => format!("prior failed: {e}"),
+        }
+    }
+}
+
+/// Time spent per stage of one frame, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Drawing the OSM prior.
+    pub osm_ms: f64,
+    /// The model call, its IPM included.
+    pub model_ms: f64,
+    /// The forward pass alone (part of `model_ms`).
+    pub forward_ms: f64,
+    /// Argmax and vectorization.
+    pub vectorize_ms: f64,
+    /// The whole of [`Pipeline::run`].
+    pub total_ms: f64,
+}
+
+/// The map of one frame.
+#[derive(Debug, Clone)]
+pub struct MapOutput {
+    /// Stamp of the frame's images, nanoseconds.
+    pub stamp_ns: i64,
+    /// The grid every per-cell field uses.
+    pub grid: BevGrid,
+    /// Class probabilities, shape [4, rows, cols].
+    pub probs: Vec<f32>,
+    /// Cameras seeing each cell; 0 means no camera sees it (the map is unknown there).
+    pub count: Vec<u8>,
+    /// Argmax class per cell (0 where no camera sees).
+    pub classes: Vec<u8>,
+    /// Vectorized elements in `base_link`.
+    pub elements: Vec<VectorElement>,
+    /// The IPM image of the frame.
+    pub ipm: IpmImage,
+    /// Whether the OSM prior was used.
+    pub prior: PriorState,
+    /// Cameras of the rig with no image in this frame, by name.
+    pub missing_cameras: Vec<String>,
+    /// Per-stage times.
+    pub times: StageTimes,
+}
+
+impl MapOutput {
+    /// The probability plane of class `class` (0..4), grid layout.
+    pub fn class_probs(&self, class: usize) -> &[f32] {
+        let n = self.grid.len();
+        self.probs
+            .get(class * n..(class + 1) * n)
+            .unwrap_or_default()
+    }
+
+    /// Whether any camera sees cell `i`.
+    pub fn is_seen(&self, i: usize) -> bool {
+        self.count.get(i).is_some_and(|&c| c > 0)
+    }
+}
+
+/// Settings of the pipeline besides the model.
+#[derive(Debug, Clone, Default)]
+pub struct PipelineConfig {
+    /// The OSM prior's map; `None`: no prior.
+    pub osm: Option<OsmPrior>,
+    /// The vectorizer's settings.
+    pub vectorize: VectorizeConfig,
+}
+
+/// The frame → map path with its model and prior.
+pub struct Pipeline {
+    model: Box<dyn MapPredictor>,
+    config: PipelineConfig,
+    frames: u64,
+}
+
+impl std::fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline")
+            .field("grid", &self.model.grid())
+            .field("osm", &self.config.osm.is_some())
+            .field("frames", &self.frames)
+            .finish()
+    }
+}
+
+/// Per-cell argmax over the class planes; cells no camera sees are background.
+pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
+    (0..cells)
+        .map(|i| {
+            if count.get(i).copied().unwrap_or(0) == 0 {
+                return 0;
+            }
+            let mut best = 0usize;
+            let mut best_p = f32::NEG_INFINITY;
+            for c in 0..NUM_CLASSES {
+                let p = probs.get(c * cells + i).copied().unwrap_or(0.0);
+                // `>` keeps the lower class on ties, so equal inputs give equal maps everywhere.
+                if p > best_p {
+                    best = c;
+                    best_p = p;
+                }
+            }
+            best as u8
+        })
+        .collect()
+}
+
+impl Pipeline {
+    /// The pipeline of the node's model parameters.
+    ///
+    /// This is where the network facade plugs in (`MapModel::load(config, weights)` wrapped
+    /// as a [`MapPredictor`]); until it is merged the load fails with
+    /// [`PipelineError::NoModel`], and the node says so and exits.
+    pub fn load(model: &ModelParams, config: PipelineConfig) -> Result<Self, PipelineError> {
+        let _ = config;
+        Err(PipelineError::NoModel {
+            config: model.config.as_str().to_string(),
+        })
+    }
+
+    /// A pipeline around a model.
+    pub fn with_model(model: Box<dyn MapPredictor>, config: PipelineConfig) -> Self {
+        Self {
+            model,
+            config,
+            frames: 0,
+        }
+    }
+
+    /// The grid of the maps.
+    pub fn grid(&self) -> BevGrid {
+        self.model.grid()
+    }
+
+    /// Whether an OSM map is loaded.
+    pub fn has_osm(&self) -> bool {
+        self.config.osm.is_some()
+    }
+
+    /// Frames run so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// The OSM raster for a frame, and what became of it.
+    fn prior(&self, frame: &Frame<'_>, grid: &BevGrid) -> (Option<OsmRaster>, PriorState) {
+        let Some(osm) = &self.config.osm else {
+            return (None, PriorState::NoMap);
+        };
+        let Some(fix) = frame.fix else {
+            return (None, PriorState::NoFix);
+        };
+        let Some(yaw) = frame.yaw else {
+            return (None, PriorState::NoHeading);
+        };
+        let pose = EgoPose::new(fix.lat_deg, fix.lon_deg, yaw);
+        match osm.rasterize(&pose, grid) {
+            Ok(r) => {
+                let state = PriorState::Used {
+                    road_cells: r.road_cells(),
+                    ways_near: r.ways_near,
+                };
+                (Some(r), state)
+            }
+            Err(e) => (None, PriorState::Failed(e.to_string())),
+        }
+    }
+
+    /// Runs one frame.
+    pub fn run(&mut self, frame: &Frame<'_>) -> Result<MapOutput, PipelineError> {
+        let start = Instant::now();
+        if frame.images.len() != frame.rig.cameras.len() {
+            return Err(PipelineError::CameraCount {
+                images: frame.images.len(),
+                cameras: frame.rig.cameras.len(),
+            });
+        }
+        if frame.images.iter().all(Option::is_none) {
+            return Err(PipelineError::NoImages);
+        }
+        let grid = self.model.grid();
+        let t = Instant::now();
+        let (raster, prior) = self.prior(frame, &grid);
+        let osm_ms = ms(t);
+
+        let t = Instant::now();
+        let pred = self
+            .model
+            .predict(frame.rig, &frame.images, raster.as_ref())?;
+        let model_ms = ms(t);
+        let n = grid.len();
+        if pred.probs.len() != NUM_CLASSES * n || pred.count.len() != n {
+            return Err(PipelineError::PredictionShape {
+                got: pred.probs.len(),
+                count: pred.count.len(),
+                rows: grid.rows,
+                cols: grid.cols,
+            });
+        }
+
+        let t = Instant::now();
+        let classes = argmax_classes(&pred.probs, &pred.count, n);
+        let planes = [1, 2, 3].map(|c| pred.probs[c * n..(c + 1) * n].to_vec());
+        let elements = vectorize(&classes, Some(&planes), &grid, &self.config.vectorize);
+        let vectorize_ms = ms(t);
+
+        let missing_cameras = frame
+            .rig
+            .cameras
+            .iter()
+            .zip(&frame.images)
+            .filter(|(_, img)| img.is_none())
+            .map(|(c, _)| c.model.name.clone())
+            .collect();
+        self.frames += 1;
+        Ok(MapOutput {
+            stamp_ns: frame.stamp_ns,
+            grid,
+            probs: pred.probs,
+            count: pred.count,
+            classes,
+            elements,
+            ipm: pred.ipm,
+            prior,
+            missing_cameras,
+            times: StageTimes {
+                osm_ms,
+                model_ms,
+                forward_ms: pred.forward_ms,
+                vectorize_ms,
+                total_ms: ms(start),
+            },
+        })
+    }
+}
+
+/// Milliseconds since `t`.
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,328 @@
+use std::path::{Path, PathBuf};
+
+use genmapping_msgs::geometry_msgs::TransformStamped;
+
+use super::*;
+use crate::geometry::transform_from_isometry;
+
+const MS: i64 = 1_000_000;
+const T0: i64 = 1_700_000_000_000_000_000;
+
+fn rig_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml")
+}
+
+fn rig() -> Rig {
+    let rig = Rig::load(&rig_path()).unwrap();
+    rig.resized(&vec![(64, 36); rig.cameras.len()]).unwrap()
+}
+
+fn params() -> NodeParams {
+    NodeParams {
+        cameras: rig()
+            .cameras
+            .iter()
+            .map(|c| c.model.name.to_lowercase())
+            .collect(),
+        ..NodeParams::default()
+    }
+}
+
+fn ingest(p: &NodeParams) -> Ingest {
+    let topics = p
+        .cameras
+        .iter()
+        .map(|c| (p.image_topic(c), p.camera_info_topic(c)))
+        .collect();
+    Ingest::new(p, topics)
+}
+
+fn infos() -> Vec<CameraInfo> {
+    rig()
+        .cameras
+        .iter()
+        .map(|c| c.model.to_camera_info())
+        .collect()
+}
+
+fn tf_static() -> TFMessage {
+    TFMessage {
+        transforms: rig()
+            .cameras
+            .iter()
+            .map(|c| TransformStamped {
+                header: Header {
+                    stamp: Time::from_nanos(T0),
+                    frame_id: "base_link".into(),
+                },
+                child_frame_id: c.model.frame_id.clone(),
+                transform: transform_from_isometry(&c.base_link_from_camera),
+            })
+            .collect(),
+    }
+}
+
+fn image(stamp: i64, w: u32, h: u32) -> Image {
+    Image {
+        header: Header {
+            stamp: Time::from_nanos(stamp),
+            frame_id: String::new(),
+        },
+        height: h,
+        width: w,
+        encoding: "bgr8".into(),
+        is_bigendian: 0,
+        step: w * 3,
+        data: vec![100; (w * h * 3) as usize],
+    }
+}
+
+/// Sends one image per camera at `stamp` (skipping `skip`) and returns the frames made.
+fn round(ing: &mut Ingest, stamp: i64, skip: &[usize]) -> Vec<Job> {
+    let now = Instant::now();
+    (0..ing.cameras().len())
+        .filter(|i| !skip.contains(i))
+        .filter_map(|i| {
+            ing.image_msg(i, ImageMsg::Raw(&image(stamp + i as i64 * MS, 64, 36)), now)
+                .unwrap()
+        })
+        .collect()
+}
+
+fn calibrated() -> Ingest {
+    let p = params();
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, info) in infos().iter().enumerate() {
+        ing.camera_info(i, info, now).unwrap();
+    }
+    assert!(ing.tf(&tf_static(), true).is_empty());
+    ing
+}
+
+fn status<'a>(d: &'a DiagnosticArray, suffix: &str) -> &'a DiagnosticStatus {
+    d.status
+        .iter()
+        .find(|s| s.name.ends_with(suffix))
+        .unwrap_or_else(|| panic!("no status {suffix} in {d:?}"))
+}
+
+#[test]
+fn a_full_set_becomes_a_calibrated_frame() {
+    let mut ing = calibrated();
+    let jobs = round(&mut ing, T0, &[]);
+    assert_eq!(jobs.len(), 1);
+    let job = &jobs[0];
+    assert_eq!(job.stamp_ns, T0 + 5 * MS);
+    assert_eq!(job.rig.cameras.len(), 6);
+    assert!(job.missing.is_empty());
+    // The rig is the one the calibration describes, at the images' size.
+    for (got, want) in job.rig.cameras.iter().zip(&rig().cameras) {
+        assert_eq!(got.model.frame_id, want.model.frame_id);
+        assert!(
+            (got.base_link_from_camera.translation.vector
+                - want.base_link_from_camera.translation.vector)
+                .norm()
+                < 1e-9
+        );
+        assert_eq!((got.model.width, got.model.height), (64, 36));
+    }
+    // bgr8 was converted.
+    assert_eq!(job.images[0].as_ref().unwrap().data.len(), 64 * 36 * 3);
+    assert!(
+        ing.cameras()
+            .iter()
+            .all(|c| c.calibration == Calibration::Tf)
+    );
+    // No heading TF, no GPS: no heading.
+    assert_eq!((job.yaw, job.heading_source), (None, HeadingSource::None));
+    let d = ing.diagnostics(
+        "n",
+        Time::default(),
+        Instant::now(),
+        &WorkerStatus::default(),
+    );
+    assert_eq!(status(&d, "camera cam_front").level, DiagnosticStatus::OK);
+    assert_eq!(status(&d, "gps").level, DiagnosticStatus::WARN);
+}
+
+#[test]
+fn without_tf_the_node_waits_and_says_so_then_uses_the_rig_file() {
+    let p = params();
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, info) in infos().iter().enumerate() {
+        ing.camera_info(i, info, now).unwrap();
+    }
+    assert!(round(&mut ing, T0, &[]).is_empty());
+    let d = ing.diagnostics("n", Time::default(), now, &WorkerStatus::default());
+    let cam = status(&d, "camera cam_front");
+    assert_eq!(cam.level, DiagnosticStatus::WARN);
+    assert!(
+        cam.message.contains("waiting for TF base_link → "),
+        "{}",
+        cam.message
+    );
+    assert!(
+        cam.message.contains("no rig file configured"),
+        "{}",
+        cam.message
+    );
+    assert!(
+        status(&d, ": tf")
+            .message
+            .contains("waiting for extrinsics")
+    );
+
+    let mut p = params();
+    p.rig_file = Some(rig_path());
+    let mut ing = ingest(&p);
+    for (i, info) in infos().iter().enumerate() {
+        ing.camera_info(i, info, now).unwrap();
+    }
+    let jobs = round(&mut ing, T0, &[]);
+    assert_eq!(jobs.len(), 1);
+    assert_eq!(ing.cameras()[0].calibration, Calibration::RigFile);
+    let d = ing.diagnostics("n", Time::default(), now, &WorkerStatus::default());
+    assert!(status(&d, "camera cam_front").message.contains("rig file"));
+}
+
+#[test]
+fn malformed_messages_are_rejected_naming_topic_and_reason() {
+    let mut ing = calibrated();
+    let now = Instant::now();
+    let mut bad = image(T0, 64, 36);
+    bad.encoding = "yuv422".into();
+    let e = ing.image_msg(1, ImageMsg::Raw(&bad), now).unwrap_err();
+    assert!(
+        e.contains("/cam_front/image_raw") && e.contains("yuv422"),
+        "{e}"
+    );
+    let mut short = image(T0, 64, 36);
+    short.data.truncate(100);
+    let e = ing.image_msg(1, ImageMsg::Raw(&short), now).unwrap_err();
+    assert!(e.contains("step"), "{e}");
+    let mut info = infos()[2].clone();
+    info.k[0] = f64::NAN;
+    let e = ing.camera_info(2, &info, now).unwrap_err();
+    assert!(
+        e.contains("/cam_front_right/camera_info") && e.contains("not finite"),
+        "{e}"
+    );
+    // The earlier good calibration stays; frames still come.
+    assert_eq!(round(&mut ing, T0 + 500 * MS, &[]).len(), 1);
+    let d = ing.diagnostics("n", Time::default(), now, &WorkerStatus::default());
+    let front = status(&d, "camera cam_front");
+    assert_eq!(front.level, DiagnosticStatus::WARN);
+    assert!(
+        front.message.contains("rejected /cam_front/image_raw"),
+        "{}",
+        front.message
+    );
+    assert_eq!(ing.cameras()[1].rejected, 2);
+    assert!(
+        status(&d, "camera cam_front_right")
+            .message
+            .contains("not finite")
+    );
+    // Bad transforms are rejected with the topic.
+    let mut tf = tf_static();
+    tf.transforms[0].transform.translation.x = f64::INFINITY;
+    let errors = ing.tf(&tf, false);
+    assert_eq!(errors.len(), 1);
+    assert!(errors[0].starts_with("rejected /tf:"), "{}", errors[0]);
+}
+
+#[test]
+fn a_camera_that_stops_is_left_out_after_the_timeout() {
+    let mut ing = calibrated();
+    let mut jobs = Vec::new();
+    // 2 Hz for 5 s; camera 4 stops after 1 s (timeout 3 s).
+    for k in 0..10 {
+        let skip: &[usize] = if k >= 2 { &[4] } else { &[] };
+        jobs.extend(round(&mut ing, T0 + k * 500 * MS, skip));
+    }
+    assert!(jobs[..2].iter().all(|j| j.missing.is_empty()));
+    let without: Vec<_> = jobs.iter().filter(|j| j.missing == ["cam_back"]).collect();
+    assert!(
+        !without.is_empty(),
+        "{:?}",
+        jobs.iter().map(|j| &j.missing).collect::<Vec<_>>()
+    );
+    assert_eq!(without[0].rig.cameras.len(), 5);
+    let d = ing.diagnostics(
+        "n",
+        Time::default(),
+        Instant::now(),
+        &WorkerStatus::default(),
+    );
+    let back = status(&d, "camera cam_back");
+    assert_eq!(back.level, DiagnosticStatus::WARN);
+    assert!(back.message.contains("missing"), "{}", back.message);
+    assert!(status(&d, "model").message.contains("without cam_back"));
+}
+
+#[test]
+fn gps_fix_loss_and_heading_sources() {
+    let mut ing = calibrated();
+    let now = Instant::now();
+    let fix = |lat: f64, status: i8| NavSatFix {
+        latitude: lat,
+        longitude: 25.0,
+        status: NavSatStatus { status, service: 1 },
+        ..NavSatFix::default()
+    };
+    ing.fix(&fix(60.0, 0), now);
+    ing.fix(&fix(60.0001, 0), now); // ~11 m north
+    let job = round(&mut ing, T0, &[]).pop().unwrap();
+    assert_eq!(job.heading_source, HeadingSource::GpsCourse);
+    assert!((job.yaw.unwrap() - std::f64::consts::FRAC_PI_2).abs() < 1e-2);
+    assert!(job.fix.is_some());
+    ing.fix(&fix(60.0002, NavSatStatus::STATUS_NO_FIX), now);
+    let job = round(&mut ing, T0 + 500 * MS, &[]).pop().unwrap();
+    assert!(job.fix.is_none());
+    let d = ing.diagnostics("n", Time::default(), now, &WorkerStatus::default());
+    let gps = status(&d, "gps");
+    assert_eq!(gps.level, DiagnosticStatus::WARN);
+    assert!(gps.message.contains("no fix"), "{}", gps.message);
+    // A map → base_link transform wins over the course.
+    let mut t = tf_static().transforms[0].clone();
+    t.header.frame_id = "map".into();
+    t.child_frame_id = "base_link".into();
+    t.header.stamp = Time::from_nanos(T0 + 900 * MS);
+    let yaw = 0.4f64;
+    t.transform.rotation = genmapping_msgs::geometry_msgs::Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (yaw / 2.0).sin(),
+        w: (yaw / 2.0).cos(),
+    };
+    assert!(
+        ing.tf(
+            &TFMessage {
+                transforms: vec![t]
+            },
+            false
+        )
+        .is_empty()
+    );
+    // The images are 100 ms younger than the newest /tf sample: still taken from TF.
+    let job = round(&mut ing, T0 + 1000 * MS, &[]).pop().unwrap();
+    assert_eq!(job.heading_source, HeadingSource::Tf);
+    assert!((job.yaw.unwrap() - yaw).abs() < 1e-9);
+}
+
+#[test]
+fn recalibration_changes_the_next_frame_rig() {
+    let mut ing = calibrated();
+    let first = round(&mut ing, T0, &[]).pop().unwrap();
+    let mut tf = tf_static();
+    tf.transforms.truncate(1);
+    tf.transforms[0].transform.translation.z += 0.5;
+    assert!(ing.tf(&tf, true).is_empty());
+    let second = round(&mut ing, T0 + 500 * MS, &[]).pop().unwrap();
+    let dz = second.rig.cameras[0].base_link_from_camera.translation.z
+        - first.rig.cameras[0].base_link_from_camera.translation.z;
+    assert!((dz - 0.5).abs() < 1e-9);
+    assert_eq!(second.rig.cameras[1], first.rig.cameras[1]);
+}

@@ -1,0 +1,194 @@
+//! Start-up of the node from its command line: `--ros-args` → identity, parameters and
+//! remaps, `ROS_DOMAIN_ID`, the OSM prior and the model → [`node::run`]. The `genmapping_node`
+//! binary is this function and a logger.
+
+use std::process::ExitCode;
+
+use thiserror::Error;
+
+use super::dds::{self, DdsError};
+use super::ingest::WorkerStatus;
+use super::node::{self, NodeError, NodeSetup};
+use crate::grid::GridError;
+use crate::osm::{OsmPrior, OsmPriorConfig};
+use crate::params::{
+    LoadError, LogLevel, NODE_NAME, NameError, NodeParams, ParsedArgs, RosArgsError, parse_args,
+};
+use crate::pipeline::{Pipeline, PipelineConfig, PipelineError};
+use crate::vectorize::VectorizeConfig;
+
+/// Usage text of the node binary.
+pub const USAGE: &str = "usage: genmapping_node [--help] [--version] --ros-args \
+[--params-file FILE] [-p NAME:=VALUE]... [-r FROM:=TO]... [--log-level LEVEL]
+Parameters and arguments: params/README.md; topics: README.md, section Node.";
+
+/// Why the node could not start (or stopped with an error).
+#[derive(Debug, Error)]
+pub enum LaunchError {
+    /// Bad `--ros-args`.
+    #[error(transparent)]
+    Args(#[from] RosArgsError),
+    /// An argument outside `--ros-args` the node does not take.
+    #[error("unknown argument {0:?}\n{USAGE}")]
+    UnknownArgument(String),
+    /// A bad node name, namespace or remap.
+    #[error(transparent)]
+    Name(#[from] NameError),
+    /// Bad parameters or params files.
+    #[error(transparent)]
+    Params(#[from] LoadError),
+    /// Bad grid parameters.
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    /// Bad `ROS_DOMAIN_ID` or interfaces.
+    #[error(transparent)]
+    Dds(#[from] DdsError),
+    /// The model could not be loaded.
+    #[error("loading the model: {0}")]
+    Model(#[from] PipelineError),
+    /// The node failed.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+}
+
+/// What the command line asks for.
+#[derive(Debug)]
+pub enum Request {
+    /// Print this and exit.
+    Print(String),
+    /// Run the node with these arguments.
+    Run(Box<ParsedArgs>),
+}
+
+/// Parses the command line (`argv[0]` first).
+pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Request, LaunchError> {
+    let parsed = parse_args(argv)?;
+    if let Some(a) = parsed.user_args.get(1) {
+        return match a.as_str() {
+            "-h" | "--help" => Ok(Request::Print(USAGE.to_string())),
+            "-V" | "--version" => Ok(Request::Print(format!(
+                "genmapping_node {}",
+                env!("CARGO_PKG_VERSION")
+            ))),
+            other => Err(LaunchError::UnknownArgument(other.to_string())),
+        };
+    }
+    Ok(Request::Run(Box::new(parsed)))
+}
+
+/// The default log level of the arguments (`--log-level LEVEL` without a logger).
+pub fn log_level(args: &ParsedArgs) -> LogLevel {
+    args.ros
+        .log_levels
+        .iter()
+        .rev()
+        .find(|l| l.logger.is_none())
+        .map_or(LogLevel::Info, |l| l.level)
+}
+
+/// The OSM prior of the parameters; a map that fails to load degrades to no prior, said so.
+fn load_osm(params: &NodeParams, status: &mut WorkerStatus) -> Option<OsmPrior> {
+    let path = params.osm.map_file.as_ref()?;
+    let config = OsmPriorConfig {
+        highways: params.osm.highways.clone(),
+        thickness_cells: params.osm.thickness_cells,
+    };
+    match OsmPrior::load(path, &config) {
+        Ok(p) => {
+            status.osm_loaded = true;
+            tracing::info!(
+                "OSM prior: {} ways from {}",
+                p.map().ways().len(),
+                path.display()
+            );
+            Some(p)
+        }
+        Err(e) => {
+            tracing::warn!("OSM prior off: {e}");
+            status.osm_error = Some(e.to_string());
+            None
+        }
+    }
+}
+
+/// Runs the node of these arguments until SIGINT or SIGTERM.
+pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
+    let identity = args.ros.identity(NODE_NAME, "/")?;
+    let params = args.ros.node_params(&identity)?;
+    let resolver = args.ros.resolver(&identity)?;
+    let domain_id = dds::domain_id(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?;
+    let grid = params.grid.bev_grid()?;
+
+    let mut status = WorkerStatus::default();
+    let osm = load_osm(&params, &mut status);
+    let pipeline = Pipeline::load(
+        &params.model,
+        PipelineConfig {
+            osm,
+            vectorize: VectorizeConfig::default(),
+        },
+    )?;
+    status.model = format!(
+        "{} ({})",
+        params.model.config.as_str(),
+        params
+            .model
+            .weights
+            .as_ref()
+            .map_or("embedded weights".into(), |w| w.display().to_string())
+    );
+    if grid != pipeline.grid() {
+        tracing::warn!(
+            "grid parameters give {}×{} cells but the model maps {}×{}: publishing the model's grid",
+            grid.cols,
+            grid.rows,
+            pipeline.grid().cols,
+            pipeline.grid().rows
+        );
+    }
+    node::run(
+        NodeSetup {
+            identity,
+            resolver,
+            params,
+            domain_id,
+        },
+        pipeline,
+        status,
+    )?;
+    Ok(())
+}
+
+/// The node binary: parse, log, run; the exit status says how it ended.
+pub fn main_with(argv: impl IntoIterator<Item = String>) -> ExitCode {
+    let args = match parse(argv) {
+        Ok(Request::Print(text)) => {
+            println!("{text}");
+            return ExitCode::SUCCESS;
+        }
+        Ok(Request::Run(args)) => args,
+        Err(e) => {
+            eprintln!("genmapping_node: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        // rustdds is chatty at info; its warnings still show.
+        tracing_subscriber::EnvFilter::new(format!(
+            "{},rustdds=warn,ros2_client=warn,ros2_client::rosout=off",
+            log_level(&args).to_tracing()
+        ))
+    });
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("genmapping_node: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

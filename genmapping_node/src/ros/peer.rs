@@ -1,0 +1,299 @@
+//! A small synchronous ROS 2 peer on ros2-client: publish and subscribe typed topics from
+//! plain (non-async) code, and play a bag onto DDS. The node's own tests, the bag player and
+//! anyone feeding the node without a ROS install use it.
+
+use std::path::Path;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use futures::StreamExt;
+use genmapping_msgs::RosMessage;
+use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix};
+use genmapping_msgs::tf2_msgs::TFMessage;
+/// The publisher type of [`Peer::publisher`].
+pub use ros2_client::Publisher;
+use ros2_client::{Context, Name, Node, NodeName, NodeOptions};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use thiserror::Error;
+
+use super::dds::{self, DdsError};
+use super::topics::{self, QosKind};
+use crate::bag::{Bag, BagError};
+
+/// Why the peer failed.
+#[derive(Debug, Error)]
+pub enum PeerError {
+    /// The participant could not be made.
+    #[error(transparent)]
+    Dds(#[from] DdsError),
+    /// ros2-client refused to create something.
+    #[error("{what}: {reason}")]
+    Create {
+        /// What was being created.
+        what: String,
+        /// Why.
+        reason: String,
+    },
+    /// The bag could not be read.
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    /// The async runtime could not start.
+    #[error("runtime: {0}")]
+    Runtime(String),
+}
+
+fn create(what: impl Into<String>, reason: impl std::fmt::Debug) -> PeerError {
+    PeerError::Create {
+        what: what.into(),
+        reason: format!("{reason:?}"),
+    }
+}
+
+/// The QoS profile of a kind.
+pub fn qos_profile(kind: QosKind) -> ros2_client::QosProfile {
+    match kind {
+        QosKind::Sensor => dds::sensor_qos(),
+        QosKind::TfStatic => dds::tf_static_qos(),
+        QosKind::Tf => dds::tf_qos(),
+        QosKind::Map => dds::map_qos(),
+        QosKind::Diagnostics => dds::diagnostics_qos(),
+    }
+}
+
+/// A ROS 2 node with its own runtime, for synchronous code.
+pub struct Peer {
+    // Field order is drop order: the node before the runtime that serves it, the context last.
+    node: Node,
+    rt: tokio::runtime::Runtime,
+    _context: Context,
+}
+
+impl Peer {
+    /// A node named `name` in the root namespace on `domain`, bound to `interfaces`.
+    pub fn new(name: &str, domain: u16, interfaces: &[String]) -> Result<Self, PeerError> {
+        let context = dds::context(domain, interfaces)?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .map_err(|e| PeerError::Runtime(e.to_string()))?;
+        let node_name = NodeName::new("/", name).map_err(|e| create(format!("node {name}"), e))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(|e| create(format!("node {name}"), e))?;
+        let spinner = node.spinner().map_err(|e| create("spinner", e))?;
+        rt.spawn(async move {
+            let _ = spinner.spin().await;
+        });
+        Ok(Self {
+            node,
+            rt,
+            _context: context,
+        })
+    }
+
+    fn topic<M: RosMessage>(
+        &mut self,
+        name: &str,
+        kind: QosKind,
+    ) -> Result<ros2_client::dds::rustdds::Topic, PeerError> {
+        let n = Name::parse(name).map_err(|e| create(format!("topic {name}"), e))?;
+        self.node
+            .create_topic(&n, dds::type_name(M::TYPE_NAME), &qos_profile(kind))
+            .map_err(|e| create(format!("topic {name}"), e))
+    }
+
+    /// A publisher on the absolute topic `name`.
+    pub fn publisher<M: RosMessage + Serialize>(
+        &mut self,
+        name: &str,
+        kind: QosKind,
+    ) -> Result<Publisher<M>, PeerError> {
+        let t = self.topic::<M>(name, kind)?;
+        self.node
+            .create_publisher(&t, Some(qos_profile(kind)))
+            .map_err(|e| create(format!("publisher {name}"), e))
+    }
+
+    /// Subscribes to the absolute topic `name`; messages arrive on the returned channel.
+    pub fn subscribe<M>(
+        &mut self,
+        name: &str,
+        kind: QosKind,
+    ) -> Result<mpsc::Receiver<M>, PeerError>
+    where
+        M: RosMessage + DeserializeOwned + Send + Sync + 'static,
+    {
+        let t = self.topic::<M>(name, kind)?;
+        let sub = self
+            .node
+            .create_subscription::<M>(&t, Some(qos_profile(kind)))
+            .map_err(|e| create(format!("subscription {name}"), e))?;
+        let (tx, rx) = mpsc::channel();
+        let topic = name.to_string();
+        self.rt.spawn(async move {
+            let stream = sub.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(r) = stream.next().await {
+                match r {
+                    Ok((m, _)) => {
+                        if tx.send(m).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => tracing::warn!("{topic}: {e:?}"),
+                }
+            }
+        });
+        Ok(rx)
+    }
+
+    /// Waits until `p` has at least one matched subscription; false on timeout.
+    pub fn wait_subscribed<M: Serialize>(&self, p: &Publisher<M>, timeout: Duration) -> bool {
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            if p.get_subscription_count(&self.node) > 0 {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+}
+
+/// How to play a bag.
+#[derive(Debug, Clone)]
+pub struct PlayOptions {
+    /// Speed factor over the recorded timing (1: real time).
+    pub rate: f64,
+    /// Wait this long for the first subscriber of each input topic before sending anything
+    /// (best-effort samples sent before discovery are lost).
+    pub wait_for_subscribers: Duration,
+    /// Topics to leave out.
+    pub skip: Vec<String>,
+}
+
+impl Default for PlayOptions {
+    fn default() -> Self {
+        Self {
+            rate: 1.0,
+            wait_for_subscribers: Duration::from_secs(20),
+            skip: Vec::new(),
+        }
+    }
+}
+
+/// What was played.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlayStats {
+    /// Messages published.
+    pub published: u64,
+    /// Messages of types the player does not know (ground truth, …), not published.
+    pub skipped: u64,
+}
+
+enum AnyPublisher {
+    Image(Publisher<Image>),
+    Compressed(Publisher<CompressedImage>),
+    Info(Publisher<CameraInfo>),
+    Fix(Publisher<NavSatFix>),
+    Tf(Publisher<TFMessage>),
+}
+
+impl AnyPublisher {
+    fn publish(&self, msg: &crate::bag::RawMessage) -> Result<(), BagError> {
+        // A write error of one sample is not fatal to the playback (the receiver degrades too).
+        match self {
+            AnyPublisher::Image(p) => {
+                let _ = p.publish(msg.decode::<Image>()?);
+            }
+            AnyPublisher::Compressed(p) => {
+                let _ = p.publish(msg.decode::<CompressedImage>()?);
+            }
+            AnyPublisher::Info(p) => {
+                let _ = p.publish(msg.decode::<CameraInfo>()?);
+            }
+            AnyPublisher::Fix(p) => {
+                let _ = p.publish(msg.decode::<NavSatFix>()?);
+            }
+            AnyPublisher::Tf(p) => {
+                let _ = p.publish(msg.decode::<TFMessage>()?);
+            }
+        }
+        Ok(())
+    }
+
+    fn matched(&self, peer: &Peer, timeout: Duration) -> bool {
+        match self {
+            AnyPublisher::Image(p) => peer.wait_subscribed(p, timeout),
+            AnyPublisher::Compressed(p) => peer.wait_subscribed(p, timeout),
+            AnyPublisher::Info(p) => peer.wait_subscribed(p, timeout),
+            AnyPublisher::Fix(p) => peer.wait_subscribed(p, timeout),
+            AnyPublisher::Tf(p) => peer.wait_subscribed(p, timeout),
+        }
+    }
+}
+
+/// Publishes the node's input topics of a bag (images, camera_info, GPS, TF) in log-time
+/// order at `rate`; other topics are skipped.
+pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayStats, PeerError> {
+    let bag = Bag::open(bag)?;
+    let mut pubs = std::collections::HashMap::new();
+    for t in bag.topics() {
+        if opts.skip.contains(&t.name) {
+            continue;
+        }
+        let p = match t.type_name.as_str() {
+            n if n == Image::TYPE_NAME => {
+                AnyPublisher::Image(peer.publisher(&t.name, QosKind::Sensor)?)
+            }
+            n if n == CompressedImage::TYPE_NAME => {
+                AnyPublisher::Compressed(peer.publisher(&t.name, QosKind::Sensor)?)
+            }
+            n if n == CameraInfo::TYPE_NAME => {
+                AnyPublisher::Info(peer.publisher(&t.name, QosKind::Sensor)?)
+            }
+            n if n == NavSatFix::TYPE_NAME => {
+                AnyPublisher::Fix(peer.publisher(&t.name, QosKind::Sensor)?)
+            }
+            n if n == TFMessage::TYPE_NAME => {
+                let kind = if t.name == topics::TF_STATIC_TOPIC {
+                    QosKind::TfStatic
+                } else {
+                    QosKind::Tf
+                };
+                AnyPublisher::Tf(peer.publisher(&t.name, kind)?)
+            }
+            _ => continue,
+        };
+        pubs.insert(t.name.clone(), p);
+    }
+    let end = Instant::now() + opts.wait_for_subscribers;
+    for (name, p) in &pubs {
+        let left = end.saturating_duration_since(Instant::now());
+        if !p.matched(peer, left) {
+            tracing::warn!("{name}: no subscriber after waiting; playing anyway");
+        }
+    }
+    let mut stats = PlayStats::default();
+    let start = Instant::now();
+    let mut first: Option<u64> = None;
+    for m in bag.messages() {
+        let m = m?;
+        let Some(p) = pubs.get(&*m.topic) else {
+            stats.skipped += 1;
+            continue;
+        };
+        let t0 = *first.get_or_insert(m.log_time_ns);
+        if opts.rate > 0.0 && opts.rate.is_finite() {
+            let due = Duration::from_nanos(((m.log_time_ns - t0) as f64 / opts.rate) as u64);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        p.publish(&m)?;
+        stats.published += 1;
+    }
+    Ok(stats)
+}

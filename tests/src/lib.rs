@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 
 pub mod msgdef;
+pub mod netns;
+pub mod node;
 pub mod registry;
 pub mod schema;
 

@@ -16,4 +16,5 @@ pub mod params;
 pub mod pipeline;
 pub mod ros;
 pub mod sim;
+pub mod train;
 pub mod vectorize;

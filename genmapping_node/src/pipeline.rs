@@ -13,6 +13,7 @@ use thiserror::Error;
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::{IpmImage, RgbView};
+use crate::model::MapModel;
 use crate::osm::{EgoPose, LatLon, OsmPrior, OsmRaster};
 use crate::params::ModelParams;
 use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
@@ -40,15 +41,6 @@ pub enum PipelineError {
     /// The model failed on the frame.
     #[error("model: {0}")]
     Model(String),
-    /// This build has no network to load.
-    #[error(
-        "no network in this build: the model facade (genmapping::model::MapModel) is not \
-         merged yet, so config {config:?} cannot be loaded"
-    )]
-    NoModel {
-        /// The configuration asked for.
-        config: String,
-    },
     /// The model's prediction does not have the shape of the grid.
     #[error(
         "model returned {got} probabilities and {count} coverage cells for a {rows}×{cols} grid"
@@ -231,6 +223,38 @@ impl std::fmt::Debug for Pipeline {
     }
 }
 
+impl MapPredictor for MapModel {
+    fn grid(&self) -> BevGrid {
+        *MapModel::grid(self)
+    }
+
+    fn predict(
+        &mut self,
+        rig: &Rig,
+        images: &[Option<RgbView<'_>>],
+        osm: Option<&OsmRaster>,
+    ) -> Result<Prediction, PipelineError> {
+        let p = MapModel::predict(self, rig, images, osm)
+            .map_err(|e| PipelineError::Model(e.to_string()))?;
+        let mask = p
+            .count
+            .iter()
+            .map(|&c| if c > 0 { 255 } else { 0 })
+            .collect();
+        Ok(Prediction {
+            probs: p.probs,
+            ipm: IpmImage {
+                grid: p.grid,
+                rgb: p.ipm_rgb,
+                mask,
+                count: p.count.clone(),
+            },
+            count: p.count,
+            forward_ms: p.forward_ms,
+        })
+    }
+}
+
 /// Per-cell argmax over the class planes; cells no camera sees are background.
 pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
     (0..cells)
@@ -254,16 +278,19 @@ pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
 }
 
 impl Pipeline {
-    /// The pipeline of the node's model parameters.
-    ///
-    /// This is where the network facade plugs in (`MapModel::load(config, weights)` wrapped
-    /// as a [`MapPredictor`]); until it is merged the load fails with
-    /// [`PipelineError::NoModel`], and the node says so and exits.
-    pub fn load(model: &ModelParams, config: PipelineConfig) -> Result<Self, PipelineError> {
-        let _ = config;
-        Err(PipelineError::NoModel {
-            config: model.config.as_str().to_string(),
-        })
+    /// The pipeline of the node's model parameters: `model.config` with `model.weights`
+    /// (or the embedded weights), predicting on `grid` with the ground plane at
+    /// `plane_height`.
+    pub fn load(
+        model: &ModelParams,
+        grid: BevGrid,
+        plane_height: f64,
+        config: PipelineConfig,
+    ) -> Result<Self, PipelineError> {
+        let mut m = MapModel::load(model.config.as_str(), model.weights.as_deref())
+            .map_err(|e| PipelineError::Model(e.to_string()))?;
+        m.set_grid(grid, plane_height);
+        Ok(Self::with_model(Box::new(m), config))
     }
 
     /// A pipeline around a model.

@@ -177,6 +177,23 @@ pub fn offline_jobs(bag: &Path, params: &NodeParams) -> Vec<Job> {
     let bag = Bag::open(bag).expect("bag");
     let now = Instant::now();
     let mut jobs = Vec::new();
+    // As the player does: every camera's first camera_info and /tf_static before anything.
+    let mut primed = std::collections::HashSet::new();
+    for m in bag.messages() {
+        let m = m.expect("bag message");
+        let topic = &*m.topic;
+        if !primed.insert(topic.to_string()) {
+            continue;
+        }
+        if let Some(i) = topics.iter().position(|(_, info)| info == topic) {
+            let msg: CameraInfo = m.decode().expect("camera_info");
+            ing.camera_info(i, &msg, now)
+                .expect("bag calibration is valid");
+        } else if topic == "/tf_static" {
+            let msg: TFMessage = m.decode().expect("tf");
+            assert!(ing.tf(&msg, true).is_empty());
+        }
+    }
     for m in bag.messages() {
         let m = m.expect("bag message");
         let topic = &*m.topic;
@@ -218,6 +235,8 @@ pub fn pipeline(params: &NodeParams) -> Pipeline {
     });
     Pipeline::load(
         &params.model,
+        params.grid.bev_grid().expect("grid"),
+        params.ipm.plane_height,
         PipelineConfig {
             osm,
             vectorize: VectorizeConfig::default(),
@@ -457,4 +476,14 @@ impl FramePublisher {
             let _ = self.images[i].publish(img);
         }
     }
+}
+
+/// Writes the weights of a freshly initialised `lite` network to `<dir>/lite.bpk` (no trained
+/// weights ship yet) and returns the `-p model.weights:=…` value for the node.
+pub fn weights_param(dir: &Path) -> String {
+    let path = dir.join("lite.bpk");
+    let cfg = genmapping::model::NetworkConfig::named("lite").expect("lite config");
+    let model = genmapping::model::MapModel::untrained(cfg);
+    genmapping::model::infer::save_weights(model.network(), &path).expect("saving weights");
+    format!("model.weights:={}", path.display())
 }

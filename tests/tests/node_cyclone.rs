@@ -11,7 +11,7 @@ use genmapping::ros::convert::grid_cells;
 use genmapping_msgs::visualization_msgs::Marker;
 use tests::node::{
     ChildProcess, node_args, node_params, offline_jobs, offline_outputs, pipeline, sim_bag,
-    small_rig,
+    small_rig, weights_param,
 };
 use tests::{netns, require_test_python, workspace_root};
 
@@ -32,7 +32,9 @@ fn cyclone_dds_feeds_the_node_and_reads_its_maps() {
     // 800×450 at most: Cyclone's Python serializer is slow.
     let rig = small_rig(400, 225);
     let bag = sim_bag(&tmp.path().join("drive"), &rig, FRAMES, 11);
-    let params = node_params(&[]);
+    let weights = weights_param(tmp.path());
+    let extra = ["-p", weights.as_str()];
+    let params = node_params(&extra);
     let jobs = offline_jobs(&bag, &params);
     assert_eq!(jobs.len(), FRAMES);
     let offline = offline_outputs(&mut pipeline(&params), &jobs);
@@ -40,7 +42,7 @@ fn cyclone_dds_feeds_the_node_and_reads_its_maps() {
     let mut node = ChildProcess::start(
         "node",
         Path::new(env!("CARGO_BIN_EXE_node_under_test")),
-        &node_args(&[]),
+        &node_args(&extra),
         tmp.path(),
     );
     let out_json = tmp.path().join("cyclone.json");
@@ -97,11 +99,6 @@ fn cyclone_dds_feeds_the_node_and_reads_its_maps() {
             .filter(|(a, b)| (i32::from(**a) - i32::from(**b)).abs() > 1)
             .count();
         let unknown = |d: &[i8]| d.iter().filter(|&&v| v == -1).count();
-        eprintln!(
-            "DEBUG {stamp}: differ {differ}, unknown {} vs {}",
-            unknown(&data),
-            unknown(&expect)
-        );
         assert_eq!(
             differ, 0,
             "divider grid at {stamp} differs from the offline map"

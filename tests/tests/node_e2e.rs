@@ -16,7 +16,7 @@ use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 use tests::netns;
 use tests::node::{
     ChildProcess, collect, node_args, node_params, offline_jobs, offline_outputs, pipeline,
-    sim_bag, small_rig,
+    sim_bag, small_rig, weights_param,
 };
 
 const FRAMES: usize = 4;
@@ -43,7 +43,9 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
     let rig = small_rig(400, 225);
     let bag = sim_bag(&tmp.path().join("drive"), &rig, FRAMES, 3);
 
-    let params = node_params(&[]);
+    let weights = weights_param(tmp.path());
+    let extra = ["-p", weights.as_str()];
+    let params = node_params(&extra);
     let jobs = offline_jobs(&bag, &params);
     assert_eq!(jobs.len(), FRAMES, "every frame of the bag syncs offline");
     let mut p = pipeline(&params);
@@ -64,7 +66,7 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
     let mut node = ChildProcess::start(
         "node",
         Path::new(env!("CARGO_BIN_EXE_node_under_test")),
-        &node_args(&[]),
+        &node_args(&extra),
         tmp.path(),
     );
     // Half speed: one frame a second, so the node maps every frame rather than the newest.

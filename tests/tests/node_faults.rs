@@ -12,6 +12,7 @@ use genmapping_msgs::sensor_msgs::{NavSatFix, NavSatStatus};
 use tests::netns;
 use tests::node::{
     ChildProcess, FramePublisher, Recording, collect, node_args, node_params, sim_bag, small_rig,
+    weights_param,
 };
 
 const T0: i64 = 1_800_000_000_000_000_000;
@@ -29,7 +30,8 @@ fn node_keeps_mapping_through_faults_and_says_why() {
     let tmp = tempfile::tempdir().unwrap();
     let rig = small_rig(400, 225);
     let bag = sim_bag(&tmp.path().join("drive"), &rig, 2, 5);
-    let extra = ["-p", "sync.camera_timeout:=1.0"];
+    let weights = weights_param(tmp.path());
+    let extra = ["-p", "sync.camera_timeout:=1.0", "-p", &weights];
     let params = node_params(&extra);
     let rec = Recording::read(&bag, &params.cameras);
 

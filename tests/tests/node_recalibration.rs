@@ -14,6 +14,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use tests::netns;
 use tests::node::{
     ChildProcess, FramePublisher, Recording, collect, node_args, node_params, sim_bag, small_rig,
+    weights_param,
 };
 
 const T0: i64 = 1_800_000_000_000_000_000;
@@ -39,13 +40,15 @@ fn a_new_camera_pose_moves_its_footprint_in_the_next_map() {
     let tmp = tempfile::tempdir().unwrap();
     let rig = small_rig(400, 225);
     let bag = sim_bag(&tmp.path().join("drive"), &rig, 2, 9);
-    let params = node_params(&[]);
+    let weights = weights_param(tmp.path());
+    let extra = ["-p", weights.as_str()];
+    let params = node_params(&extra);
     let rec = Recording::read(&bag, &params.cameras);
 
     let mut node = ChildProcess::start(
         "node",
         Path::new(env!("CARGO_BIN_EXE_node_under_test")),
-        &node_args(&[]),
+        &node_args(&extra),
         tmp.path(),
     );
     let mut fp = FramePublisher::new("recal_publisher", &params.cameras);

@@ -123,6 +123,8 @@ pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
     let osm = load_osm(&params, &mut status);
     let pipeline = Pipeline::load(
         &params.model,
+        grid,
+        params.ipm.plane_height,
         PipelineConfig {
             osm,
             vectorize: VectorizeConfig::default(),
@@ -137,15 +139,6 @@ pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
             .as_ref()
             .map_or("embedded weights".into(), |w| w.display().to_string())
     );
-    if grid != pipeline.grid() {
-        tracing::warn!(
-            "grid parameters give {}×{} cells but the model maps {}×{}: publishing the model's grid",
-            grid.cols,
-            grid.rows,
-            pipeline.grid().cols,
-            pipeline.grid().rows
-        );
-    }
     node::run(
         NodeSetup {
             identity,

@@ -276,6 +276,19 @@ pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayS
             tracing::warn!("{name}: no subscriber after waiting; playing anyway");
         }
     }
+    // Calibration first: topics have no order between them on the wire, and images that
+    // arrive before their camera_info are mapped without that camera.
+    let mut primed = std::collections::HashSet::new();
+    for m in bag.messages() {
+        let m = m?;
+        let calibration = m.topic.ends_with("/camera_info") || &*m.topic == topics::TF_STATIC_TOPIC;
+        if calibration && primed.insert(m.topic.to_string()) {
+            if let Some(p) = pubs.get(&*m.topic) {
+                p.publish(&m)?;
+            }
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
     let mut stats = PlayStats::default();
     let start = Instant::now();
     let mut first: Option<u64> = None;

@@ -282,10 +282,11 @@ pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayS
     for m in bag.messages() {
         let m = m?;
         let calibration = m.topic.ends_with("/camera_info") || &*m.topic == topics::TF_STATIC_TOPIC;
-        if calibration && primed.insert(m.topic.to_string()) {
-            if let Some(p) = pubs.get(&*m.topic) {
-                p.publish(&m)?;
-            }
+        if calibration
+            && primed.insert(m.topic.to_string())
+            && let Some(p) = pubs.get(&*m.topic)
+        {
+            p.publish(&m)?;
         }
     }
     std::thread::sleep(Duration::from_millis(300));

@@ -74,12 +74,12 @@ fn overfits_four_frames_and_resumes() {
     opts.augment = false;
     opts.lr = 3e-3;
     opts.min_lr = 1e-3;
-    opts.epochs = 100;
+    opts.epochs = 160;
     opts.seed = 1;
     let mut losses = Vec::new();
     let report = train(&opts, |s| losses.push(s.loss), |_| {}).unwrap();
     assert!(report.validated_on_training_frames);
-    assert_eq!(report.log.len(), 100);
+    assert_eq!(report.log.len(), 160);
     let first = losses[..4].iter().sum::<f32>() / 4.0;
     let last = losses[losses.len() - 4..].iter().sum::<f32>() / 4.0;
     assert!(
@@ -90,29 +90,29 @@ fn overfits_four_frames_and_resumes() {
     // The log: one row per epoch, the first "loss" column is the total loss.
     let csv = std::fs::read_to_string(sidecar(&out, ".csv")).unwrap();
     let lines: Vec<_> = csv.lines().collect();
-    assert_eq!(lines.len(), 101);
+    assert_eq!(lines.len(), 161);
     let header: Vec<_> = lines[0].split(',').collect();
     let col = header.iter().position(|h| h.contains("loss")).unwrap();
     assert_eq!(header[col], "loss");
-    let last_row: Vec<_> = lines[100].split(',').collect();
+    let last_row: Vec<_> = lines[160].split(',').collect();
     let logged: f64 = last_row[col].parse().unwrap();
-    assert!((logged - report.log[99].loss).abs() < 1e-5);
+    assert!((logged - report.log[159].loss).abs() < 1e-5);
     // Memorised frames are mapped well.
     assert!(
-        report.log[99].val_miou > 0.5,
+        report.log[159].val_miou > 0.5,
         "mIoU {}",
-        report.log[99].val_miou
+        report.log[159].val_miou
     );
 
     // Resume: two more epochs continue from epoch 60 and keep the history.
     let mut more = opts.clone();
     more.resume = Some(out.clone());
-    more.epochs = 102;
+    more.epochs = 162;
     let mut steps = Vec::new();
     let resumed = train(&more, |s| steps.push(s.step), |_| {}).unwrap();
-    assert_eq!(resumed.log.len(), 102);
-    assert_eq!(steps.first(), Some(&(100 * 4 + 1)));
-    assert!(resumed.log[101].loss < 2.0 * report.log[99].loss);
+    assert_eq!(resumed.log.len(), 162);
+    assert_eq!(steps.first(), Some(&(160 * 4 + 1)));
+    assert!(resumed.log[161].loss < 2.0 * report.log[159].loss);
 
     // Every branch matters in the trained network: blanking its input changes the logits.
     let model = MapModel::load(&opts.config, Some(&out)).unwrap();

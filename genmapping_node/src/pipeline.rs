@@ -257,24 +257,13 @@ impl MapPredictor for MapModel {
 
 /// Per-cell argmax over the class planes; cells no camera sees are background.
 pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
-    (0..cells)
-        .map(|i| {
-            if count.get(i).copied().unwrap_or(0) == 0 {
-                return 0;
-            }
-            let mut best = 0usize;
-            let mut best_p = f32::NEG_INFINITY;
-            for c in 0..NUM_CLASSES {
-                let p = probs.get(c * cells + i).copied().unwrap_or(0.0);
-                // `>` keeps the lower class on ties, so equal inputs give equal maps everywhere.
-                if p > best_p {
-                    best = c;
-                    best_p = p;
-                }
-            }
-            best as u8
-        })
-        .collect()
+    let mut classes = crate::eval::argmax(probs, NUM_CLASSES, cells);
+    for (i, c) in classes.iter_mut().enumerate() {
+        if count.get(i).copied().unwrap_or(0) == 0 {
+            *c = 0;
+        }
+    }
+    classes
 }
 
 impl Pipeline {

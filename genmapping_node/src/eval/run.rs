@@ -213,7 +213,8 @@ pub fn evaluate(
     })
 }
 
-/// Per-cell argmax of [classes, n] scores (probabilities or logits).
+/// Per-cell argmax of [classes, n] scores (probabilities or logits); ties keep the lower class,
+/// so equal inputs give equal maps everywhere.
 pub fn argmax(probs: &[f32], classes: usize, n: usize) -> Vec<u8> {
     (0..n)
         .map(|i| {

@@ -256,30 +256,38 @@ fn channel<'a>(s: ScanShape, inp: &ScanInputs<'a>, bg: usize, j: usize) -> Chann
     }
 }
 
-macro_rules! with_fast_target {
-    ($name:ident, $avx:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn $avx($($arg: $ty),*) {
-            $body($($arg),*)
-        }
-        fn $name($($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: the CPU supports the features the function was compiled for.
-                unsafe { return $avx($($arg),*) }
-            }
-            $body($($arg),*)
-        }
-    };
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+/// Whether the AVX2 + FMA kernels can run here (checked once per call; the check is cached).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
-// Inlined into the AVX2 copy below, so that it is compiled for those features.
-#[inline(always)]
-fn group_forward(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32]) {
+/// The forward scan of one (batch, group) into its rows of y, channel by channel.
+fn group_forward(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32], fast: bool) {
     let l = s.len;
+    let mut first = 0;
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        let mut scratch = avx2::Scratch::default();
+        while first + avx2::BLOCK <= s.channels {
+            // SAFETY: `fast` is only set when the CPU has AVX2 and FMA.
+            unsafe { avx2::block_forward(s, inp, bg, first, y, &mut scratch) };
+            first += avx2::BLOCK;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = fast;
     let mut h = vec![0.0f32; s.state];
-    for j in 0..s.channels {
+    for j in first..s.channels {
         channel_forward(
             &channel(s, inp, bg, j),
             &mut y[j * l..(j + 1) * l],
@@ -289,16 +297,15 @@ fn group_forward(s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32]) {
     }
 }
 
-with_fast_target!(
-    group_forward_fast,
-    group_forward_avx2,
-    group_forward,
-    (s: ScanShape, inp: &ScanInputs<'_>, bg: usize, y: &mut [f32])
-);
-
 /// The forward scan: y of shape [B, K·E, L].
 pub fn selective_scan(inp: &ScanInputs<'_>) -> Result<Vec<f32>, ScanError> {
+    selective_scan_with(inp, has_avx2())
+}
+
+/// The forward scan, on the AVX2 kernel if `fast` (and the CPU has it) or the portable one.
+pub(crate) fn selective_scan_with(inp: &ScanInputs<'_>, fast: bool) -> Result<Vec<f32>, ScanError> {
     inp.check()?;
+    let fast = fast && has_avx2();
     let s = inp.shape;
     let mut y = vec![0.0f32; s.seq_len()];
     // One task per (batch, group): the channels of a group are contiguous in y.
@@ -306,7 +313,7 @@ pub fn selective_scan(inp: &ScanInputs<'_>) -> Result<Vec<f32>, ScanError> {
     if per_group > 0 {
         y.par_chunks_mut(per_group)
             .enumerate()
-            .for_each(|(bg, yg)| group_forward_fast(s, inp, bg, yg));
+            .for_each(|(bg, yg)| group_forward(s, inp, bg, yg, fast));
     }
     Ok(y)
 }
@@ -322,15 +329,33 @@ struct GroupGrads<'a> {
 }
 
 #[allow(clippy::needless_range_loop)]
-#[inline(always)]
-fn group_backward(s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out: GroupGrads<'_>) {
+fn group_backward(
+    s: ScanShape,
+    inp: &ScanInputs<'_>,
+    dy: &[f32],
+    bg: usize,
+    mut out: GroupGrads<'_>,
+    fast: bool,
+) {
     let (l, n) = (s.len, s.state);
     let batch = bg / s.groups;
+    let mut first = 0;
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        let mut scratch = avx2::Scratch::default();
+        while first + avx2::BLOCK <= s.channels {
+            // SAFETY: `fast` is only set when the CPU has AVX2 and FMA.
+            unsafe { avx2::block_backward(s, inp, dy, bg, first, &mut out, &mut scratch) };
+            first += avx2::BLOCK;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = fast;
     let mut states = vec![0.0f32; l * n];
     let mut h = vec![0.0f32; n];
     let mut y = vec![0.0f32; l];
     let mut grad_h = vec![0.0f32; n];
-    for j in 0..s.channels {
+    for j in first..s.channels {
         let ch = channel(s, inp, bg, j);
         let seq = (batch * s.total_channels() + (bg % s.groups) * s.channels + j) * l;
         // Recompute the states rather than keeping them from the forward: [L, N] per channel
@@ -375,16 +400,19 @@ fn group_backward(s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out
     }
 }
 
-with_fast_target!(
-    group_backward_fast,
-    group_backward_avx2,
-    group_backward,
-    (s: ScanShape, inp: &ScanInputs<'_>, dy: &[f32], bg: usize, out: GroupGrads<'_>)
-);
-
 /// The backward scan: gradients of every input given ∂loss/∂y (shape [B, K·E, L]).
 pub fn selective_scan_backward(inp: &ScanInputs<'_>, dy: &[f32]) -> Result<ScanGrads, ScanError> {
+    selective_scan_backward_with(inp, dy, has_avx2())
+}
+
+/// The backward scan, on the AVX2 kernel if `fast` (and the CPU has it) or the portable one.
+pub(crate) fn selective_scan_backward_with(
+    inp: &ScanInputs<'_>,
+    dy: &[f32],
+    fast: bool,
+) -> Result<ScanGrads, ScanError> {
     inp.check()?;
+    let fast = fast && has_avx2();
     let s = inp.shape;
     if dy.len() != s.seq_len() {
         return Err(ScanError {
@@ -417,7 +445,7 @@ pub fn selective_scan_backward(inp: &ScanInputs<'_>, dy: &[f32]) -> Result<ScanG
                     c,
                     d,
                 };
-                group_backward_fast(s, inp, dy, bg, out)
+                group_backward(s, inp, dy, bg, out, fast)
             });
     }
     let mut da = vec![0.0f32; s.a_len()];

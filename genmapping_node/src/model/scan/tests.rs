@@ -215,3 +215,61 @@ fn wrong_buffer_sizes_are_errors() {
     let e = selective_scan_backward(&case.view(), &[0.0; 3]).unwrap_err();
     assert_eq!(e.name, "dy");
 }
+
+/// The AVX2 kernel (eight channels per register) against the portable one, forward and every
+/// gradient, with a channel count that leaves a remainder for the portable path.
+#[test]
+fn avx2_kernel_matches_the_portable_one() {
+    if !has_avx2() {
+        eprintln!("no AVX2 + FMA on this CPU: only the portable kernel runs here");
+        return;
+    }
+    let shape = ScanShape {
+        batch: 2,
+        groups: 2,
+        channels: 13,
+        len: 700,
+        state: 6,
+    };
+    let case = random(shape, 21);
+    let close = |name: &str, a: &[f32], b: &[f32], tol: f32| {
+        assert_eq!(a.len(), b.len());
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= tol * y.abs().max(1.0),
+                "{name}[{i}]: avx2 {x}, portable {y}"
+            );
+        }
+    };
+    let fast = selective_scan_with(&case.view(), true).unwrap();
+    let slow = selective_scan_with(&case.view(), false).unwrap();
+    close("y", &fast, &slow, 1e-5);
+    let want = reference(&case);
+    let worst = fast
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (*a as f64 - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-4, "worst abs error against f64 {worst}");
+    let dy = Rng(5).vec(shape.seq_len(), -1.0, 1.0);
+    let gf = selective_scan_backward_with(&case.view(), &dy, true).unwrap();
+    let gs = selective_scan_backward_with(&case.view(), &dy, false).unwrap();
+    close("du", &gf.u, &gs.u, 1e-4);
+    close("ddelta", &gf.delta, &gs.delta, 1e-4);
+    close("dA", &gf.a, &gs.a, 1e-4);
+    close("dB", &gf.b, &gs.b, 1e-4);
+    close("dC", &gf.c, &gs.c, 1e-4);
+    close("dD", &gf.d, &gs.d, 1e-4);
+}
+
+#[test]
+fn gradients_match_on_full_avx2_blocks() {
+    let shape = ScanShape {
+        batch: 1,
+        groups: 2,
+        channels: 9,
+        len: 41,
+        state: 8,
+    };
+    gradients_match(shape, 13, 10);
+}

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -21,7 +21,7 @@ use crate::eval::metrics::{IouAccumulator, IouReport};
 use crate::model::NetworkConfig;
 use crate::model::infer::{load_weights_file, save_weights, to_network_input};
 use crate::model::network::{CLASSES, GenMapping};
-use data::{FrameRef, Loader, Source};
+use data::{FrameRef, Loader, Sample, Source};
 use loss::{LossWeights, Targets, losses};
 
 /// What can stop a training run.
@@ -276,7 +276,9 @@ pub fn train(
     let device = Device::default().autodiff();
     let plain = Device::default();
 
-    // Fresh or resumed.
+    // Fresh or resumed. Seeding first makes the initial weights (and dropout) a function of
+    // `--seed`, so a run can be repeated.
+    device.seed(opts.seed);
     let mut net = GenMapping::new(&cfg, &device);
     let mut optim = AdamWConfig::new()
         .with_weight_decay(opts.weight_decay)
@@ -352,25 +354,16 @@ pub fn train(
                 break 'steps;
             }
             lr = cosine_lr(opts.lr, opts.min_lr, state.step, total_steps);
-            let refs: Vec<_> = batch.iter().collect();
-            let inputs: Vec<_> = batch.iter().map(|s| &s.inputs).collect();
-            let out = net.forward(to_network_input(&inputs, &device))?;
-            let targets = Targets::new(&refs, &opts.loss, &device);
-            let l = losses(&out, &targets, &opts.loss);
-            let parts = [
-                scalar(&l.total)?,
-                scalar(&l.bev)?,
-                scalar(&l.pv)?,
-                scalar(&l.cvml)?,
-            ];
-            if !parts[0].is_finite() {
-                return Err(TrainError::Diverged {
-                    step: state.step + 1,
-                    value: parts[0],
-                });
-            }
-            let grads = GradientsParams::from_grads(l.total.backward(), &net);
-            net = optim.step(lr, net, grads);
+            let parts;
+            (net, parts) = train_step(net, &mut optim, &batch, lr, &opts.loss, &device).map_err(
+                |e| match e {
+                    TrainError::Diverged { value, .. } => TrainError::Diverged {
+                        step: state.step + 1,
+                        value,
+                    },
+                    e => e,
+                },
+            )?;
             state.step += 1;
             steps += 1;
             for (s, p) in sums.iter_mut().zip(parts) {
@@ -412,6 +405,38 @@ pub fn train(
         validated_on_training_frames: on_train,
         split: (train_frames.len(), val_refs.len()),
     })
+}
+
+/// One optimisation step on `batch`: forward, the three losses, backward, AdamW at `lr`.
+/// Returns the updated network and the loss terms (total, BEV, perspective, CVML); a
+/// non-finite total is [`TrainError::Diverged`] (at step 0: the caller knows the step).
+pub fn train_step(
+    net: GenMapping,
+    optim: &mut ModuleOptimizer,
+    batch: &[Sample],
+    lr: f64,
+    weights: &LossWeights,
+    device: &Device,
+) -> Result<(GenMapping, [f32; 4]), TrainError> {
+    let refs: Vec<_> = batch.iter().collect();
+    let inputs: Vec<_> = batch.iter().map(|s| &s.inputs).collect();
+    let out = net.forward(to_network_input(&inputs, device))?;
+    let targets = Targets::new(&refs, weights, device);
+    let l = losses(&out, &targets, weights);
+    let parts = [
+        scalar(&l.total)?,
+        scalar(&l.bev)?,
+        scalar(&l.pv)?,
+        scalar(&l.cvml)?,
+    ];
+    if !parts[0].is_finite() {
+        return Err(TrainError::Diverged {
+            step: 0,
+            value: parts[0],
+        });
+    }
+    let grads = GradientsParams::from_grads(l.total.backward(), &net);
+    Ok((optim.step(lr, net, grads), parts))
 }
 
 fn scalar(t: &Tensor<1>) -> Result<f32, TrainError> {

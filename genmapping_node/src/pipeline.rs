@@ -176,6 +176,8 @@ pub struct MapOutput {
     pub ipm: IpmImage,
     /// Whether the OSM prior was used.
     pub prior: PriorState,
+    /// The OSM raster the network saw (grid layout, 0–255), when the prior was used.
+    pub prior_raster: Option<Vec<u8>>,
     /// Cameras of the rig with no image in this frame, by name.
     pub missing_cameras: Vec<String>,
     /// Per-stage times.
@@ -386,6 +388,7 @@ impl Pipeline {
             elements,
             ipm: pred.ipm,
             prior,
+            prior_raster: raster.map(|r| r.data),
             missing_cameras,
             times: StageTimes {
                 osm_ms,

@@ -237,6 +237,7 @@ mod tests {
                 count: vec![2, 0],
             },
             prior: PriorState::NoMap,
+            prior_raster: None,
             missing_cameras: vec![],
             times: StageTimes {
                 model_ms: 30.0,

@@ -87,7 +87,7 @@ pub fn log_level(args: &ParsedArgs) -> LogLevel {
 }
 
 /// The OSM prior of the parameters; a map that fails to load degrades to no prior, said so.
-fn load_osm(params: &NodeParams, status: &mut WorkerStatus) -> Option<OsmPrior> {
+pub fn load_osm(params: &NodeParams, status: &mut WorkerStatus) -> Option<OsmPrior> {
     let path = params.osm.map_file.as_ref()?;
     let config = OsmPriorConfig {
         highways: params.osm.highways.clone(),

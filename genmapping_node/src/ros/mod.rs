@@ -11,6 +11,7 @@ pub mod launch;
 pub mod node;
 pub mod params;
 pub mod peer;
+pub mod replay;
 pub mod sync;
 pub mod tf;
 pub mod topics;

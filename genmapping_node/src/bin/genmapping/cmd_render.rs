@@ -9,13 +9,13 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use genmapping::grid::BevGrid;
 use genmapping::ipm::{IpmLut, RgbView};
 use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig};
 use genmapping::sim::Dataset;
 use image::{Rgb, RgbImage, imageops};
 
 use crate::out::write_png;
+use crate::render::{CLASS_COLORS, bev_panel};
 
 /// Arguments of `genmapping render`.
 #[derive(Debug, Args)]
@@ -31,32 +31,6 @@ pub struct RenderArgs {
     /// Width of one camera tile, pixels.
     #[arg(long, default_value_t = 400)]
     tile: u32,
-}
-
-/// Class colours: background, divider, ped_crossing, boundary.
-pub const CLASS_COLORS: [[u8; 3]; 4] = [[0, 0, 0], [255, 200, 0], [0, 160, 255], [255, 40, 40]];
-
-/// A grid-layout buffer (`px(row, col)`) turned forward-up, left-left, scaled by `scale`.
-fn bev_panel(grid: &BevGrid, scale: u32, px: impl Fn(usize, usize) -> [u8; 3]) -> RgbImage {
-    let (w, h) = (grid.rows as u32, grid.cols as u32);
-    let img = RgbImage::from_fn(w, h, |x, y| {
-        // Image column x: y_max on the left; image row y: x_max at the top.
-        let row = grid.rows - 1 - x as usize;
-        let col = grid.cols - 1 - y as usize;
-        Rgb(px(row, col))
-    });
-    let mut img = imageops::resize(&img, w * scale, h * scale, imageops::FilterType::Nearest);
-    // Ego origin (x = 0, y = 0) as a small red cross.
-    let cx = ((grid.y_max() - 0.0) / grid.resolution) as i64 * scale as i64;
-    let cy = ((grid.x_max() - 0.0) / grid.resolution) as i64 * scale as i64;
-    for d in -6i64..=6 {
-        for (x, y) in [(cx + d, cy), (cx, cy + d)] {
-            if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-                img.put_pixel(x as u32, y as u32, Rgb([255, 0, 0]));
-            }
-        }
-    }
-    img
 }
 
 /// Runs `genmapping render`.

@@ -1,15 +1,18 @@
 //! `genmapping`: the project's tools (IPM, OSM prior, sim, train, model, …).
 
 mod cmd_bag_info;
+mod cmd_demo;
 mod cmd_eval;
 mod cmd_ipm;
 mod cmd_model;
 mod cmd_osm;
 mod cmd_osm_tiles;
 mod cmd_render;
+mod cmd_replay;
 mod cmd_sim;
 mod cmd_train;
 mod out;
+mod render;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -25,6 +28,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The whole product on nothing but the repository: simulate a drive, replay it through the default weights, write the map bag, PNG renders and the scores.
+    #[command(after_help = "Example:\n  genmapping demo --out demo")]
+    Demo(cmd_demo::DemoArgs),
     /// Project camera images onto the road plane (Inverse Perspective Mapping) and write the BEV image.
     #[command(
         after_help = "Example:\n  genmapping ipm --rig params/rigs/nuscenes.yaml \\\n    \
@@ -73,6 +79,11 @@ enum Command {
         genmapping eval --ratio --train-data data/sim-nusc --data data/sim-av2"
     )]
     Eval(cmd_eval::EvalArgs),
+    /// Replay a rosbag2 bag through the node's pipeline into a bag of its output topics (and PNGs).
+    #[command(
+        after_help = "Example:\n  genmapping replay drive_bag --out map_bag --osm drive/osm.osm --png renders"
+    )]
+    Replay(cmd_replay::ReplayArgs),
     /// Print a network configuration, its parameter counts per branch and a timed forward pass.
     #[command(after_help = "Example:\n  genmapping model --config lite")]
     Model(cmd_model::ModelArgs),
@@ -122,6 +133,8 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => cmd_demo::run(args),
+        Command::Replay(args) => cmd_replay::run(args),
         Command::Ipm(args) => cmd_ipm::run(args),
         Command::Osm(args) => cmd_osm::run(args),
         Command::OsmTiles(args) => cmd_osm_tiles::run(args),

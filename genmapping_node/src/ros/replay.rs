@@ -1,0 +1,574 @@
+//! Offline replay: a recorded bag through the node's own input state ([`Ingest`]: decoding,
+//! calibration, TF, camera-set sync) and the [`Pipeline`], every output topic written into a
+//! new bag, with the inputs' TF, so that Foxglove or `ros2 bag play` shows what the node would
+//! have published. With ground-truth topics in the bag (`genmapping sim --bag`), the frames
+//! are scored as `genmapping eval` scores a dataset.
+//!
+//! Unlike the live node, replay maps every complete camera set (nothing is dropped for being
+//! late): `rate` only holds playback back to that multiple of real time.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use genmapping_msgs::RosMessage;
+use genmapping_msgs::diagnostic_msgs::DiagnosticArray;
+use genmapping_msgs::genmapping::{MapElementArray, Timing};
+use genmapping_msgs::nav_msgs::OccupancyGrid;
+use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix};
+use genmapping_msgs::tf2_msgs::TFMessage;
+use genmapping_msgs::visualization_msgs::MarkerArray;
+use thiserror::Error;
+
+use super::convert;
+use super::ingest::{ImageMsg, Ingest, Job, WorkerStatus};
+use super::topics::{DIAGNOSTICS_TOPIC, ELEMENTS_TOPIC, GRID_TOPICS, IPM_TOPIC, MARKERS_TOPIC};
+use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
+use super::tracker::ElementTracker;
+use super::worker::{OutputConfig, frame_messages, run_job};
+use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
+use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
+use crate::params::{ImageTransport, NODE_NAME, NodeIdentity, NodeParams, expand_name};
+use crate::pipeline::{MapOutput, Pipeline};
+use crate::vectorize::VectorElement;
+
+/// Ground-truth class grid written by `genmapping sim --bag`.
+pub const GT_SEMANTIC_TOPIC: &str = "/ground_truth/semantic";
+/// Ground-truth elements written by `genmapping sim --bag`.
+pub const GT_ELEMENTS_TOPIC: &str = "/ground_truth/elements";
+
+/// Why a replay stopped.
+#[derive(Debug, Error)]
+pub enum ReplayError {
+    /// Reading the input or writing the output bag failed.
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    /// The bag has none of the configured camera topics.
+    #[error(
+        "{bag}: none of the camera topics {wanted:?} (raw or compressed) is in the bag; \
+         its topics: {have:?}"
+    )]
+    NoCameras {
+        /// The input bag.
+        bag: PathBuf,
+        /// The image topics looked for.
+        wanted: Vec<String>,
+        /// The bag's topics.
+        have: Vec<String>,
+    },
+    /// A configured name is not a valid ROS name.
+    #[error("topic name: {0}")]
+    Name(String),
+}
+
+/// How to replay.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// Hold playback to this multiple of real time (`None`: as fast as the model allows).
+    pub rate: Option<f64>,
+    /// Write `~/debug/ipm` too (large: one RGB image per frame).
+    pub debug_ipm: bool,
+}
+
+/// Latency statistics over the mapped frames, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Latency {
+    /// Median.
+    pub median_ms: f64,
+    /// 95th percentile (nearest rank).
+    pub p95_ms: f64,
+}
+
+impl Latency {
+    /// Median and p95 of `samples` (empty: zeros).
+    pub fn of(samples: &[f64]) -> Self {
+        let mut s: Vec<f64> = samples.iter().copied().filter(|v| v.is_finite()).collect();
+        if s.is_empty() {
+            return Self::default();
+        }
+        s.sort_by(f64::total_cmp);
+        let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+        Self {
+            median_ms: rank(0.5),
+            p95_ms: rank(0.95),
+        }
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone)]
+pub struct ReplayReport {
+    /// The output bag directory.
+    pub out: PathBuf,
+    /// Frames mapped and written.
+    pub frames: u64,
+    /// Frames the pipeline refused (with the first reason).
+    pub failed: u64,
+    /// The first pipeline failure, if any.
+    pub first_failure: Option<String>,
+    /// Input messages rejected (undecodable, malformed image, bad calibration).
+    pub rejected: u64,
+    /// The first rejection, naming topic and reason.
+    pub first_rejection: Option<String>,
+    /// Camera sets dropped by the synchronizer (incomplete sets overtaken by newer ones).
+    pub sync_dropped: u64,
+    /// Frames mapped with at least one camera missing.
+    pub degraded: u64,
+    /// Frames whose OSM prior was empty.
+    pub without_prior: u64,
+    /// Duration of the input bag, seconds.
+    pub bag_s: f64,
+    /// Wall time of the replay, seconds.
+    pub wall_s: f64,
+    /// Whole-pipeline latency per frame (prior, model, vectorization).
+    pub latency: Latency,
+    /// Forward-pass latency per frame.
+    pub forward: Latency,
+    /// Scores against the bag's ground truth, when it has some.
+    pub scores: Option<Scores>,
+}
+
+impl ReplayReport {
+    /// Bag time over wall time (> 1: faster than real time).
+    pub fn speed(&self) -> f64 {
+        if self.wall_s > 0.0 {
+            self.bag_s / self.wall_s
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Scores of the mapped frames against ground truth.
+#[derive(Debug, Clone)]
+pub struct Scores {
+    /// Frames that had ground truth at their stamp.
+    pub frames: u64,
+    /// Semantic IoU (HDMapNet convention).
+    pub iou: IouReport,
+    /// Vector AP (Chamfer thresholds 0.5/1.0/1.5 m).
+    pub ap: ApReport,
+}
+
+/// One mapped frame, for callers that render or check it.
+pub struct FrameRecord<'a> {
+    /// The frame as the pipeline received it.
+    pub job: &'a Job,
+    /// What the pipeline made of it.
+    pub out: &'a MapOutput,
+    /// The ground-truth class grid at the frame's stamp, if the bag has one.
+    pub gt: Option<&'a [u8]>,
+    /// The ground-truth elements at the frame's stamp, if the bag has them.
+    pub gt_elements: Option<&'a [VectorElement]>,
+}
+
+/// The output topics of a replay, as the node publishes them.
+struct Outputs {
+    grids: [Topic<OccupancyGrid>; 3],
+    elements: Topic<MapElementArray>,
+    markers: Topic<MarkerArray>,
+    ipm: Option<Topic<Image>>,
+    timing: Topic<Timing>,
+    diagnostics: Topic<DiagnosticArray>,
+    tf: Option<RawTopic>,
+    tf_static: Option<RawTopic>,
+}
+
+fn resolve(name: &str) -> Result<String, ReplayError> {
+    let node = NodeIdentity {
+        name: NODE_NAME.to_string(),
+        namespace: "/".to_string(),
+    };
+    expand_name(name, &node).map_err(|e| ReplayError::Name(e.to_string()))
+}
+
+/// Ground truth of a sim bag by stamp.
+#[derive(Default)]
+struct Truth {
+    semantic: HashMap<i64, Vec<u8>>,
+    elements: HashMap<i64, Vec<VectorElement>>,
+}
+
+impl Truth {
+    fn read(bag: &Bag) -> Result<Self, BagError> {
+        let mut t = Truth::default();
+        if bag.topic(GT_SEMANTIC_TOPIC).is_some() {
+            for m in bag.typed::<OccupancyGrid>(GT_SEMANTIC_TOPIC)? {
+                let g = m?.message;
+                let cells = g.data.iter().map(|&v| v.clamp(0, 3) as u8).collect();
+                t.semantic.insert(g.header.stamp.as_nanos(), cells);
+            }
+        }
+        if bag.topic(GT_ELEMENTS_TOPIC).is_some() {
+            for m in bag.typed::<MapElementArray>(GT_ELEMENTS_TOPIC)? {
+                let a = m?.message;
+                let elements = a
+                    .elements
+                    .iter()
+                    .map(|e| VectorElement {
+                        class: e.class_id,
+                        points: e.points.iter().map(|p| [p.x, p.y]).collect(),
+                        closed: e.closed,
+                        confidence: 1.0,
+                    })
+                    .collect();
+                t.elements.insert(a.header.stamp.as_nanos(), elements);
+            }
+        }
+        Ok(t)
+    }
+}
+
+/// Picks the image transport the bag was recorded with when the configured one is absent.
+fn transport_for(bag: &Bag, params: &NodeParams) -> Result<NodeParams, ReplayError> {
+    let has = |p: &NodeParams| -> Result<bool, ReplayError> {
+        for cam in &p.cameras {
+            if bag.topic(&resolve(&p.image_topic(cam))?).is_some() {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    };
+    if has(params)? {
+        return Ok(params.clone());
+    }
+    let mut other = params.clone();
+    other.image_transport = match params.image_transport {
+        ImageTransport::Raw => ImageTransport::Compressed,
+        ImageTransport::Compressed => ImageTransport::Raw,
+    };
+    if has(&other)? {
+        return Ok(other);
+    }
+    Err(ReplayError::NoCameras {
+        bag: bag.path().to_path_buf(),
+        wanted: params
+            .cameras
+            .iter()
+            .map(|c| resolve(&params.image_topic(c)))
+            .collect::<Result<_, _>>()?,
+        have: bag.topics().iter().map(|t| t.name.clone()).collect(),
+    })
+}
+
+/// Counts a rejected input message and keeps the first reason.
+fn reject(report: &mut ReplayReport, text: String) {
+    report.rejected += 1;
+    tracing::warn!("{text}");
+    report.first_rejection.get_or_insert(text);
+}
+
+/// Which node input a bag topic is.
+enum Input {
+    Image(usize, bool),
+    Info(usize),
+    Fix,
+    Tf(bool),
+}
+
+/// Replays `in_bag` through `pipeline` into a new bag at `out_dir` (which must not exist).
+/// `on_frame` sees every mapped frame; `progress(done, total)` counts input messages.
+pub fn replay(
+    in_bag: &Path,
+    out_dir: &Path,
+    params: &NodeParams,
+    mut pipeline: Pipeline,
+    opts: &ReplayOptions,
+    on_frame: &mut dyn FnMut(&FrameRecord<'_>),
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    let started = Instant::now();
+    let bag = Bag::open(in_bag)?;
+    let params = transport_for(&bag, params)?;
+    let truth = Truth::read(&bag)?;
+
+    // Inputs by topic name.
+    let mut inputs: HashMap<String, Input> = HashMap::new();
+    let mut cam_topics = Vec::new();
+    for (i, cam) in params.cameras.iter().enumerate() {
+        let image = resolve(&params.image_topic(cam))?;
+        let info = resolve(&params.camera_info_topic(cam))?;
+        let compressed = params.image_transport == ImageTransport::Compressed;
+        inputs.insert(image.clone(), Input::Image(i, compressed));
+        inputs.insert(info.clone(), Input::Info(i));
+        cam_topics.push((image, info));
+    }
+    inputs.insert(resolve(&params.topics.gps)?, Input::Fix);
+    inputs.insert(TF_TOPIC.to_string(), Input::Tf(false));
+    inputs.insert(TF_STATIC_TOPIC.to_string(), Input::Tf(true));
+    let mut ingest = Ingest::new(&params, cam_topics);
+
+    let mut w = BagWriter::create(out_dir)?;
+    let map_qos = Qos::LATCHED;
+    let grids = {
+        let mut made = Vec::new();
+        for (_, name) in GRID_TOPICS {
+            made.push(w.add_topic::<OccupancyGrid>(&resolve(name)?, map_qos)?);
+        }
+        [made[0], made[1], made[2]]
+    };
+    let tf_type = TFMessage::TYPE_NAME;
+    let outputs = Outputs {
+        grids,
+        elements: w.add_topic(&resolve(ELEMENTS_TOPIC)?, map_qos)?,
+        markers: w.add_topic(&resolve(MARKERS_TOPIC)?, map_qos)?,
+        ipm: if opts.debug_ipm {
+            Some(w.add_topic(&resolve(IPM_TOPIC)?, Qos::SENSOR)?)
+        } else {
+            None
+        },
+        timing: w.add_topic(&resolve(TIMING_TOPIC)?, Qos::RELIABLE_VOLATILE)?,
+        diagnostics: w.add_topic(DIAGNOSTICS_TOPIC, Qos::RELIABLE_VOLATILE)?,
+        tf: match bag.topic(TF_TOPIC) {
+            Some(_) => Some(w.add_topic_raw(TF_TOPIC, tf_type, Qos::RELIABLE_VOLATILE, None)?),
+            None => None,
+        },
+        tf_static: match bag.topic(TF_STATIC_TOPIC) {
+            Some(_) => Some(w.add_topic_raw(TF_STATIC_TOPIC, tf_type, Qos::LATCHED, None)?),
+            None => None,
+        },
+    };
+
+    let cfg = OutputConfig {
+        frame_id: params.frames.base_link.clone(),
+        plane_height: params.ipm.plane_height,
+        debug_ipm: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.debug_ipm)),
+    };
+    let mut tracker = ElementTracker::default();
+    // The bag's clock stands in for the wall clock of the node's rate and age figures.
+    let clock0 = Instant::now();
+    let mut status = WorkerStatus {
+        model: "replay".into(),
+        osm_loaded: pipeline.has_osm(),
+        ..WorkerStatus::default()
+    };
+    let mut report = ReplayReport {
+        out: out_dir.to_path_buf(),
+        frames: 0,
+        failed: 0,
+        first_failure: None,
+        rejected: 0,
+        first_rejection: None,
+        sync_dropped: 0,
+        degraded: 0,
+        without_prior: 0,
+        bag_s: bag.duration_ns() as f64 * 1e-9,
+        wall_s: 0.0,
+        latency: Latency::default(),
+        forward: Latency::default(),
+        scores: None,
+    };
+    let mut totals = Vec::new();
+    let mut forwards = Vec::new();
+    let mut iou = IouAccumulator::new();
+    let mut ap = ApEvaluator::new();
+    let mut scored = 0u64;
+    let total = bag.message_count();
+    let mut done = 0u64;
+    let mut first_log: Option<u64> = None;
+    let play_start = Instant::now();
+
+    // Calibration first, as `ros2 bag play` and a live system give it: a recording starts
+    // with images whose camera_info comes a moment later, and those first images would be
+    // mapped without their camera. Every camera's first camera_info and the first /tf_static.
+    let mut primed = std::collections::HashSet::new();
+    for m in bag.messages() {
+        let m = m?;
+        let calibration = match inputs.get(&*m.topic) {
+            Some(Input::Info(cam)) => Some(Some(*cam)),
+            Some(Input::Tf(true)) => Some(None),
+            _ => None,
+        };
+        let Some(cam) = calibration else { continue };
+        if !primed.insert(m.topic.to_string()) {
+            continue;
+        }
+        // Faults are counted when the main pass meets the same message again.
+        match cam {
+            Some(cam) => {
+                if let Ok(info) = m.decode::<CameraInfo>() {
+                    let _ = ingest.camera_info(cam, &info, clock0);
+                }
+            }
+            None => {
+                if let Ok(tf) = m.decode::<TFMessage>() {
+                    let _ = ingest.tf(&tf, true);
+                }
+            }
+        }
+        if primed.len() == params.cameras.len() + 1 {
+            break;
+        }
+    }
+
+    for m in bag.messages() {
+        let m = m?;
+        done += 1;
+        progress(done, total);
+        let Some(input) = inputs.get(&*m.topic) else {
+            continue;
+        };
+        let t0 = *first_log.get_or_insert(m.log_time_ns);
+        let bag_elapsed = Duration::from_nanos(m.log_time_ns.saturating_sub(t0));
+        let now = clock0 + bag_elapsed;
+        if let Some(rate) = opts.rate.filter(|r| *r > 0.0 && r.is_finite()) {
+            let due = bag_elapsed.div_f64(rate);
+            if let Some(wait) = due.checked_sub(play_start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let job = match *input {
+            Input::Image(cam, compressed) => {
+                let decoded = if compressed {
+                    m.decode::<CompressedImage>()
+                        .map(|msg| ingest.image_msg(cam, ImageMsg::Compressed(&msg), now))
+                } else {
+                    m.decode::<Image>()
+                        .map(|msg| ingest.image_msg(cam, ImageMsg::Raw(&msg), now))
+                };
+                match decoded {
+                    Ok(Ok(job)) => job,
+                    Ok(Err(text)) => {
+                        reject(&mut report, text);
+                        None
+                    }
+                    Err(e) => {
+                        reject(&mut report, format!("rejected {}: {e}", m.topic));
+                        None
+                    }
+                }
+            }
+            Input::Info(cam) => {
+                match m.decode::<CameraInfo>() {
+                    Ok(info) => {
+                        if let Err(text) = ingest.camera_info(cam, &info, now) {
+                            reject(&mut report, text);
+                        }
+                    }
+                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                }
+                None
+            }
+            Input::Fix => {
+                match m.decode::<NavSatFix>() {
+                    Ok(fix) => ingest.fix(&fix, now),
+                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                }
+                None
+            }
+            Input::Tf(is_static) => {
+                match m.decode::<TFMessage>() {
+                    Ok(tf) => {
+                        for text in ingest.tf(&tf, is_static) {
+                            reject(&mut report, text);
+                        }
+                    }
+                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                }
+                let topic = if is_static {
+                    outputs.tf_static
+                } else {
+                    outputs.tf
+                };
+                if let Some(topic) = topic {
+                    w.write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
+                }
+                None
+            }
+        };
+        let Some(job) = job else {
+            continue;
+        };
+        let out = match run_job(&mut pipeline, &job) {
+            Ok(out) => out,
+            Err(e) => {
+                let text = format!("frame at {} ns not mapped: {e}", job.stamp_ns);
+                tracing::warn!("{text}");
+                report.failed += 1;
+                report.first_failure.get_or_insert(text.clone());
+                status.last_error = Some(text);
+                continue;
+            }
+        };
+        report.frames += 1;
+        report.degraded += u64::from(!job.missing.is_empty());
+        report.without_prior += u64::from(!out.prior.is_used());
+        totals.push(out.times.total_ms);
+        forwards.push(out.times.forward_ms);
+        let log_ns = m.log_time_ns;
+        let publish_start = Instant::now();
+        let msgs = frame_messages(&out, &mut tracker, &cfg);
+        for (topic, grid) in outputs.grids.iter().zip(&msgs.grids) {
+            w.write(topic, log_ns, grid)?;
+        }
+        w.write(&outputs.elements, log_ns, &msgs.elements)?;
+        w.write(&outputs.markers, log_ns, &msgs.markers)?;
+        if let (Some(topic), Some(img)) = (&outputs.ipm, &msgs.ipm) {
+            w.write(topic, log_ns, img)?;
+        }
+        let publish_ms = publish_start.elapsed().as_secs_f64() * 1e3;
+        let stamp = job.stamp_ns;
+        // The latency a live node would report: its processing time after the stamp.
+        let done_ns = stamp.saturating_add((out.times.total_ms * 1e6) as i64);
+        let timing = convert::timing(&out, &cfg.frame_id, job.decode_ms, publish_ms, done_ns);
+        w.write(&outputs.timing, log_ns, &timing)?;
+        status.frames = report.frames;
+        status.forward_ms = out.times.forward_ms;
+        status.total_ms = out.times.total_ms;
+        status.prior = out.prior.describe();
+        status.prior_used = out.prior.is_used();
+        status.last_error = None;
+        let node = format!("/{NODE_NAME}");
+        let diag = ingest.diagnostics(&node, timing.header.stamp, now, &status);
+        w.write(&outputs.diagnostics, log_ns, &diag)?;
+
+        let gt = truth.semantic.get(&stamp).map(Vec::as_slice);
+        let gt_elements = truth.elements.get(&stamp).map(Vec::as_slice);
+        if let Some(gt) = gt.filter(|g| g.len() == out.classes.len()) {
+            iou.add(&out.classes, gt, None);
+            ap.add(&out.elements, gt_elements.unwrap_or_default());
+            scored += 1;
+        }
+        on_frame(&FrameRecord {
+            job: &job,
+            out: &out,
+            gt,
+            gt_elements,
+        });
+    }
+    report.sync_dropped = ingest.sync_dropped();
+    w.finish()?;
+    report.latency = Latency::of(&totals);
+    report.forward = Latency::of(&forwards);
+    report.scores = (scored > 0).then(|| Scores {
+        frames: scored,
+        iou: iou.report(),
+        ap: ap.report(),
+    });
+    report.wall_s = started.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_is_the_nearest_rank_median_and_p95() {
+        let samples: Vec<f64> = (1..=20).map(f64::from).collect();
+        let l = Latency::of(&samples);
+        assert_eq!((l.median_ms, l.p95_ms), (10.0, 19.0));
+        assert_eq!(Latency::of(&[]), Latency::default());
+        assert_eq!(Latency::of(&[f64::NAN, 3.0]).median_ms, 3.0);
+    }
+
+    #[test]
+    fn private_names_resolve_under_the_node() {
+        assert_eq!(
+            resolve("~/map/divider").unwrap(),
+            "/genmapping_node/map/divider"
+        );
+        assert_eq!(resolve("gps/fix").unwrap(), "/gps/fix");
+        assert_eq!(resolve("/tf").unwrap(), "/tf");
+    }
+}

@@ -1,0 +1,290 @@
+//! Replay from the command line: a simulated drive recorded as a bag goes through
+//! `genmapping replay`; the output bag holds every output topic, one message per frame, and
+//! its grids are what the pipeline makes of the same frames read from the dataset; the
+//! ground truth in the bag is scored as the offline IoU says. Bad arguments are named.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use genmapping::bag::Bag;
+use genmapping::eval::metrics::IouAccumulator;
+use genmapping::model::MapModel;
+use genmapping::model::infer::save_weights;
+use genmapping::params::NodeParams;
+use genmapping::pipeline::{Frame, Pipeline, PipelineConfig};
+use genmapping::ros::convert::grid_cells;
+use genmapping::sim::Dataset;
+use genmapping::vectorize::VectorizeConfig;
+use genmapping_msgs::nav_msgs::OccupancyGrid;
+use genmapping_msgs::visualization_msgs::MarkerArray;
+
+const FRAMES: usize = 4;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn genmapping(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .current_dir(root())
+        .args(args)
+        .output()
+        .expect("run genmapping")
+}
+
+fn os(s: &str) -> &std::ffi::OsStr {
+    s.as_ref()
+}
+
+/// A drive as a dataset and as a bag of the same frames.
+fn drive(dir: &Path) -> (PathBuf, PathBuf) {
+    let (data, bag) = (dir.join("drive"), dir.join("drive_bag"));
+    let out = genmapping(&[
+        os("sim"),
+        os("--rig"),
+        os("params/rigs/nuscenes.yaml"),
+        os("--seed"),
+        os("31"),
+        os("--frames"),
+        os(&FRAMES.to_string()),
+        os("--image-size"),
+        os("400x225"),
+        os("--out"),
+        data.as_os_str(),
+        os("--bag"),
+        bag.as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "sim: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (data, bag)
+}
+
+fn untrained_weights(dir: &Path) -> PathBuf {
+    let path = dir.join("lite.bpk");
+    let model = MapModel::untrained(genmapping::model::NetworkConfig::named("lite").unwrap());
+    save_weights(model.network(), &path).unwrap();
+    path
+}
+
+#[test]
+fn replay_writes_the_pipelines_maps_and_scores_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, bag) = drive(tmp.path());
+    let weights = untrained_weights(tmp.path());
+    let (out_bag, png) = (tmp.path().join("map_bag"), tmp.path().join("png"));
+    let out = genmapping(&[
+        os("replay"),
+        bag.as_os_str(),
+        os("--out"),
+        out_bag.as_os_str(),
+        os("--params"),
+        os("params/genmapping.yaml"),
+        os("--weights"),
+        weights.as_os_str(),
+        os("--png"),
+        png.as_os_str(),
+        os("--fast"),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "replay: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // One message per frame on every output topic; the inputs' TF carried over.
+    let written = Bag::open(&out_bag).expect("the output bag opens");
+    let count = |t: &str| written.topic(t).map_or(0, |i| i.message_count);
+    for t in [
+        "/genmapping_node/map/divider",
+        "/genmapping_node/map/ped_crossing",
+        "/genmapping_node/map/boundary",
+        "/genmapping_node/map/elements",
+        "/genmapping_node/map/markers",
+        "/genmapping_node/debug/timing",
+        "/diagnostics",
+    ] {
+        assert_eq!(count(t), FRAMES as u64, "{t}");
+    }
+    let input = Bag::open(&bag).unwrap();
+    for t in ["/tf", "/tf_static"] {
+        assert_eq!(count(t), input.topic(t).unwrap().message_count, "{t}");
+    }
+    let pngs = std::fs::read_dir(&png).unwrap().count();
+    assert_eq!(pngs, FRAMES, "one render per frame");
+
+    // The same frames offline, from the dataset's own calibration, without the prior (the
+    // replay had no --osm either).
+    let ds = Dataset::open(&data).unwrap();
+    let mut params = NodeParams::default();
+    params.model.weights = Some(weights.clone());
+    let mut pipeline = Pipeline::load(
+        &params.model,
+        ds.grid().unwrap(),
+        0.0,
+        PipelineConfig {
+            osm: None,
+            vectorize: VectorizeConfig::default(),
+        },
+    )
+    .unwrap();
+    let grids: Vec<OccupancyGrid> = written
+        .typed::<OccupancyGrid>("/genmapping_node/map/divider")
+        .unwrap()
+        .map(|m| m.unwrap().message)
+        .collect();
+    let mut iou = IouAccumulator::new();
+    for (k, grid) in grids.iter().enumerate() {
+        let frame = ds.frame(k).unwrap();
+        let want = pipeline
+            .run(&Frame {
+                stamp_ns: (frame.stamp_s * 1e9).round() as i64,
+                rig: ds.rig(),
+                images: frame.views(),
+                fix: None,
+                yaw: None,
+            })
+            .unwrap();
+        iou.add(&want.classes, &frame.gt, None);
+        let expect = grid_cells(&want, 1);
+        assert_eq!(grid.data.len(), expect.len());
+        // Same images, same weights; the rig rebuilt from camera_info and TF agrees with the
+        // dataset's calibration to float rounding, so a cell may move by a percent point.
+        let worst = grid
+            .data
+            .iter()
+            .zip(&expect)
+            .map(|(a, b)| (i32::from(*a) - i32::from(*b)).abs())
+            .max()
+            .unwrap();
+        let moved = grid
+            .data
+            .iter()
+            .zip(&expect)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            worst <= 1 && moved * 100 <= expect.len(),
+            "frame {k}: {moved} cells differ, by up to {worst}"
+        );
+    }
+    let miou = iou.report().miou;
+    assert!(
+        stdout.contains(&format!("ground truth ({FRAMES} frames): mIoU {miou:.3}")),
+        "the replay scores the bag's ground truth as the offline pipeline does (mIoU {miou:.3}):\n{stdout}"
+    );
+    assert!(stdout.contains("latency per frame: median"), "{stdout}");
+
+    // Markers: one LINE_STRIP per element, ids kept within each frame unique per namespace.
+    for m in written
+        .typed::<MarkerArray>("/genmapping_node/map/markers")
+        .unwrap()
+    {
+        let markers = m.unwrap().message.markers;
+        let mut ids: Vec<(String, i32)> = markers
+            .iter()
+            .filter(|m| m.action == 0)
+            .map(|m| (m.ns.clone(), m.id))
+            .collect();
+        let n = ids.len();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), n, "marker ids repeat within a frame");
+    }
+}
+
+#[test]
+fn replay_refuses_bad_input_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let not_a_bag = tmp.path().join("nothing_here");
+    std::fs::create_dir(&not_a_bag).unwrap();
+    let out = genmapping(&[
+        os("replay"),
+        not_a_bag.as_os_str(),
+        os("--out"),
+        tmp.path().join("o").as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("nothing_here"), "{err}");
+    assert!(
+        !tmp.path().join("o").exists(),
+        "nothing written for a bad input"
+    );
+
+    let existing = tmp.path().join("exists");
+    std::fs::create_dir(&existing).unwrap();
+    let out = genmapping(&[
+        os("replay"),
+        not_a_bag.as_os_str(),
+        os("--out"),
+        existing.as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("exists"), "{err}");
+
+    let out = genmapping(&[
+        os("replay"),
+        not_a_bag.as_os_str(),
+        os("--out"),
+        tmp.path().join("o2").as_os_str(),
+        os("--rate"),
+        os("-1"),
+    ]);
+    assert!(!out.status.success());
+}
+
+#[test]
+fn the_demo_runs_on_nothing_but_the_repository() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demo");
+    // Twice: a second run replaces the first one's output.
+    for _ in 0..2 {
+        let out = genmapping(&[
+            os("demo"),
+            os("--out"),
+            dir.as_os_str(),
+            os("--frames"),
+            os("3"),
+        ]);
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "demo: {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("ground truth (3 frames): mIoU"), "{stdout}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("demo.json")).unwrap()).unwrap();
+    assert_eq!(json["frames"], 3);
+    let miou = json["scores"]["miou"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&miou), "mIoU {miou}");
+    assert!(json["latency_ms"]["median"].as_f64().unwrap() > 0.0);
+    let map = Bag::open(dir.join("map_bag")).unwrap();
+    assert_eq!(
+        map.topic("/genmapping_node/map/boundary")
+            .unwrap()
+            .message_count,
+        3
+    );
+    assert_eq!(
+        map.topic("/genmapping_node/debug/ipm")
+            .unwrap()
+            .message_count,
+        3
+    );
+    assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 3);
+
+    // A folder with something else in it is not the demo's to empty.
+    let other = tmp.path().join("other");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let out = genmapping(&[os("demo"), os("--out"), other.as_os_str()]);
+    assert!(!out.status.success());
+    assert!(other.join("notes.txt").exists());
+}

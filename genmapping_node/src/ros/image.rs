@@ -94,6 +94,75 @@ pub fn decode_image(msg: &Image) -> Result<Rgb, ImageError> {
     })
 }
 
+/// Decodes a `sensor_msgs/CompressedImage` like [`decode_compressed`], but a JPEG at the
+/// smallest DCT scale (1/8, 1/4, 1/2 or 1) that still gives at least `min_width` columns:
+/// inverse transforms of an eighth of the coefficients cost far less than a full decode and a
+/// resize, and the calibration follows the decoded size.
+pub fn decode_compressed_at_least(
+    msg: &CompressedImage,
+    min_width: Option<u32>,
+) -> Result<Rgb, ImageError> {
+    let Some(min_width) = min_width else {
+        return decode_compressed(msg);
+    };
+    let bad = |reason: String| ImageError::Compressed {
+        format: msg.format.clone(),
+        reason,
+    };
+    if image::guess_format(&msg.data).ok() != Some(image::ImageFormat::Jpeg) {
+        return decode_compressed(msg);
+    }
+    // jpeg-decoder is fuzzed, but a decoder panic must still not take the node down.
+    let decoded = std::panic::catch_unwind(|| {
+        let mut d = jpeg_decoder::Decoder::new(msg.data.as_slice());
+        d.read_info()?;
+        let full = d.info().map_or(0, |i| i.width);
+        // The decoder takes the smallest scale meeting either axis: an unreachable height
+        // leaves the decision to the width.
+        let want = min_width.clamp(1, u32::from(full.max(1))) as u16;
+        d.scale(want, u16::MAX)?;
+        let pixels = d.decode()?;
+        Ok::<_, jpeg_decoder::Error>((pixels, d.info()))
+    })
+    .map_err(|_| bad("the JPEG decoder panicked".into()))?
+    .map_err(|e| bad(e.to_string()))?;
+    let (pixels, info) = decoded;
+    let info = info.ok_or_else(|| bad("no frame header".into()))?;
+    let (w, h) = (u32::from(info.width), u32::from(info.height));
+    if w == 0 || h == 0 {
+        return Err(ImageError::Empty(w, h));
+    }
+    let n = (w * h) as usize;
+    let data = match info.pixel_format {
+        jpeg_decoder::PixelFormat::RGB24 => pixels,
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&v| [v, v, v]).collect(),
+        // Big-endian 16-bit luminance: the high byte.
+        jpeg_decoder::PixelFormat::L16 => pixels
+            .chunks_exact(2)
+            .flat_map(|v| [v[0], v[0], v[0]])
+            .collect(),
+        // Adobe CMYK JPEGs store the inks inverted; what RGB the print means is out of scope.
+        jpeg_decoder::PixelFormat::CMYK32 => pixels
+            .chunks_exact(4)
+            .flat_map(|p| {
+                let k = u16::from(p[3]);
+                [p[0], p[1], p[2]].map(|c| (u16::from(c) * k / 255) as u8)
+            })
+            .collect(),
+    };
+    if data.len() != n * 3 {
+        return Err(bad(format!(
+            "decoded {} bytes for {w}×{h} RGB pixels",
+            data.len()
+        )));
+    }
+    Ok(Rgb {
+        width: w,
+        height: h,
+        data,
+    })
+}
+
 /// Decodes a `sensor_msgs/CompressedImage` (JPEG or PNG, by content) to RGB8.
 pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
     let bad = |reason: String| ImageError::Compressed {
@@ -117,6 +186,62 @@ pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn jpeg(w: u32, h: u32, rgb: [u8; 3]) -> CompressedImage {
+        let img = image::RgbImage::from_pixel(w, h, image::Rgb(rgb));
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Jpeg,
+        )
+        .unwrap();
+        CompressedImage {
+            format: "jpeg".into(),
+            data: bytes,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn jpegs_decode_at_the_smallest_scale_that_is_wide_enough() {
+        let msg = jpeg(64, 32, [200, 40, 90]);
+        for (min, want) in [
+            (None, 64),
+            (Some(8), 8),
+            (Some(9), 16),
+            (Some(16), 16),
+            (Some(17), 32),
+            (Some(40), 64),
+            (Some(500), 64),
+        ] {
+            let rgb = decode_compressed_at_least(&msg, min).unwrap();
+            assert_eq!(
+                (rgb.width, rgb.height),
+                (want, want / 2),
+                "min width {min:?}"
+            );
+            assert_eq!(rgb.data.len(), (want * want / 2 * 3) as usize);
+            // A flat colour stays that colour at every scale (JPEG rounding aside).
+            let mean = |c: usize| {
+                rgb.data
+                    .iter()
+                    .skip(c)
+                    .step_by(3)
+                    .map(|&v| f64::from(v))
+                    .sum::<f64>()
+                    / f64::from(rgb.width * rgb.height)
+            };
+            for (c, v) in [200.0, 40.0, 90.0].into_iter().enumerate() {
+                assert!((mean(c) - v).abs() < 6.0, "channel {c}: {} vs {v}", mean(c));
+            }
+        }
+        let mut broken = msg.clone();
+        broken.data.truncate(40);
+        assert!(matches!(
+            decode_compressed_at_least(&broken, Some(16)),
+            Err(ImageError::Compressed { .. })
+        ));
+    }
 
     fn msg(encoding: &str, w: u32, h: u32, step: u32, data: Vec<u8>) -> Image {
         Image {

@@ -13,7 +13,7 @@ use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
 
 use super::heading::CourseTracker;
-use super::image::{Rgb, decode_compressed, decode_image};
+use super::image::{Rgb, decode_compressed_at_least, decode_image};
 use super::sync::{SyncedSet, Synchronizer};
 use super::tf::{TfBuffer, TfError};
 use crate::geometry::{CameraModel, Rig, RigCamera};
@@ -124,11 +124,17 @@ impl ImageMsg<'_> {
         }
     }
 
-    /// Decodes to RGB8; the error text names the reason.
+    /// Decodes to RGB8 at full size; the error text names the reason.
     pub fn decode(&self) -> Result<Rgb, String> {
+        self.decode_at_least(None)
+    }
+
+    /// Decodes to RGB8; a JPEG at the smallest DCT scale with at least `min_width` columns
+    /// (see [`Ingest::decode_width`]).
+    pub fn decode_at_least(&self, min_width: Option<u32>) -> Result<Rgb, String> {
         match self {
             ImageMsg::Raw(m) => decode_image(m),
-            ImageMsg::Compressed(m) => decode_compressed(m),
+            ImageMsg::Compressed(m) => decode_compressed_at_least(m, min_width),
         }
         .map_err(|e| e.to_string())
     }
@@ -239,6 +245,9 @@ pub struct Ingest {
     tf_state: TfState,
     frames: u64,
     last_frame_missing: Vec<String>,
+    /// Focal length, pixels, at which one pixel still covers at most one grid cell at the
+    /// grid's farthest corner: images are not decoded finer than that.
+    min_focal_px: f64,
 }
 
 /// `(secs, ns)` → ns, saturating.
@@ -286,7 +295,37 @@ impl Ingest {
             tf_state: TfState::default(),
             frames: 0,
             last_frame_missing: Vec::new(),
+            min_focal_px: {
+                let g = &params.grid;
+                let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
+                let far_y = g.range_y[0].abs().max(g.range_y[1].abs());
+                far_x.hypot(far_y) / g.resolution
+            },
         }
+    }
+
+    /// The narrowest decode of camera `cam`'s JPEGs that keeps the grid's resolution: the
+    /// width at which its focal length falls to the grid's far range over its cell size
+    /// (`None`, full size, before its camera_info or with an unusable one).
+    pub fn decode_width(&self, cam: usize) -> Option<u32> {
+        let info = self.cameras.get(cam)?.info.as_ref()?;
+        let fx = if info.k[0] > 0.0 {
+            info.k[0]
+        } else {
+            info.p[0]
+        };
+        let bin = f64::from(info.binning_x.max(1));
+        let width = if info.roi.width > 0 {
+            info.roi.width
+        } else {
+            info.width
+        };
+        let (fx, width) = (fx / bin, f64::from(width) / bin);
+        if !(fx.is_finite() && fx > 0.0 && width >= 1.0 && self.min_focal_px.is_finite()) {
+            return None;
+        }
+        let scale = (self.min_focal_px / fx).min(1.0);
+        Some((width * scale).ceil().max(1.0) as u32)
     }
 
     /// Applies the parameters that can change while running (sync, heading distance).
@@ -359,10 +398,12 @@ impl Ingest {
         now: Instant,
     ) -> Result<Option<Job>, String> {
         let t = Instant::now();
-        let decoded = msg.decode().map(|rgb| Decoded {
-            rgb,
-            decode_ms: t.elapsed().as_secs_f64() * 1e3,
-        });
+        let decoded = msg
+            .decode_at_least(self.decode_width(cam))
+            .map(|rgb| Decoded {
+                rgb,
+                decode_ms: t.elapsed().as_secs_f64() * 1e3,
+            });
         self.image(cam, msg.stamp_ns(), decoded, now)
     }
 

@@ -509,12 +509,15 @@ async fn run_async(
 
 /// An image message: decode, add, hand a completed frame to the worker; rejections logged.
 fn image(s: &Shared, cam: usize, topic: &str, msg: ImageMsg<'_>) {
+    let min_width = lock(&s.ingest).decode_width(cam);
     let t = Instant::now();
     // Decoded outside the lock: the other cameras' tasks must not wait for a JPEG.
-    let decoded = msg.decode().map(|rgb| super::ingest::Decoded {
-        rgb,
-        decode_ms: t.elapsed().as_secs_f64() * 1e3,
-    });
+    let decoded = msg
+        .decode_at_least(min_width)
+        .map(|rgb| super::ingest::Decoded {
+            rgb,
+            decode_ms: t.elapsed().as_secs_f64() * 1e3,
+        });
     let r = lock(&s.ingest).image(cam, msg.stamp_ns(), decoded, Instant::now());
     match r {
         Ok(job) => s.deliver(job),

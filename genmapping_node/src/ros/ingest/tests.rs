@@ -326,3 +326,67 @@ fn recalibration_changes_the_next_frame_rig() {
     assert!((dz - 0.5).abs() < 1e-9);
     assert_eq!(second.rig.cameras[1], first.rig.cameras[1]);
 }
+
+#[test]
+fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
+    // The native nuScenes calibration (1600×900, fx ≈ 1266) on the default grid: the far
+    // corner is hypot(30, 15) = 33.5 m away, 0.15 m cells, so 224 px of focal length suffice:
+    // 1600 · 224 / 1266 = 283 columns, and the front camera's JPEG decodes at 1/4 (400 × 225).
+    let native = Rig::load(&rig_path()).unwrap();
+    let p = params();
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, c) in native.cameras.iter().enumerate() {
+        ing.camera_info(i, &c.model.to_camera_info(), now).unwrap();
+    }
+    assert!(ing.tf(&tf_static(), true).is_empty());
+    let fx = native.cameras[0].model.fx;
+    let want = (1600.0 * (30f64.hypot(15.0) / 0.15) / fx).ceil() as u32;
+    assert_eq!(ing.decode_width(0), Some(want));
+    assert!((250..300).contains(&want), "{want}");
+
+    let img = image::RgbImage::from_pixel(1600, 900, image::Rgb([90, 90, 90]));
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Jpeg,
+    )
+    .unwrap();
+    let mut jobs = Vec::new();
+    for i in 0..native.cameras.len() {
+        let msg = CompressedImage {
+            header: Header {
+                stamp: Time::from_nanos(T0 + i as i64 * MS),
+                frame_id: String::new(),
+            },
+            format: "jpeg".into(),
+            data: bytes.clone(),
+        };
+        jobs.extend(ing.image_msg(i, ImageMsg::Compressed(&msg), now).unwrap());
+    }
+    assert_eq!(jobs.len(), 1);
+    let job = &jobs[0];
+    let mut quarters = 0;
+    for ((cam, img), c) in job.rig.cameras.iter().zip(&job.images).zip(&native.cameras) {
+        // The smallest of 1/8, 1/4, 1/2, 1 that keeps the 224 px of focal length (the wide
+        // back camera, fx ≈ 800, needs 1/2).
+        let need = 30f64.hypot(15.0) / 0.15 / c.model.fx;
+        let scale = [0.125, 0.25, 0.5, 1.0]
+            .into_iter()
+            .find(|s| *s >= need - 1e-3)
+            .unwrap();
+        quarters += usize::from(scale == 0.25);
+        let img = img.as_ref().unwrap();
+        let size = ((1600.0 * scale) as u32, (900.0 * scale).ceil() as u32);
+        assert_eq!((img.width, img.height), size, "{}", c.model.name);
+        assert_eq!((cam.model.width, cam.model.height), size);
+        assert!(
+            (cam.model.fx - c.model.fx * scale).abs() < 1e-6,
+            "fx {}",
+            cam.model.fx
+        );
+    }
+    assert!(quarters >= 5, "the five narrow cameras decode at 1/4");
+    // Without calibration there is nothing to go by: full size.
+    assert_eq!(ingest(&p).decode_width(0), None);
+}

@@ -162,6 +162,121 @@ impl Peer {
     }
 }
 
+/// One `rcl_interfaces` service call from `peer`: waits for the server, sends, waits for the
+/// answer, all within `timeout`.
+fn call<Req, Resp>(
+    peer: &mut Peer,
+    service: &str,
+    type_name: &str,
+    req: Req,
+    timeout: Duration,
+) -> Result<Resp, PeerError>
+where
+    Req: ros2_client::Message + Clone + 'static,
+    Resp: ros2_client::Message + 'static,
+{
+    let name = Name::parse(service).map_err(|e| create(format!("service {service}"), e))?;
+    // The parameter servers' own QoS (ros2-client: publisher default, keep last 1).
+    let qos = ros2_client::QosProfile::publisher_default()
+        .history(ros2_client::qos::History::KeepLast { depth: 1 });
+    let client = peer
+        .node
+        .create_client::<Req, Resp>(
+            ros2_client::ServiceMapping::Enhanced,
+            &name,
+            &ros2_client::ServiceTypeName::new("rcl_interfaces", type_name),
+            qos.clone(),
+            qos,
+        )
+        .map_err(|e| create(format!("client {service}"), e))?;
+    let node = &peer.node;
+    peer.rt
+        .block_on(async {
+            tokio::time::timeout(timeout, async {
+                client.wait_for_service(node).await;
+                client.async_call_service(req).await
+            })
+            .await
+        })
+        .map_err(|_| create(format!("call {service}"), "no answer within the timeout"))?
+        .map_err(|e| create(format!("call {service}"), e))
+}
+
+impl Peer {
+    /// `ros2 param list`: the names declared on the node `node` (fully qualified).
+    pub fn list_parameters(
+        &mut self,
+        node: &str,
+        timeout: Duration,
+    ) -> Result<Vec<String>, PeerError> {
+        use ros2_client::rcl_interfaces::{ListParametersRequest, ListParametersResponse};
+        let r: ListParametersResponse = call(
+            self,
+            &format!("{node}/list_parameters"),
+            "ListParameters",
+            ListParametersRequest {
+                prefixes: Vec::new(),
+                depth: 0,
+            },
+            timeout,
+        )?;
+        Ok(r.result.names)
+    }
+
+    /// `ros2 param get`: the values of `names` on `node` (`None`: not set).
+    pub fn get_parameters(
+        &mut self,
+        node: &str,
+        names: &[&str],
+        timeout: Duration,
+    ) -> Result<Vec<Option<crate::params::ParamValue>>, PeerError> {
+        use ros2_client::rcl_interfaces::{GetParametersRequest, GetParametersResponse};
+        let r: GetParametersResponse = call(
+            self,
+            &format!("{node}/get_parameters"),
+            "GetParameters",
+            GetParametersRequest {
+                names: names.iter().map(|n| n.to_string()).collect(),
+            },
+            timeout,
+        )?;
+        Ok(r.values
+            .into_iter()
+            .map(|v| super::params::from_ros(&v.into()))
+            .collect())
+    }
+
+    /// `ros2 param set`: `Ok(Ok(()))` when the node took the value, `Ok(Err(reason))` when
+    /// it refused it.
+    pub fn set_parameter(
+        &mut self,
+        node: &str,
+        name: &str,
+        value: &crate::params::ParamValue,
+        timeout: Duration,
+    ) -> Result<Result<(), String>, PeerError> {
+        use ros2_client::parameters::raw;
+        use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
+        let r: SetParametersResponse = call(
+            self,
+            &format!("{node}/set_parameters"),
+            "SetParameters",
+            SetParametersRequest {
+                parameter: vec![raw::Parameter {
+                    name: name.to_string(),
+                    value: super::params::to_ros(value).into(),
+                }],
+            },
+            timeout,
+        )?;
+        match r.results.first() {
+            Some(res) if res.successful => Ok(Ok(())),
+            Some(res) => Ok(Err(res.reason.clone())),
+            None => Ok(Err("the node answered with no result".into())),
+        }
+    }
+}
+
 /// How to play a bag.
 #[derive(Debug, Clone)]
 pub struct PlayOptions {

@@ -111,16 +111,12 @@ pub fn load_osm(params: &NodeParams, status: &mut WorkerStatus) -> Option<OsmPri
     }
 }
 
-/// Runs the node of these arguments until SIGINT or SIGTERM.
-pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
-    let identity = args.ros.identity(NODE_NAME, "/")?;
-    let params = args.ros.node_params(&identity)?;
-    let resolver = args.ros.resolver(&identity)?;
-    let domain_id = dds::domain_id(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?;
+/// The pipeline the parameters describe (grid, OSM prior, model), and the worker status that
+/// says which model and prior it has.
+pub fn pipeline_for(params: &NodeParams) -> Result<(Pipeline, WorkerStatus), LaunchError> {
     let grid = params.grid.bev_grid()?;
-
     let mut status = WorkerStatus::default();
-    let osm = load_osm(&params, &mut status);
+    let osm = load_osm(params, &mut status);
     let pipeline = Pipeline::load(
         &params.model,
         grid,
@@ -139,6 +135,16 @@ pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
             .as_ref()
             .map_or("embedded weights".into(), |w| w.display().to_string())
     );
+    Ok((pipeline, status))
+}
+
+/// Runs the node of these arguments until SIGINT or SIGTERM.
+pub fn run(args: &ParsedArgs) -> Result<(), LaunchError> {
+    let identity = args.ros.identity(NODE_NAME, "/")?;
+    let params = args.ros.node_params(&identity)?;
+    let resolver = args.ros.resolver(&identity)?;
+    let domain_id = dds::domain_id(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?;
+    let (pipeline, status) = pipeline_for(&params)?;
     node::run(
         NodeSetup {
             identity,

@@ -5,11 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use genmapping::params::{ModelConfig, NODE_NAME, NodeParams, ParamsFile};
-use genmapping::pipeline::{CLASS_NAMES, Pipeline, PipelineConfig};
-use genmapping::ros::ingest::WorkerStatus;
-use genmapping::ros::launch::load_osm;
+use genmapping::pipeline::CLASS_NAMES;
+use genmapping::ros::launch::pipeline_for;
 use genmapping::ros::replay::{ReplayOptions, ReplayReport, replay};
-use genmapping::vectorize::VectorizeConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::out::write_png;
@@ -85,22 +83,11 @@ pub fn run_with(bag: &Path, out: &Path, setup: ReplaySetup) -> Result<ReplayRepo
     }
     // The bag first: a wrong path is named before the model loads.
     genmapping::bag::Bag::open(bag).with_context(|| format!("opening {}", bag.display()))?;
-    let grid = params.grid.bev_grid()?;
-    let mut status = WorkerStatus::default();
-    let osm = load_osm(&params, &mut status);
+    let (pipeline, status) = pipeline_for(&params).context("setting up the pipeline")?;
+    // The node degrades to no prior; a replay asked for one is better refused.
     if let Some(e) = &status.osm_error {
         bail!("OSM map: {e}");
     }
-    let pipeline = Pipeline::load(
-        &params.model,
-        grid,
-        params.ipm.plane_height,
-        PipelineConfig {
-            osm,
-            vectorize: VectorizeConfig::default(),
-        },
-    )
-    .context("loading the model")?;
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template(

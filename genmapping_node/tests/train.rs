@@ -196,7 +196,8 @@ fn the_cli_trains_and_refuses_bad_input() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("M_A→B / M_A = 1.0000"), "{stdout}");
-    // Without weights and with nothing embedded, the error says what to pass.
+    // Without weights, a config other than lite cannot use the built-in weights: the error
+    // says what to pass.
     let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
         .args(["eval", "--config", &cfg, "--data"])
         .arg(&data)

@@ -478,8 +478,8 @@ impl FramePublisher {
     }
 }
 
-/// Writes the weights of a freshly initialised `lite` network to `<dir>/lite.bpk` (no trained
-/// weights ship yet) and returns the `-p model.weights:=…` value for the node.
+/// Writes the weights of a freshly initialised `lite` network to `<dir>/lite.bpk` (so that the
+/// node tests do not hang on the shipped weights) and returns the `-p model.weights:=…` value for the node.
 pub fn weights_param(dir: &Path) -> String {
     let path = dir.join("lite.bpk");
     let cfg = genmapping::model::NetworkConfig::named("lite").expect("lite config");

@@ -19,8 +19,12 @@ use crate::grid::BevGrid;
 use crate::ipm::RgbView;
 use crate::osm::OsmRaster;
 
-/// The weights built into the binaries (`params/weights/genmapping_lite.bpk`), if any.
-pub const EMBEDDED_WEIGHTS: Option<&[u8]> = None;
+/// The weights built into the binaries: `params/weights/genmapping_lite.bpk`, trained by
+/// `params/weights/train_default.sh`.
+pub const EMBEDDED_WEIGHTS: &[u8] = include_bytes!("../../../params/weights/genmapping_lite.bpk");
+
+/// The configuration the embedded weights belong to.
+pub const EMBEDDED_CONFIG: &str = "lite";
 
 /// What the network predicts for one frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -94,13 +98,17 @@ impl MapModel {
         let net = GenMapping::new(&cfg, &device);
         let net = match weights {
             Some(path) => load_weights_file(net, path)?,
+            None if cfg.name == EMBEDDED_CONFIG => {
+                load_weights_bytes(net, EMBEDDED_WEIGHTS, "embedded")?
+            }
             None => {
-                let bytes = EMBEDDED_WEIGHTS.ok_or_else(|| ModelError::Weights {
+                return Err(ModelError::Weights {
                     source_name: "embedded".into(),
-                    reason: "no default weights are built into this binary; pass a weights file"
-                        .into(),
-                })?;
-                load_weights_bytes(net, bytes, "embedded")?
+                    reason: format!(
+                        "the built-in weights are {EMBEDDED_CONFIG}'s, not {}'s; pass a weights file",
+                        cfg.name
+                    ),
+                });
             }
         };
         Ok(Self::from_network(cfg, net, BevGrid::default(), device))

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Regenerates the training data of the default weights and trains them (issue #5).
+# Usage: params/weights/train_default.sh DATA_DIR [--resume]
+# Seeds: training worlds 1–60 (procedural) and 101–102 (Karlsruhe Lanelet2), validation world
+# 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+data=${1:?usage: $0 DATA_DIR [--resume]}
+gm=${GENMAPPING:-target/debug/genmapping}
+out=params/weights/genmapping_lite.bpk
+mkdir -p "$data"
+sets=()
+for seed in $(seq 1 60); do
+  d="$data/proc-$seed"
+  [ -f "$d/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
+    --seed "$seed" --frames 12 --image-size 800x450 --out "$d"
+  sets+=("$d")
+done
+for seed in 101 102; do
+  d="$data/karlsruhe-$seed"
+  [ -f "$d/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world lanelet2 \
+    --seed "$seed" --frames 40 --image-size 800x450 --out "$d"
+  sets+=("$d")
+done
+val="$data/val-5000"
+[ -f "$val/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
+  --seed 5000 --frames 12 --image-size 800x450 --out "$val"
+resume=()
+if [ "${2:-}" = "--resume" ]; then resume=(--resume "$out"); fi
+"$gm" train --config lite --data "$(IFS=,; echo "${sets[*]}")" --val-data "$val" \
+  --epochs 6 --batch 2 --seed 1 --out "$out" "${resume[@]}"

@@ -1,6 +1,8 @@
 //! The network per frame on six nuScenes-rig cameras: the forward pass of `lite` and `paper`
-//! (inputs already prepared, as the pipeline hands them over) and one training step of `lite`
-//! (forward, the three losses, backward, AdamW) at batch 1.
+//! (inputs already prepared, as the pipeline hands them over), one training step of `lite`
+//! (forward, the three losses, backward, AdamW) at batch 1, and the node's whole per-frame
+//! path, `Pipeline::run` with the embedded weights and the OSM prior (prior, input
+//! preparation, forward, argmax, vectorization).
 //!
 //! The frames come from `genmapping sim` (procedural world, seed 3, 800×450 images), written
 //! to a temporary folder first.
@@ -18,9 +20,13 @@ use genmapping::model::NetworkConfig;
 use genmapping::model::infer::MapModel;
 use genmapping::model::input::InputTables;
 use genmapping::model::network::GenMapping;
+use genmapping::osm::{LatLon, OsmPrior, OsmPriorConfig};
+use genmapping::pipeline::{Frame, Pipeline, PipelineConfig};
+use genmapping::sim::Dataset;
 use genmapping::train::data::{Augment, Source, make_sample};
 use genmapping::train::loss::LossWeights;
 use genmapping::train::train_step;
+use genmapping::vectorize::VectorizeConfig;
 
 fn dataset(dir: &Path) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -73,6 +79,39 @@ fn model(c: &mut Criterion) {
                 .expect("a finite training step");
             net = Some(next);
             parts[0]
+        })
+    });
+
+    // The whole frame as the node maps it.
+    let ds = Dataset::open(&data).expect("the simulated dataset");
+    let osm = OsmPrior::load(ds.osm_path(), &OsmPriorConfig::default()).expect("osm.osm");
+    let mut model = MapModel::load("lite", None).expect("the embedded lite weights");
+    model.set_grid(ds.grid().expect("grid"), 0.0);
+    let mut pipeline = Pipeline::with_model(
+        Box::new(model),
+        PipelineConfig {
+            osm: Some(osm),
+            vectorize: VectorizeConfig::default(),
+        },
+    );
+    let frame = ds.frame(1).expect("frame 1");
+    let rig = ds.rig().clone();
+    g.bench_function("lite_pipeline_frame", |b| {
+        b.iter(|| {
+            let out = pipeline
+                .run(&Frame {
+                    stamp_ns: 0,
+                    rig: &rig,
+                    images: frame.views(),
+                    fix: Some(LatLon::new(frame.gps.lat, frame.gps.lon)),
+                    yaw: Some(frame.pose.yaw),
+                })
+                .expect("a mapped frame");
+            assert!(
+                out.prior.is_used(),
+                "the prior is part of the measured path"
+            );
+            out.elements.len()
         })
     });
     g.finish();

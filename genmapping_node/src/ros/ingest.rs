@@ -19,6 +19,7 @@ use super::tf::{TfBuffer, TfError};
 use crate::geometry::{CameraModel, Rig, RigCamera};
 use crate::osm::LatLon;
 use crate::params::NodeParams;
+use crate::pipeline::MapOutput;
 
 /// Arrivals kept per camera to measure its rate.
 const RATE_WINDOW: usize = 20;
@@ -228,6 +229,18 @@ pub struct WorkerStatus {
     pub osm_loaded: bool,
     /// Why the OSM map could not be loaded, if it could not.
     pub osm_error: Option<String>,
+}
+
+impl WorkerStatus {
+    /// Records a frame the pipeline mapped.
+    pub fn mapped(&mut self, out: &MapOutput) {
+        self.frames += 1;
+        self.forward_ms = out.times.forward_ms;
+        self.total_ms = out.times.total_ms;
+        self.prior = out.prior.describe();
+        self.prior_used = out.prior.is_used();
+        self.last_error = None;
+    }
 }
 
 /// The node's input state.

@@ -259,6 +259,7 @@ fn reject(report: &mut ReplayReport, text: String) {
 }
 
 /// Which node input a bag topic is.
+#[derive(Debug, Clone, Copy)]
 enum Input {
     Image(usize, bool),
     Info(usize),
@@ -374,27 +375,20 @@ pub fn replay(
     let mut primed = std::collections::HashSet::new();
     for m in bag.messages() {
         let m = m?;
-        let calibration = match inputs.get(&*m.topic) {
-            Some(Input::Info(cam)) => Some(Some(*cam)),
-            Some(Input::Tf(true)) => Some(None),
-            _ => None,
+        let input = match inputs.get(&*m.topic) {
+            Some(i @ (Input::Info(_) | Input::Tf(true))) => *i,
+            _ => continue,
         };
-        let Some(cam) = calibration else { continue };
         if !primed.insert(m.topic.to_string()) {
             continue;
         }
         // Faults are counted when the main pass meets the same message again.
-        match cam {
-            Some(cam) => {
-                if let Ok(info) = m.decode::<CameraInfo>() {
-                    let _ = ingest.camera_info(cam, &info, clock0);
-                }
+        if let Input::Info(cam) = input {
+            if let Ok(info) = m.decode::<CameraInfo>() {
+                let _ = ingest.camera_info(cam, &info, clock0);
             }
-            None => {
-                if let Ok(tf) = m.decode::<TFMessage>() {
-                    let _ = ingest.tf(&tf, true);
-                }
-            }
+        } else if let Ok(tf) = m.decode::<TFMessage>() {
+            let _ = ingest.tf(&tf, true);
         }
         if primed.len() == params.cameras.len() + 1 {
             break;
@@ -512,12 +506,7 @@ pub fn replay(
         let done_ns = stamp.saturating_add((out.times.total_ms * 1e6) as i64);
         let timing = convert::timing(&out, &cfg.frame_id, job.decode_ms, publish_ms, done_ns);
         w.write(&outputs.timing, log_ns, &timing)?;
-        status.frames = report.frames;
-        status.forward_ms = out.times.forward_ms;
-        status.total_ms = out.times.total_ms;
-        status.prior = out.prior.describe();
-        status.prior_used = out.prior.is_used();
-        status.last_error = None;
+        status.mapped(&out);
         let node = format!("/{NODE_NAME}");
         let diag = ingest.diagnostics(&node, timing.header.stamp, now, &status);
         w.write(&outputs.diagnostics, log_ns, &diag)?;

@@ -195,13 +195,7 @@ pub fn work(
                     publish_ms,
                     now_ns(),
                 ));
-                let mut s = lock(status);
-                s.frames += 1;
-                s.forward_ms = out.times.forward_ms;
-                s.total_ms = out.times.total_ms;
-                s.prior = out.prior.describe();
-                s.prior_used = out.prior.is_used();
-                s.last_error = None;
+                lock(status).mapped(&out);
             }
             Err(e) => {
                 tracing::warn!("frame at {} ns not mapped: {e}", job.stamp_ns);

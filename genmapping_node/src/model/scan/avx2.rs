@@ -108,18 +108,53 @@ fn deinterleave(src: &[f32], l: usize, rows: &mut [f32]) {
     }
 }
 
+/// The block's A rows as registers, one per state.
+#[target_feature(enable = "avx2,fma")]
+fn a_lanes(blk: &Block<'_>, n: usize) -> Vec<__m256> {
+    blk.a
+        .chunks_exact(BLOCK)
+        .take(n)
+        // SAFETY: each chunk holds exactly eight floats.
+        .map(|row| unsafe { _mm256_loadu_ps(row.as_ptr()) })
+        .collect()
+}
+
+/// Gathers the block's inputs into `sc` and runs the forward recurrence (see
+/// [`run_forward`]); returns the block and its A registers.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gather_and_forward<'a>(
+    s: ScanShape,
+    inp: &ScanInputs<'a>,
+    bg: usize,
+    j0: usize,
+    sc: &mut Scratch,
+    keep: bool,
+) -> (Block<'a>, Vec<__m256>) {
+    let blk = block(s, inp, bg, j0);
+    let av = a_lanes(&blk, s.state);
+    interleave(inp.u, &blk.seq, s.len, &mut sc.u);
+    interleave(inp.delta, &blk.seq, s.len, &mut sc.delta);
+    // SAFETY: the caller has checked the CPU features this function is compiled for.
+    unsafe { run_forward(s.state, s.len, &blk, &av, sc, keep) };
+    (blk, av)
+}
+
 /// Runs the forward recurrence over the interleaved inputs in `sc`, writing y into `sc.out`
 /// and, if `keep`, every h_t into `sc.states` (`[L, N, 8]`).
 #[target_feature(enable = "avx2,fma")]
-unsafe fn run_forward(n: usize, l: usize, blk: &Block<'_>, sc: &mut Scratch, keep: bool) {
+unsafe fn run_forward(
+    n: usize,
+    l: usize,
+    blk: &Block<'_>,
+    av: &[__m256],
+    sc: &mut Scratch,
+    keep: bool,
+) {
     sc.out.resize(l * BLOCK, 0.0);
     if keep {
         sc.states.resize(l * n * BLOCK, 0.0);
     }
     let mut h = vec![_mm256_setzero_ps(); n];
-    let av: Vec<__m256> = (0..n)
-        .map(|i| unsafe { _mm256_loadu_ps(blk.a[i * BLOCK..].as_ptr()) })
-        .collect();
     // SAFETY (all loads and stores below): every buffer was sized above or by `interleave`
     // to l·8 (states l·n·8), b and c hold l·n, and t < l, i < n.
     unsafe {
@@ -161,12 +196,9 @@ pub(super) unsafe fn block_forward(
     y: &mut [f32],
     sc: &mut Scratch,
 ) {
-    let (l, n) = (s.len, s.state);
-    let blk = block(s, inp, bg, j0);
-    interleave(inp.u, &blk.seq, l, &mut sc.u);
-    interleave(inp.delta, &blk.seq, l, &mut sc.delta);
+    let l = s.len;
     // SAFETY: the caller has checked the CPU features this function is compiled for.
-    unsafe { run_forward(n, l, &blk, sc, false) };
+    unsafe { gather_and_forward(s, inp, bg, j0, sc, false) };
     deinterleave(&sc.out, l, &mut y[j0 * l..(j0 + BLOCK) * l]);
 }
 
@@ -183,17 +215,11 @@ pub(super) unsafe fn block_backward(
     sc: &mut Scratch,
 ) {
     let (l, n) = (s.len, s.state);
-    let blk = block(s, inp, bg, j0);
-    interleave(inp.u, &blk.seq, l, &mut sc.u);
-    interleave(inp.delta, &blk.seq, l, &mut sc.delta);
     // SAFETY: the caller has checked the CPU features.
-    unsafe { run_forward(n, l, &blk, sc, true) };
+    let (blk, av) = unsafe { gather_and_forward(s, inp, bg, j0, sc, true) };
     // The forward's y is not needed: reuse its buffer for dy, then for ∂u; out2 takes ∂Δ.
     interleave(dy, &blk.seq, l, &mut sc.out);
     sc.out2.resize(l * BLOCK, 0.0);
-    let av: Vec<__m256> = (0..n)
-        .map(|i| unsafe { _mm256_loadu_ps(blk.a[i * BLOCK..].as_ptr()) })
-        .collect();
     let mut carry = vec![_mm256_setzero_ps(); n];
     let mut da = vec![_mm256_setzero_ps(); n];
     // SAFETY: as in `run_forward`; out.b and out.c hold l·n values.

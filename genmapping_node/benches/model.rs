@@ -12,7 +12,6 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use burn::module::Module;
 use burn::optim::AdamWConfig;
 use burn::tensor::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -75,7 +74,7 @@ fn model(c: &mut Criterion) {
     g.bench_function("lite_train_step_batch1", |b| {
         b.iter(|| {
             let taken = net.take().expect("network put back after each step");
-            let (next, parts) = train_step(taken, &mut optim, &batch, 1e-5, &weights, &device)
+            let (next, parts) = train_step(taken, &mut optim, &batch, 1e-5, &weights, &device, 1)
                 .expect("a finite training step");
             net = Some(next);
             parts[0]
@@ -115,8 +114,6 @@ fn model(c: &mut Criterion) {
         })
     });
     g.finish();
-    // Keep the trained-on network alive to the end, so its drop is outside the timings.
-    drop(net.map(|n| n.valid()));
 }
 
 criterion_group!(benches, model);

@@ -355,16 +355,9 @@ pub fn train(
             }
             lr = cosine_lr(opts.lr, opts.min_lr, state.step, total_steps);
             let parts;
-            (net, parts) = train_step(net, &mut optim, &batch, lr, &opts.loss, &device).map_err(
-                |e| match e {
-                    TrainError::Diverged { value, .. } => TrainError::Diverged {
-                        step: state.step + 1,
-                        value,
-                    },
-                    e => e,
-                },
-            )?;
             state.step += 1;
+            (net, parts) =
+                train_step(net, &mut optim, &batch, lr, &opts.loss, &device, state.step)?;
             steps += 1;
             for (s, p) in sums.iter_mut().zip(parts) {
                 *s += f64::from(p);
@@ -409,7 +402,7 @@ pub fn train(
 
 /// One optimisation step on `batch`: forward, the three losses, backward, AdamW at `lr`.
 /// Returns the updated network and the loss terms (total, BEV, perspective, CVML); a
-/// non-finite total is [`TrainError::Diverged`] (at step 0: the caller knows the step).
+/// non-finite total is [`TrainError::Diverged`] at `step`, the global step number.
 pub fn train_step(
     net: GenMapping,
     optim: &mut ModuleOptimizer,
@@ -417,6 +410,7 @@ pub fn train_step(
     lr: f64,
     weights: &LossWeights,
     device: &Device,
+    step: usize,
 ) -> Result<(GenMapping, [f32; 4]), TrainError> {
     let refs: Vec<_> = batch.iter().collect();
     let inputs: Vec<_> = batch.iter().map(|s| &s.inputs).collect();
@@ -431,7 +425,7 @@ pub fn train_step(
     ];
     if !parts[0].is_finite() {
         return Err(TrainError::Diverged {
-            step: 0,
+            step,
             value: parts[0],
         });
     }

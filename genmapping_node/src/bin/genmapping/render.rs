@@ -49,14 +49,16 @@ fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
 }
 
 /// Draws `elements` (base_link metres) onto a panel made by [`bev_panel`] at `scale`, two
-/// pixels wide, in their class colours (class 0 in grey).
-pub fn draw_elements(img: &mut RgbImage, grid: &BevGrid, scale: u32, elements: &[VectorElement]) {
+/// pixels wide, in `color`, or each in its class colour when `color` is `None`.
+pub fn draw_elements(
+    img: &mut RgbImage,
+    grid: &BevGrid,
+    scale: u32,
+    elements: &[VectorElement],
+    color: Option<[u8; 3]>,
+) {
     for e in elements {
-        // Class 0 (never a predicted element) draws the reference lines, in grey.
-        let color = match e.class {
-            0 => [150, 150, 150],
-            c => CLASS_COLORS[usize::from(c.min(3))],
-        };
+        let color = color.unwrap_or(CLASS_COLORS[usize::from(e.class.min(3))]);
         let mut pts: Vec<[f64; 2]> = e.points.clone();
         if e.closed
             && let Some(&first) = pts.first()
@@ -127,16 +129,10 @@ pub fn map_mosaic(
     }
     let mut lines = bev_panel(grid, scale, |r, c| ipm(r, c).map(|v| v / 2));
     if let Some(truth) = gt_elements {
-        let grey: Vec<VectorElement> = truth
-            .iter()
-            .map(|e| VectorElement {
-                class: 0,
-                ..e.clone()
-            })
-            .collect();
-        draw_elements(&mut lines, grid, scale, &grey);
+        // Ground truth under the prediction, in grey.
+        draw_elements(&mut lines, grid, scale, truth, Some([150, 150, 150]));
     }
-    draw_elements(&mut lines, grid, scale, &out.elements);
+    draw_elements(&mut lines, grid, scale, &out.elements, None);
     panels.push(lines);
     row(&panels)
 }

@@ -23,3 +23,5 @@ prior_d4: [64, 128]
 # Branches on (off reproduces the paper's ablation "principal branch alone").
 use_prior: true
 use_perspective: true
+# How camera images reach the BEV: ipm (GenMapping) or mlp (the camera-baked baseline).
+view_transform: ipm

@@ -16,3 +16,5 @@ prior_d8: [16, 32, 64]
 prior_d4: [128, 256]
 use_prior: true
 use_perspective: true
+# How camera images reach the BEV: ipm (GenMapping) or mlp (the camera-baked baseline).
+view_transform: ipm

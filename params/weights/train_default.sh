@@ -1,13 +1,20 @@
 #!/usr/bin/env bash
 # Regenerates the training data of the default weights and trains them (issue #5).
 # Usage: params/weights/train_default.sh DATA_DIR [--resume]
+# CONFIG=baseline trains the camera-baked baseline on the same data, seeds and schedule into
+# params/weights/baseline.bpk (README "Experiments").
 # Seeds: training worlds 1–60 (procedural) and 101–102 (Karlsruhe Lanelet2), validation world
 # 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 data=${1:?usage: $0 DATA_DIR [--resume]}
 gm=${GENMAPPING:-target/debug/genmapping}
-out=params/weights/genmapping_lite.bpk
+config=${CONFIG:-lite}
+case "$config" in
+  lite) out=params/weights/genmapping_lite.bpk ;;
+  baseline) out=params/weights/baseline.bpk ;;
+  *) echo "CONFIG must be lite or baseline" >&2; exit 2 ;;
+esac
 mkdir -p "$data"
 sets=()
 for seed in $(seq 1 60); do
@@ -27,5 +34,5 @@ val="$data/val-5000"
   --seed 5000 --frames 12 --image-size 800x450 --out "$val"
 resume=()
 if [ "${2:-}" = "--resume" ]; then resume=(--resume "$out"); fi
-"$gm" train --config lite --data "$(IFS=,; echo "${sets[*]}")" --val-data "$val" \
+"$gm" train --config "$config" --data "$(IFS=,; echo "${sets[*]}")" --val-data "$val" \
   --epochs 6 --batch 2 --seed 1 --out "$out" "${resume[@]}"

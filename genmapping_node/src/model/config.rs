@@ -43,13 +43,45 @@ pub struct NetworkConfig {
     pub use_prior: bool,
     /// Whether the dense perspective branch is part of the network.
     pub use_perspective: bool,
+    /// How camera images reach the BEV: GenMapping's IPM, or the baseline's learned MLP.
+    #[serde(default)]
+    pub view_transform: ViewTransform,
+    /// The MLP view transform's shape (with `view_transform: mlp` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mlp_view: Option<MlpViewConfig>,
+}
+
+/// How the camera images are brought into the BEV grid.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViewTransform {
+    /// GenMapping: IPM of the images (principal branch) and of the perspective features, from
+    /// the live calibration.
+    #[default]
+    Ipm,
+    /// The camera-baked baseline (HDMapNet): an MLP from perspective features to camera-frame
+    /// BEV patches, placed with the extrinsics; no IPM anywhere in the network.
+    Mlp,
+}
+
+/// Shape of the baseline's MLP view transform.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MlpViewConfig {
+    /// Patch cells along the camera's heading, at 4 grid cells each.
+    pub patch_rows: usize,
+    /// Patch cells across the heading, centred on the camera.
+    pub patch_cols: usize,
+    /// Hidden width of the MLP.
+    pub hidden: usize,
 }
 
 /// Names of the configurations shipped in `params/models/`.
-pub const BUILTIN: [&str; 2] = ["lite", "paper"];
+pub const BUILTIN: [&str; 3] = ["lite", "paper", "baseline"];
 
 const LITE: &str = include_str!("../../../params/models/lite.yaml");
 const PAPER: &str = include_str!("../../../params/models/paper.yaml");
+const BASELINE: &str = include_str!("../../../params/models/baseline.yaml");
 
 /// Stride of the deepest encoder stage; inputs are padded to a multiple of it.
 pub const DEEPEST_STRIDE: usize = 32;
@@ -63,6 +95,7 @@ impl NetworkConfig {
         match name_or_path {
             "lite" => Self::parse(LITE, "params/models/lite.yaml"),
             "paper" => Self::parse(PAPER, "params/models/paper.yaml"),
+            "baseline" => Self::parse(BASELINE, "params/models/baseline.yaml"),
             path => {
                 let text = std::fs::read_to_string(path).map_err(|e| ModelError::Config {
                     source_name: path.to_owned(),
@@ -125,6 +158,29 @@ impl NetworkConfig {
         if self.prior_d8.contains(&0) || self.prior_d4.contains(&0) {
             return Err("prior channel counts must be > 0".into());
         }
+        match (self.view_transform, &self.mlp_view) {
+            (ViewTransform::Ipm, None) => {}
+            (ViewTransform::Ipm, Some(_)) => {
+                return Err("mlp_view is set but view_transform is ipm".into());
+            }
+            (ViewTransform::Mlp, None) => {
+                return Err("view_transform mlp needs mlp_view".into());
+            }
+            (ViewTransform::Mlp, Some(m)) => {
+                if m.patch_rows == 0 || m.patch_cols == 0 || m.hidden == 0 {
+                    return Err(format!("mlp_view {m:?} must have positive sizes"));
+                }
+                // The perspective merge of Tri-EM goes through feature IPM, which the
+                // camera-baked baseline does not have.
+                if self.use_perspective {
+                    return Err(
+                        "view_transform mlp feeds the perspective features through the MLP; \
+                         use_perspective (the feature-IPM merge) must be false"
+                            .into(),
+                    );
+                }
+            }
+        }
         Ok(())
     }
 
@@ -146,6 +202,32 @@ mod tests {
         let paper = NetworkConfig::named("paper").unwrap();
         assert_eq!(paper.dim, 96);
         assert_eq!(paper.encoder_depths, [2, 2, 9, 2]);
+        let base = NetworkConfig::named("baseline").unwrap();
+        assert_eq!(base.view_transform, ViewTransform::Mlp);
+        assert!(!base.use_perspective);
+        // The baseline differs from lite only in how the images reach the BEV.
+        let as_lite = NetworkConfig {
+            name: "lite".into(),
+            use_perspective: true,
+            view_transform: ViewTransform::Ipm,
+            mlp_view: None,
+            ..base
+        };
+        assert_eq!(as_lite, lite);
+    }
+
+    #[test]
+    fn view_transform_and_mlp_view_must_agree() {
+        let text = LITE.replace("view_transform: ipm", "view_transform: mlp");
+        let err = NetworkConfig::parse(&text, "m.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("needs mlp_view"), "{err}");
+        let text = format!("{text}\nmlp_view: {{patch_rows: 4, patch_cols: 4, hidden: 8}}\n");
+        let err = NetworkConfig::parse(&text, "m.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("use_perspective"), "{err}");
     }
 
     #[test]

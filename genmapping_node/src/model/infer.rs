@@ -10,7 +10,7 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
 
 use super::ModelError;
-use super::config::{FEATURE_STRIDE, NetworkConfig};
+use super::config::NetworkConfig;
 use super::gather::BevGather;
 use super::input::{FrameInputs, InputTables, prepare};
 use super::network::{GenMapping, NetworkInput};
@@ -207,7 +207,7 @@ pub fn to_network_input(frames: &[&FrameInputs], device: &Device) -> NetworkInpu
         TensorData::new(cat(&|f| &f.images), [b, cams, 3, h, w]),
         device,
     );
-    let fine = first.grid.downsampled(FEATURE_STRIDE);
+    let fine = first.feature_grid;
     let tables: Vec<_> = frames.iter().map(|f| &f.feature_ipm).collect();
     let feature_ipm = BevGather::new(&tables, fine.rows, fine.cols, device);
     NetworkInput {

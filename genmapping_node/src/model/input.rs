@@ -6,6 +6,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use super::ModelError;
 use super::config::{FEATURE_STRIDE, NetworkConfig};
+use super::view::{PLACEMENT_STRIDE, placement};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::{IpmCache, RgbView, SparseIpm};
@@ -33,8 +34,11 @@ pub struct FrameInputs {
     pub cameras: usize,
     /// Size of each image (width, height).
     pub image_size: (usize, usize),
-    /// Gather table of feature IPM onto the grid at 1/8 resolution.
+    /// Gather table of feature IPM onto [`Self::feature_grid`]; for the camera-baked
+    /// baseline, the placement of its camera-frame patches instead (see [`super::view`]).
     pub feature_ipm: SparseIpm,
+    /// The grid `feature_ipm` maps onto: 1/8 of the grid for feature IPM, 1/4 for placement.
+    pub feature_grid: BevGrid,
     /// Gather table of map IPM (config-size perspective maps → the full grid), for CVML.
     pub map_ipm: Option<SparseIpm>,
 }
@@ -47,8 +51,7 @@ impl FrameInputs {
         flip_plane_rows(&mut self.ipm, rows, cols);
         flip_plane_rows(&mut self.count, rows, cols);
         flip_plane_rows(&mut self.osm, rows, cols);
-        let fine = self.grid.downsampled(FEATURE_STRIDE);
-        self.feature_ipm = self.feature_ipm.flip_rows(fine.rows);
+        self.feature_ipm = self.feature_ipm.flip_rows(self.feature_grid.rows);
         if let Some(m) = &self.map_ipm {
             self.map_ipm = Some(m.flip_rows(rows));
         }
@@ -163,11 +166,21 @@ pub fn prepare(
     let feat_rig = small
         .resized(&vec![(fw as u32, fh as u32); n])
         .map_err(|e| ModelError::Input(e.to_string()))?;
-    let fine = grid.downsampled(FEATURE_STRIDE);
-    let feature_ipm = tables
-        .feature
-        .get(&feat_rig, &fine, plane_height)
-        .sparse(&present);
+    let (feature_ipm, feature_grid) = match &cfg.mlp_view {
+        None => {
+            let fine = grid.downsampled(FEATURE_STRIDE);
+            let table = tables
+                .feature
+                .get(&feat_rig, &fine, plane_height)
+                .sparse(&present);
+            (table, fine)
+        }
+        Some(m) => {
+            let coarse = grid.downsampled(PLACEMENT_STRIDE);
+            let table = placement(rig, &coarse, m.patch_rows, m.patch_cols, &present);
+            (table, coarse)
+        }
+    };
     let map_ipm = with_map_ipm.then(|| tables.map.get(&small, grid, plane_height).sparse(&present));
     Ok(FrameInputs {
         grid: *grid,
@@ -178,6 +191,7 @@ pub fn prepare(
         cameras: n,
         image_size: (w, h),
         feature_ipm,
+        feature_grid,
         map_ipm,
     })
 }

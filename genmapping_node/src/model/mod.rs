@@ -12,6 +12,7 @@ pub mod perspective;
 pub mod prior;
 pub mod scan;
 pub mod scan_op;
+pub mod view;
 pub mod vss;
 
 pub use config::NetworkConfig;

@@ -15,6 +15,7 @@ use super::config::{DEEPEST_STRIDE, FEATURE_STRIDE, NetworkConfig};
 use super::gather::BevGather;
 use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
 use super::prior::{PriorBranch, PriorBranchConfig};
+use super::view::MlpView;
 use super::vss::{VssBlock, VssBlockConfig};
 
 /// Output classes: background, divider, ped_crossing, boundary.
@@ -155,11 +156,13 @@ pub struct PerspectiveFusion {
     pub merge: ConvBlock,
 }
 
-/// The GenMapping network.
+/// The GenMapping network (or, with an MLP view transform, the camera-baked baseline).
 #[derive(Module, Debug)]
 pub struct GenMapping {
-    /// Patch embedding: 4×4 conv, stride 4, 3 → dim.
-    pub patch_embed: Conv2d,
+    /// Patch embedding of the IPM image: 4×4 conv, stride 4, 3 → dim (absent in the baseline).
+    pub patch_embed: Option<Conv2d>,
+    /// The baseline's view transform, which replaces the IPM image as the principal input.
+    pub view: Option<MlpView>,
     /// LayerNorm after the embedding.
     pub embed_norm: LayerNorm,
     /// Encoder stages at strides 4, 8, 16, 32.
@@ -191,7 +194,8 @@ pub struct NetworkInput {
     pub osm: Tensor<4>,
     /// Camera images [B, cams, 3, h, w] at the config's size, normalized.
     pub images: Tensor<5>,
-    /// Feature IPM onto the grid at 1/8 of the IPM resolution.
+    /// Feature IPM onto the grid at 1/8 of the IPM resolution (the baseline: the placement
+    /// of its camera-frame patches at 1/4).
     pub feature_ipm: BevGather,
 }
 
@@ -218,25 +222,34 @@ impl GenMapping {
                 .with_d4([d, e, deep])
                 .init(device)
         });
-        let perspective = cfg.use_perspective.then(|| {
-            let cpv = cfg.perspective_widths[2];
-            PerspectiveFusion {
-                branch: PerspectiveBranchConfig::new()
-                    .with_widths(cfg.perspective_widths)
-                    .with_stage2_blocks(cfg.perspective_stage2_blocks)
-                    .with_stage3_dilations(cfg.perspective_stage3_dilations.clone())
-                    .with_dropout2(cfg.perspective_dropout[0])
-                    .with_dropout3(cfg.perspective_dropout[1])
-                    .with_classes(PV_CLASSES)
-                    .init(device),
-                reduce: Conv2dConfig::new([cpv, deep], [1, 1]).init(device),
-                merge: ConvBlock::new(2 * deep, deep, device),
-            }
+        let cpv = cfg.perspective_widths[2];
+        let erfnet = || {
+            PerspectiveBranchConfig::new()
+                .with_widths(cfg.perspective_widths)
+                .with_stage2_blocks(cfg.perspective_stage2_blocks)
+                .with_stage3_dilations(cfg.perspective_stage3_dilations.clone())
+                .with_dropout2(cfg.perspective_dropout[0])
+                .with_dropout3(cfg.perspective_dropout[1])
+                .with_classes(PV_CLASSES)
+                .init(device)
+        };
+        let perspective = cfg.use_perspective.then(|| PerspectiveFusion {
+            branch: erfnet(),
+            reduce: Conv2dConfig::new([cpv, deep], [1, 1]).init(device),
+            merge: ConvBlock::new(2 * deep, deep, device),
+        });
+        let view = cfg.mlp_view.as_ref().map(|m| {
+            let feature_len =
+                (cfg.camera_width / FEATURE_STRIDE) * (cfg.camera_height / FEATURE_STRIDE);
+            MlpView::new(erfnet(), feature_len, cpv, c, m, device)
         });
         Self {
-            patch_embed: Conv2dConfig::new([3, c], [4, 4])
-                .with_stride([4, 4])
-                .init(device),
+            patch_embed: view.is_none().then(|| {
+                Conv2dConfig::new([3, c], [4, 4])
+                    .with_stride([4, 4])
+                    .init(device)
+            }),
+            view,
             embed_norm: LayerNormConfig::new(c).init(device),
             encoder: (0..4)
                 .map(|i| VssStage::new(widths[i], cfg.encoder_depths[i], cfg, device))
@@ -265,11 +278,27 @@ impl GenMapping {
         let (pr, pc) = (pad_to(rows), pad_to(cols));
         let pad = |t: Tensor<4>| t.pad((0, pc - cols, 0, pr - rows), PadMode::Constant(0.0));
 
-        // Principal encoder, channels last.
-        let x = self
-            .patch_embed
-            .forward(pad(input.ipm))
-            .permute([0, 2, 3, 1]);
+        // Principal encoder, channels last, over the IPM image or the baseline's placed patches.
+        let mut pv_logits = None;
+        let x = match (&self.patch_embed, &self.view) {
+            (Some(embed), _) => embed.forward(pad(input.ipm)).permute([0, 2, 3, 1]),
+            (None, Some(view)) => {
+                let (bev, out) = view.forward(input.images.clone(), &input.feature_ipm);
+                pv_logits = Some(out.logits);
+                // The placement grid is at stride 4 like the embedding; pad it likewise.
+                let [_, _, r, c] = bev.dims();
+                let bev = bev.pad(
+                    (0, (pc / 4).saturating_sub(c), 0, (pr / 4).saturating_sub(r)),
+                    PadMode::Constant(0.0),
+                );
+                view.embed.forward(bev.permute([0, 2, 3, 1]))
+            }
+            (None, None) => {
+                return Err(ModelError::Input(
+                    "the network has neither an IPM embedding nor a view transform".into(),
+                ));
+            }
+        };
         let mut x = self.embed_norm.forward(x);
         let mut skips = Vec::with_capacity(3);
         for (i, stage) in self.encoder.iter().enumerate() {
@@ -286,7 +315,6 @@ impl GenMapping {
             let f_o = prior.forward(pad(input.osm));
             deep = cb.forward(deep + f_o);
         }
-        let mut pv_logits = None;
         if let Some(pv) = &self.perspective {
             let out = pv.branch.forward(input.images);
             let f_pv = input.feature_ipm.apply(out.features); // [B, C_pv, rows/8, cols/8]
@@ -327,7 +355,8 @@ impl GenMapping {
 pub struct ParamCounts {
     /// Principal branch (embedding, encoder, decoder, head).
     pub principal: usize,
-    /// Dense perspective branch including its `L_d` and merge.
+    /// Dense perspective branch including its `L_d` and merge (the baseline: ERFNet and the
+    /// view MLP).
     pub perspective: usize,
     /// Sparse prior branch including its merge.
     pub prior: usize,
@@ -344,7 +373,8 @@ impl GenMapping {
     /// Parameters per branch.
     pub fn param_counts(&self) -> ParamCounts {
         let total = self.num_params();
-        let perspective = self.perspective.as_ref().map_or(0, |p| p.num_params());
+        let perspective = self.perspective.as_ref().map_or(0, |p| p.num_params())
+            + self.view.as_ref().map_or(0, |v| v.num_params());
         let prior = self.prior.as_ref().map_or(0, |p| p.num_params())
             + self.prior_merge.as_ref().map_or(0, |p| p.num_params());
         ParamCounts {

@@ -32,6 +32,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
         "{}",
         serde_yaml::to_string(&cfg).context("printing the config")?
     );
+    let baseline = cfg.mlp_view.is_some();
     let mut model = MapModel::untrained(cfg);
     if args.verbose {
         println!("{}", model.describe());
@@ -39,7 +40,11 @@ pub fn run(args: ModelArgs) -> Result<()> {
     let counts = model.param_counts();
     println!("parameters:");
     println!("  principal (VM-UNet)      {:>10}", counts.principal);
-    println!("  perspective (ERFNet, L_d) {:>9}", counts.perspective);
+    if baseline {
+        println!("  perspective (ERFNet, MLP) {:>9}", counts.perspective);
+    } else {
+        println!("  perspective (ERFNet, L_d) {:>9}", counts.perspective);
+    }
     println!("  prior (OSM)              {:>10}", counts.prior);
     println!("  total                    {:>10}", counts.total());
     let rig = Rig::load(Path::new(&args.rig))

@@ -183,3 +183,90 @@ fn branches_can_be_switched_off() {
     let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
     assert!(out.pv_logits.is_none());
 }
+
+/// `tiny` as the camera-baked baseline: the MLP view transform instead of IPM.
+fn tiny_baseline() -> NetworkConfig {
+    let mut cfg = tiny();
+    cfg.name = "tiny-baseline".into();
+    cfg.use_perspective = false;
+    cfg.view_transform = crate::model::config::ViewTransform::Mlp;
+    cfg.mlp_view = Some(crate::model::config::MlpViewConfig {
+        patch_rows: 12,
+        patch_cols: 12,
+        hidden: 16,
+    });
+    cfg
+}
+
+fn logits(net: &GenMapping, inp: &FrameInputs, device: &Device) -> Vec<f32> {
+    net.forward(to_network_input(&[inp], device))
+        .unwrap()
+        .logits
+        .into_data()
+        .try_into_vec()
+        .unwrap()
+}
+
+#[test]
+fn baseline_shapes_for_six_and_seven_camera_rigs() {
+    let device = Device::default();
+    let cfg = tiny_baseline();
+    let net = GenMapping::new(&cfg, &device);
+    assert!(net.patch_embed.is_none() && net.perspective.is_none() && net.view.is_some());
+    for (rig, cams) in [("nuscenes", 6), ("argoverse2", 7)] {
+        let rig = load_rig(rig, 160, 90);
+        let imgs = random_images(cams, 160, 90, 5);
+        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+        assert_eq!(inp.feature_ipm.source_len, cams * 12 * 12);
+        let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
+        let grid = small_grid();
+        assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
+        assert_eq!(
+            out.pv_logits.unwrap().dims(),
+            [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
+        );
+    }
+}
+
+#[test]
+fn the_baseline_sees_no_ipm_and_no_intrinsics_while_genmapping_does() {
+    let device = Device::default();
+    let rig = load_rig("nuscenes", 160, 90);
+    let imgs = random_images(6, 160, 90, 6);
+    // Another lens: 20 % longer focal lengths, same images and poses.
+    let mut zoomed = rig.clone();
+    for cam in &mut zoomed.cameras {
+        cam.model.fx *= 1.2;
+        cam.model.fy *= 1.2;
+    }
+    for (cfg, camera_baked) in [(tiny_baseline(), true), (tiny(), false)] {
+        let net = GenMapping::new(&cfg, &device);
+        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+        let base = logits(&net, &inp, &device);
+        let other_lens = logits(&net, &inputs(&cfg, &zoomed, &imgs, 160, 90), &device);
+        let mut no_ipm = inp.clone();
+        no_ipm.ipm.fill(0.0);
+        let without_ipm = logits(&net, &no_ipm, &device);
+        let mut no_images = inp.clone();
+        no_images.images.fill(0.0);
+        let without_images = logits(&net, &no_images, &device);
+        let differs = |a: &[f32], b: &[f32]| a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-6);
+        assert_eq!(
+            differs(&base, &other_lens),
+            !camera_baked,
+            "{}: intrinsics",
+            cfg.name
+        );
+        assert_eq!(
+            differs(&base, &without_ipm),
+            !camera_baked,
+            "{}: IPM image",
+            cfg.name
+        );
+        assert!(
+            differs(&base, &without_images),
+            "{}: camera images",
+            cfg.name
+        );
+    }
+}

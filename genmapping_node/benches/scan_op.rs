@@ -37,6 +37,7 @@ fn inputs(s: ScanShape, device: &Device, grad: bool) -> ScanTensors {
         b: leaf4(ramp(bc, -1.0, 1.0, device)),
         c: leaf4(ramp(bc, -1.0, 1.0, device)),
         d: ramp([ke], -1.0, 1.0, device),
+        delta_softplus: false,
     }
 }
 

@@ -18,6 +18,7 @@ use burn::backend::{Autodiff, Backend, DispatchKindConversion, DispatchTensor, T
 use burn::tensor::{Tensor, TensorData};
 use thiserror::Error;
 
+use super::scan::softplus::{softplus_grad_in_place, softplus_in_place};
 use super::scan::{ScanBuffers, ScanError, ScanShape, selective_scan, selective_scan_backward};
 
 /// Why the scan op could not run.
@@ -47,7 +48,8 @@ pub enum ScanOpError {
 pub struct ScanTensors {
     /// Input sequence, shape [B, K·E, L].
     pub u: Tensor<3>,
-    /// Step sizes Δ (> 0, already through softplus), shape [B, K·E, L].
+    /// Step sizes Δ (> 0), shape [B, K·E, L]; with `delta_softplus`, their pre-activation x
+    /// (Δ = softplus(x)).
     pub delta: Tensor<3>,
     /// State matrix A (negative), shape [K·E, N].
     pub a: Tensor<2>,
@@ -57,6 +59,9 @@ pub struct ScanTensors {
     pub c: Tensor<4>,
     /// Skip D, shape [K·E].
     pub d: Tensor<1>,
+    /// Whether the op applies softplus to `delta` itself (and its derivative in the
+    /// backward), which saves Burn's two elementwise passes and their libm calls.
+    pub delta_softplus: bool,
 }
 
 impl ScanTensors {
@@ -104,11 +109,20 @@ fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, Sc
         .map_err(|e| read(format!("{e:?}")))
 }
 
+/// Reads Δ back, through softplus when asked.
+fn host_delta(t: Tensor<3>, softplus: bool) -> Result<Vec<f32>, ScanOpError> {
+    let mut v = host("delta", t)?;
+    if softplus {
+        softplus_in_place(&mut v);
+    }
+    Ok(v)
+}
+
 fn read_all(t: ScanTensors, shape: ScanShape) -> Result<ScanBuffers, ScanOpError> {
     Ok(ScanBuffers {
         shape,
         u: host("u", t.u)?,
-        delta: host("delta", t.delta)?,
+        delta: host_delta(t.delta, t.delta_softplus)?,
         a: host("a", t.a)?,
         b: host("b", t.b)?,
         c: host("c", t.c)?,
@@ -196,7 +210,7 @@ where
     let host = ScanBuffers {
         shape,
         u: host("u", Tensor::<3>::from_primitive::<B>(u))?,
-        delta: host("delta", Tensor::<3>::from_primitive::<B>(delta))?,
+        delta: host_delta(Tensor::<3>::from_primitive::<B>(delta), t.delta_softplus)?,
         a: host("a", Tensor::<2>::from_primitive::<B>(a))?,
         b: host("b", Tensor::<4>::from_primitive::<B>(b))?,
         c: host("c", Tensor::<4>::from_primitive::<B>(c))?,
@@ -205,7 +219,10 @@ where
     let y = selective_scan(&host.view())?;
     let dims = [shape.batch, shape.total_channels(), shape.len];
     let y = B::float_from_data(TensorData::new(y, dims), &device);
-    let out = match ScanBackward
+    let backward = ScanBackward {
+        softplus: t.delta_softplus,
+    };
+    let out = match backward
         .prepare::<C>([gu, gdelta, ga, gb, gc, gd])
         // The kernel is the expensive part: keep its output, never recompute it.
         .compute_bound()
@@ -232,6 +249,11 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
         s.total_channels(),
     );
     let device = t.u.device();
+    let delta = if t.delta_softplus {
+        burn::tensor::activation::softplus(t.delta.clone(), 1.0)
+    } else {
+        t.delta.clone()
+    };
     let a = t.a.clone().unsqueeze_dim::<3>(0); // [1, KE, N]
     let d = t.d.clone().reshape([1, ke, 1]);
     // B_t, C_t of a group, shared by its E channels: [B, K, 1, N] → [B, K·E, N].
@@ -247,7 +269,7 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
     let mut h = Tensor::<3>::zeros([bs, ke, n], &device);
     let mut ys = Vec::with_capacity(l);
     for step in 0..l {
-        let dt = t.delta.clone().slice([0..bs, 0..ke, step..step + 1]); // [B, KE, 1]
+        let dt = delta.clone().slice([0..bs, 0..ke, step..step + 1]); // [B, KE, 1]
         let ut = t.u.clone().slice([0..bs, 0..ke, step..step + 1]);
         let bt = per_channel(&t.b, step);
         let ct = per_channel(&t.c, step);
@@ -259,7 +281,10 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
 
 /// The backward node of the scan: parents u, Δ, A, B, C, D in that order.
 #[derive(Debug)]
-struct ScanBackward;
+struct ScanBackward {
+    /// Whether the Δ parent is softplus's pre-activation.
+    softplus: bool,
+}
 
 impl<B> Backward<B, 6> for ScanBackward
 where
@@ -278,10 +303,13 @@ where
             Ok(v) => v,
             Err(e) => panic!("selective scan backward: {e}"),
         };
-        let g = match selective_scan_backward(&host_in.view(), &dy) {
+        let mut g = match selective_scan_backward(&host_in.view(), &dy) {
             Ok(g) => g,
             Err(e) => panic!("selective scan backward: {e}"),
         };
+        if self.softplus {
+            softplus_grad_in_place(&mut g.delta, &host_in.delta);
+        }
         let s = host_in.shape;
         let (ke, bkln) = (s.total_channels(), [s.batch, s.groups, s.len, s.state]);
         let seq = vec![s.batch, ke, s.len];

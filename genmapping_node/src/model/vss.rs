@@ -9,7 +9,7 @@ use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::{silu, softplus};
+use burn::tensor::activation::silu;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use super::scan_op::{ScanOpError, ScanTensors, selective_scan_op};
@@ -150,7 +150,8 @@ impl Ss2d {
             .expand([bs, k, e, r])
             .matmul(dts)
             + self.dt_bias.val().reshape([1, k, e, 1]); // [B, K, E, L]
-        let delta = softplus(dt, 1.0).reshape([bs, k * e, l]);
+        // softplus is applied inside the scan op.
+        let delta = dt.reshape([bs, k * e, l]);
         let y = selective_scan_op(ScanTensors {
             u: xs.reshape([bs, k * e, l]),
             delta,
@@ -158,6 +159,7 @@ impl Ss2d {
             b,
             c,
             d: self.d.val(),
+            delta_softplus: true,
         })?
         .reshape([bs, k, e, l]);
         let dir = |i: usize| y.clone().narrow(1, i, 1).reshape([bs, e, l]);

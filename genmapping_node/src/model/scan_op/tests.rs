@@ -46,6 +46,7 @@ impl Case {
             b: leaf(&self.b, bkln, device, grad),
             c: leaf(&self.c, bkln, device, grad),
             d: leaf(&self.d, [ke], device, grad),
+            delta_softplus: false,
         }
     }
 
@@ -117,9 +118,21 @@ fn check_against_reference(s: ScanShape, seed: u64) {
 }
 
 fn check_against_reference_on(base: &Device, s: ScanShape, seed: u64) {
-    let case = Case::random(s, seed);
-    let (y_op, g_op) = grads_of(base, &case, |t| selective_scan_op(t.clone()).unwrap());
-    let (y_ref, g_ref) = grads_of(base, &case, |t| selective_scan_reference(t).unwrap());
+    check_case(base, &Case::random(s, seed), false);
+}
+
+/// The op against the naive reference on `case`, forward to 1e-4 and all six gradients to
+/// 1e-3; with `softplus`, Δ is given as its pre-activation.
+fn check_case(base: &Device, case: &Case, softplus: bool) {
+    let s = case.shape;
+    let with = |mut t: ScanTensors| {
+        t.delta_softplus = softplus;
+        t
+    };
+    let (y_op, g_op) = grads_of(base, case, |t| selective_scan_op(with(t.clone())).unwrap());
+    let (y_ref, g_ref) = grads_of(base, case, |t| {
+        selective_scan_reference(&with(t.clone())).unwrap()
+    });
     let e = max_rel_err(&y_op, &y_ref);
     assert!(e <= 1e-4, "forward of {s:?}: error {e}");
     for (name, (go, gr)) in ["u", "delta", "a", "b", "c", "d"]
@@ -149,6 +162,21 @@ fn gradients_match_reference_small() {
     check_against_reference(shape(2, 4, 3, 23, 5), 2);
     check_against_reference(shape(1, 4, 2, 17, 16), 3);
     check_against_reference(shape(3, 1, 1, 1, 1), 4);
+}
+
+#[test]
+fn fused_softplus_matches_the_reference_through_burns_softplus() {
+    // Pre-activations as a lite block starts (softplus⁻¹ of 0.001–0.1 ≈ −6.9 … −2.3) and well
+    // beyond, on both sides of zero.
+    for (s, seed, lo, hi) in [
+        (shape(2, 4, 3, 23, 5), 11, -7.0f32, -2.0f32),
+        (shape(1, 2, 9, 300, 8), 12, -4.0, 3.0),
+    ] {
+        let mut case = Case::random(s, seed);
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        case.delta = (0..s.seq_len()).map(|_| r.random_range(lo..hi)).collect();
+        check_case(&Device::default(), &case, true);
+    }
 }
 
 #[test]

@@ -246,6 +246,31 @@ fn average_precision(tp: &[bool], n_truth: usize) -> f64 {
     area
 }
 
+/// Latency statistics over a run's frames, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Latency {
+    /// Median.
+    pub median_ms: f64,
+    /// 95th percentile (nearest rank).
+    pub p95_ms: f64,
+}
+
+impl Latency {
+    /// Median and p95 of `samples` (empty: zeros).
+    pub fn of(samples: &[f64]) -> Self {
+        let mut s: Vec<f64> = samples.iter().copied().filter(|v| v.is_finite()).collect();
+        if s.is_empty() {
+            return Self::default();
+        }
+        s.sort_by(f64::total_cmp);
+        let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+        Self {
+            median_ms: rank(0.5),
+            p95_ms: rank(0.95),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -318,5 +343,14 @@ mod tests {
             &[line(1, 0.0, 1.0)],
         );
         assert!((ev.report().ap[0][0] - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn latency_is_the_nearest_rank_median_and_p95() {
+        let samples: Vec<f64> = (1..=20).map(f64::from).collect();
+        let l = Latency::of(&samples);
+        assert_eq!((l.median_ms, l.p95_ms), (10.0, 19.0));
+        assert_eq!(Latency::of(&[]), Latency::default());
+        assert_eq!(Latency::of(&[f64::NAN, 3.0]).median_ms, 3.0);
     }
 }

@@ -5,7 +5,7 @@ pub mod metrics;
 pub mod run;
 
 pub use metrics::{
-    AP_THRESHOLDS_M, ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport,
+    AP_THRESHOLDS_M, ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport, Latency,
     chamfer_distance, resample,
 };
 pub use run::{EvalError, EvalOptions, EvalReport, argmax, evaluate, generalization_ratio};

@@ -27,6 +27,7 @@ use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
 use super::worker::{OutputConfig, frame_messages, run_job};
 use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
+pub use crate::eval::metrics::Latency;
 use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
 use crate::params::{ImageTransport, NODE_NAME, NodeIdentity, NodeParams, expand_name};
 use crate::pipeline::{MapOutput, Pipeline};
@@ -68,31 +69,6 @@ pub struct ReplayOptions {
     pub rate: Option<f64>,
     /// Write `~/debug/ipm` too (large: one RGB image per frame).
     pub debug_ipm: bool,
-}
-
-/// Latency statistics over the mapped frames, milliseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Latency {
-    /// Median.
-    pub median_ms: f64,
-    /// 95th percentile (nearest rank).
-    pub p95_ms: f64,
-}
-
-impl Latency {
-    /// Median and p95 of `samples` (empty: zeros).
-    pub fn of(samples: &[f64]) -> Self {
-        let mut s: Vec<f64> = samples.iter().copied().filter(|v| v.is_finite()).collect();
-        if s.is_empty() {
-            return Self::default();
-        }
-        s.sort_by(f64::total_cmp);
-        let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
-        Self {
-            median_ms: rank(0.5),
-            p95_ms: rank(0.95),
-        }
-    }
 }
 
 /// What a replay did.
@@ -541,15 +517,6 @@ pub fn replay(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn latency_is_the_nearest_rank_median_and_p95() {
-        let samples: Vec<f64> = (1..=20).map(f64::from).collect();
-        let l = Latency::of(&samples);
-        assert_eq!((l.median_ms, l.p95_ms), (10.0, 19.0));
-        assert_eq!(Latency::of(&[]), Latency::default());
-        assert_eq!(Latency::of(&[f64::NAN, 3.0]).median_ms, 3.0);
-    }
 
     #[test]
     fn private_names_resolve_under_the_node() {

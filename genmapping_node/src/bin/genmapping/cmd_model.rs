@@ -4,6 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use genmapping::eval::Latency;
 use genmapping::geometry::Rig;
 use genmapping::ipm::RgbView;
 use genmapping::model::{MapModel, NetworkConfig};
@@ -78,17 +79,15 @@ pub fn run(args: ModelArgs) -> Result<()> {
         fwd.push(p.forward_ms);
         prep.push(p.prepare_ms);
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
+    let (fwd, prep) = (Latency::of(&fwd), Latency::of(&prep));
     println!(
-        "forward pass, {} cameras of {} ({} runs): median {:.1} ms network + {:.1} ms input preparation",
+        "forward pass, {} cameras of {} ({} runs): median {:.1} ms, p95 {:.1} ms network + median {:.1} ms input preparation",
         rig.cameras.len(),
         rig.name,
         args.runs,
-        median(&mut fwd),
-        median(&mut prep)
+        fwd.median_ms,
+        fwd.p95_ms,
+        prep.median_ms
     );
     Ok(())
 }

@@ -104,14 +104,22 @@ fn overfits_four_frames_and_resumes() {
         report.log[159].val_miou
     );
 
-    // Resume: two more epochs continue from epoch 60 and keep the history.
+    // Resume: two more epochs continue from epoch 160 and keep the history, the first run
+    // stopping after one of them on the two-epoch schedule, the second going on.
     let mut more = opts.clone();
     more.resume = Some(out.clone());
     more.epochs = 162;
+    more.stop_after = Some(161);
     let mut steps = Vec::new();
+    let part = train(&more, |s| steps.push(s.step), |_| {}).unwrap();
+    assert_eq!(part.log.len(), 161);
+    assert_eq!(steps.first(), Some(&(160 * 4 + 1)));
+    more.stop_after = None;
+    steps.clear();
     let resumed = train(&more, |s| steps.push(s.step), |_| {}).unwrap();
     assert_eq!(resumed.log.len(), 162);
-    assert_eq!(steps.first(), Some(&(160 * 4 + 1)));
+    assert_eq!(steps.first(), Some(&(161 * 4 + 1)));
+    assert_eq!(resumed.log[160].lr, part.log[160].lr);
     assert!(resumed.log[161].loss < 2.0 * report.log[159].loss);
 
     // Every branch matters in the trained network: blanking its input changes the logits.

@@ -1,19 +1,21 @@
 #!/usr/bin/env bash
 # Regenerates the training data of the default weights and trains them (issue #5).
-# Usage: params/weights/train_default.sh DATA_DIR [--resume]
+# Usage: params/weights/train_default.sh DATA_DIR [--resume] [MORE TRAIN ARGS…]
 # CONFIG=baseline trains the camera-baked baseline on the same data, seeds and schedule into
-# params/weights/baseline.bpk (README "Experiments").
+# params/weights/baseline.bpk (README "Experiments"); CONFIG=FILE with OUT=W.bpk trains any
+# other configuration (docs/ablation.sh). The budget: 5 epochs of a 6-epoch cosine schedule.
 # Seeds: training worlds 1–60 (procedural) and 101–102 (Karlsruhe Lanelet2), validation world
 # 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
-data=${1:?usage: $0 DATA_DIR [--resume]}
+data=${1:?usage: $0 DATA_DIR [--resume] [MORE TRAIN ARGS…]}
+shift
 gm=${GENMAPPING:-target/debug/genmapping}
 config=${CONFIG:-lite}
 case "$config" in
-  lite) out=params/weights/genmapping_lite.bpk ;;
-  baseline) out=params/weights/baseline.bpk ;;
-  *) echo "CONFIG must be lite or baseline" >&2; exit 2 ;;
+  lite) out=${OUT:-params/weights/genmapping_lite.bpk} ;;
+  baseline) out=${OUT:-params/weights/baseline.bpk} ;;
+  *) out=${OUT:?OUT=W.bpk is needed with CONFIG=$config} ;;
 esac
 mkdir -p "$data"
 sets=()
@@ -33,6 +35,6 @@ val="$data/val-5000"
 [ -f "$val/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
   --seed 5000 --frames 12 --image-size 800x450 --out "$val"
 resume=()
-if [ "${2:-}" = "--resume" ]; then resume=(--resume "$out"); fi
+if [ "${1:-}" = "--resume" ]; then resume=(--resume "$out"); shift; fi
 "$gm" train --config "$config" --data "$(IFS=,; echo "${sets[*]}")" --val-data "$val" \
-  --epochs 6 --batch 2 --seed 1 --out "$out" "${resume[@]}"
+  --epochs 6 --stop-after 5 --batch 2 --seed 1 --out "$out" "${resume[@]}" "$@"

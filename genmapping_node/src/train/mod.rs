@@ -95,6 +95,9 @@ pub struct TrainOptions {
     pub loader_threads: usize,
     /// Stop after this many steps per epoch (`None`: the whole training split).
     pub steps_per_epoch: Option<usize>,
+    /// Stop after this epoch, with the learning-rate schedule still spanning `epochs` (a
+    /// later `resume` can go on); `None`: run to `epochs`.
+    pub stop_after: Option<usize>,
 }
 
 impl TrainOptions {
@@ -117,6 +120,7 @@ impl TrainOptions {
             seed: 0,
             loader_threads: 1,
             steps_per_epoch: None,
+            stop_after: None,
         }
     }
 }
@@ -324,7 +328,8 @@ pub fn train(
     }
 
     let csv_path = sidecar(&opts.out, ".csv");
-    for epoch in state.epoch + 1..=opts.epochs {
+    let last_epoch = opts.stop_after.map_or(opts.epochs, |e| e.min(opts.epochs));
+    for epoch in state.epoch + 1..=last_epoch {
         let t0 = Instant::now();
         let mut order = train_frames.clone();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(

@@ -55,6 +55,10 @@ pub struct TrainArgs {
     /// Stop each epoch after this many steps.
     #[arg(long)]
     steps_per_epoch: Option<usize>,
+    /// Stop after this epoch; the learning-rate schedule still spans --epochs, and --resume
+    /// goes on from there.
+    #[arg(long)]
+    stop_after: Option<usize>,
 }
 
 /// Runs `genmapping train`.
@@ -73,6 +77,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     opts.seed = args.seed;
     opts.loader_threads = args.loader_threads;
     opts.steps_per_epoch = args.steps_per_epoch;
+    opts.stop_after = args.stop_after;
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template(

@@ -19,6 +19,9 @@ use burn::tensor::{Tensor, TensorData};
 use thiserror::Error;
 
 use super::scan::softplus::{softplus_grad_in_place, softplus_in_place};
+use ss2d::Ss2dOrders;
+
+pub mod ss2d;
 use super::scan::{ScanBuffers, ScanError, ScanShape, selective_scan, selective_scan_backward};
 
 /// Why the scan op could not run.
@@ -43,7 +46,26 @@ pub enum ScanOpError {
     Backend(String),
 }
 
-/// The six inputs of a selective scan as tensors, in the layouts of [`ScanInputs`].
+/// How the op's tensors are laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanLayout {
+    /// K·E independent sequences, as the kernel reads them (the shapes below).
+    Sequences,
+    /// SS2D over a `height` × `width` map: `u` is the map itself, [B, E, H·W] row-major, and
+    /// Δ, B and C are given at row-major positions, Δ [B, 4·E, L] and B, C [B, 4, N, L]
+    /// (channel-major, as the projection gives them). The op scans each of the four orders of
+    /// [`ss2d::Ss2dOrders`] and returns the sum of their outputs at row-major positions,
+    /// [B, E, L].
+    Map {
+        /// H.
+        height: usize,
+        /// W.
+        width: usize,
+    },
+}
+
+/// The six inputs of a selective scan as tensors, in the layouts of [`ScanInputs`] (or of
+/// [`ScanLayout::Map`]).
 #[derive(Debug, Clone)]
 pub struct ScanTensors {
     /// Input sequence, shape [B, K·E, L].
@@ -62,13 +84,19 @@ pub struct ScanTensors {
     /// Whether the op applies softplus to `delta` itself (and its derivative in the
     /// backward), which saves Burn's two elementwise passes and their libm calls.
     pub delta_softplus: bool,
+    /// The layout of the tensors.
+    pub layout: ScanLayout,
 }
 
 impl ScanTensors {
     /// The scan sizes these tensors describe, checked against each other.
     pub fn shape(&self) -> Result<ScanShape, ScanOpError> {
-        let [batch, ke, len] = self.u.dims();
-        let [bb, groups, bl, state] = self.b.dims();
+        let [batch, ke, len] = self.delta.dims();
+        let [bb, groups, b2, b3] = self.b.dims();
+        let (bl, state) = match self.layout {
+            ScanLayout::Sequences => (b2, b3),
+            ScanLayout::Map { .. } => (b3, b2),
+        };
         let bad = |what: String| Err(ScanOpError::Shape(what));
         if groups == 0 || ke % groups != 0 {
             return bad(format!("{ke} channels do not split into {groups} groups"));
@@ -82,15 +110,31 @@ impl ScanTensors {
         };
         if (bb, bl) != (batch, len) {
             return bad(format!(
-                "b is {:?}, u is {:?}",
+                "b is {:?}, delta is {:?}",
                 self.b.dims(),
-                self.u.dims()
+                self.delta.dims()
             ));
         }
+        let (u_dims, bc_dims) = match self.layout {
+            ScanLayout::Sequences => (vec![batch, ke, len], vec![batch, groups, len, state]),
+            ScanLayout::Map { height, width } => {
+                if groups != ss2d::DIRECTIONS || height * width != len {
+                    return bad(format!(
+                        "an SS2D map of {height}×{width} needs {} groups and L = {}, got {groups} and {len}",
+                        ss2d::DIRECTIONS,
+                        height * width
+                    ));
+                }
+                (
+                    vec![batch, shape.channels, len],
+                    vec![batch, groups, state, len],
+                )
+            }
+        };
         for (name, got, want) in [
-            ("delta", self.delta.dims().to_vec(), vec![batch, ke, len]),
+            ("u", self.u.dims().to_vec(), u_dims),
             ("a", self.a.dims().to_vec(), vec![ke, state]),
-            ("c", self.c.dims().to_vec(), vec![batch, groups, len, state]),
+            ("c", self.c.dims().to_vec(), bc_dims),
             ("d", self.d.dims().to_vec(), vec![ke]),
         ] {
             if got != want {
@@ -109,25 +153,59 @@ fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, Sc
         .map_err(|e| read(format!("{e:?}")))
 }
 
-/// Reads Δ back, through softplus when asked.
-fn host_delta(t: Tensor<3>, softplus: bool) -> Result<Vec<f32>, ScanOpError> {
-    let mut v = host("delta", t)?;
-    if softplus {
-        softplus_in_place(&mut v);
+/// The kernel's buffers, in scan order, from the op's inputs read back as `raw` (u, Δ, A, B, C,
+/// D in the op's layout).
+fn scan_buffers(
+    shape: ScanShape,
+    layout: ScanLayout,
+    softplus: bool,
+    raw: [Vec<f32>; 6],
+) -> ScanBuffers {
+    let [mut u, mut delta, a, mut b, mut c, d] = raw;
+    if let ScanLayout::Map { height, width } = layout {
+        let orders = Ss2dOrders::new(height, width);
+        let (bs, e, n) = (shape.batch, shape.channels, shape.state);
+        u = orders.gather_map(&u, bs, e);
+        delta = orders.gather_seq(&delta, bs, e);
+        b = orders.gather_bc(&b, bs, n);
+        c = orders.gather_bc(&c, bs, n);
     }
-    Ok(v)
+    if softplus {
+        softplus_in_place(&mut delta);
+    }
+    ScanBuffers {
+        shape,
+        u,
+        delta,
+        a,
+        b,
+        c,
+        d,
+    }
+}
+
+/// The kernel's `y` (scan order) in the op's layout, with its dims.
+fn output(shape: ScanShape, layout: ScanLayout, y: Vec<f32>) -> (Vec<f32>, [usize; 3]) {
+    match layout {
+        ScanLayout::Sequences => (y, [shape.batch, shape.total_channels(), shape.len]),
+        ScanLayout::Map { height, width } => {
+            let orders = Ss2dOrders::new(height, width);
+            let y = orders.scatter_sum(&y, shape.batch, shape.channels);
+            (y, [shape.batch, shape.channels, shape.len])
+        }
+    }
 }
 
 fn read_all(t: ScanTensors, shape: ScanShape) -> Result<ScanBuffers, ScanOpError> {
-    Ok(ScanBuffers {
-        shape,
-        u: host("u", t.u)?,
-        delta: host_delta(t.delta, t.delta_softplus)?,
-        a: host("a", t.a)?,
-        b: host("b", t.b)?,
-        c: host("c", t.c)?,
-        d: host("d", t.d)?,
-    })
+    let raw = [
+        host("u", t.u)?,
+        host("delta", t.delta)?,
+        host("a", t.a)?,
+        host("b", t.b)?,
+        host("c", t.c)?,
+        host("d", t.d)?,
+    ];
+    Ok(scan_buffers(shape, t.layout, t.delta_softplus, raw))
 }
 
 /// The selective scan `y_t = C_tᵀ h_t + D u_t`, `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t`, as a
@@ -139,9 +217,9 @@ pub fn selective_scan_op(t: ScanTensors) -> Result<Tensor<3>, ScanOpError> {
     let shape = t.shape()?;
     if !t.u.device().is_autodiff() {
         let device = t.u.device();
+        let layout = t.layout;
         let host = read_all(t, shape)?;
-        let y = selective_scan(&host.view())?;
-        let dims = [shape.batch, shape.total_channels(), shape.len];
+        let (y, dims) = output(shape, layout, selective_scan(&host.view())?);
         return Ok(Tensor::from_data(TensorData::new(y, dims), &device));
     }
     autodiff_dispatch(t, shape)
@@ -207,20 +285,20 @@ where
     let (d, gd) = d.into_parts();
     let device = u.device();
     // The inner primitives as plain tensors, only to read them back synchronously.
-    let host = ScanBuffers {
-        shape,
-        u: host("u", Tensor::<3>::from_primitive::<B>(u))?,
-        delta: host_delta(Tensor::<3>::from_primitive::<B>(delta), t.delta_softplus)?,
-        a: host("a", Tensor::<2>::from_primitive::<B>(a))?,
-        b: host("b", Tensor::<4>::from_primitive::<B>(b))?,
-        c: host("c", Tensor::<4>::from_primitive::<B>(c))?,
-        d: host("d", Tensor::<1>::from_primitive::<B>(d))?,
-    };
-    let y = selective_scan(&host.view())?;
-    let dims = [shape.batch, shape.total_channels(), shape.len];
+    let raw = [
+        host("u", Tensor::<3>::from_primitive::<B>(u))?,
+        host("delta", Tensor::<3>::from_primitive::<B>(delta))?,
+        host("a", Tensor::<2>::from_primitive::<B>(a))?,
+        host("b", Tensor::<4>::from_primitive::<B>(b))?,
+        host("c", Tensor::<4>::from_primitive::<B>(c))?,
+        host("d", Tensor::<1>::from_primitive::<B>(d))?,
+    ];
+    let host = scan_buffers(shape, t.layout, t.delta_softplus, raw);
+    let (y, dims) = output(shape, t.layout, selective_scan(&host.view())?);
     let y = B::float_from_data(TensorData::new(y, dims), &device);
     let backward = ScanBackward {
         softplus: t.delta_softplus,
+        layout: t.layout,
     };
     let out = match backward
         .prepare::<C>([gu, gdelta, ga, gb, gc, gd])
@@ -240,6 +318,11 @@ where
 /// Input shapes as in [`ScanTensors`] (checked); output `y` of shape [B, K·E, L].
 pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpError> {
     let s = t.shape()?;
+    if t.layout != ScanLayout::Sequences {
+        return Err(ScanOpError::Shape(
+            "the reference scans sequences; lay an SS2D map out as sequences first".into(),
+        ));
+    }
     let (bs, k, e, l, n, ke) = (
         s.batch,
         s.groups,
@@ -284,6 +367,8 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
 struct ScanBackward {
     /// Whether the Δ parent is softplus's pre-activation.
     softplus: bool,
+    /// The parents' layout.
+    layout: ScanLayout,
 }
 
 impl<B> Backward<B, 6> for ScanBackward
@@ -303,6 +388,16 @@ where
             Ok(v) => v,
             Err(e) => panic!("selective scan backward: {e}"),
         };
+        let s = host_in.shape;
+        let orders = match self.layout {
+            ScanLayout::Sequences => None,
+            ScanLayout::Map { height, width } => Some(Ss2dOrders::new(height, width)),
+        };
+        // The map's gradient reaches every direction, each in its own order.
+        let dy = match &orders {
+            Some(o) => o.gather_map(&dy, s.batch, s.channels),
+            None => dy,
+        };
         let mut g = match selective_scan_backward(&host_in.view(), &dy) {
             Ok(g) => g,
             Err(e) => panic!("selective scan backward: {e}"),
@@ -310,17 +405,33 @@ where
         if self.softplus {
             softplus_grad_in_place(&mut g.delta, &host_in.delta);
         }
-        let s = host_in.shape;
-        let (ke, bkln) = (s.total_channels(), [s.batch, s.groups, s.len, s.state]);
+        let ke = s.total_channels();
         let seq = vec![s.batch, ke, s.len];
-        let parts: [(Vec<f32>, Vec<usize>); 6] = [
-            (g.u, seq.clone()),
-            (g.delta, seq),
-            (g.a, vec![ke, s.state]),
-            (g.b, bkln.to_vec()),
-            (g.c, bkln.to_vec()),
-            (g.d, vec![ke]),
-        ];
+        let parts: [(Vec<f32>, Vec<usize>); 6] = match &orders {
+            None => {
+                let bkln = vec![s.batch, s.groups, s.len, s.state];
+                [
+                    (g.u, seq.clone()),
+                    (g.delta, seq),
+                    (g.a, vec![ke, s.state]),
+                    (g.b, bkln.clone()),
+                    (g.c, bkln),
+                    (g.d, vec![ke]),
+                ]
+            }
+            Some(o) => {
+                let bknl = vec![s.batch, s.groups, s.state, s.len];
+                let (bs, e, n) = (s.batch, s.channels, s.state);
+                [
+                    (o.scatter_sum(&g.u, bs, e), vec![bs, e, s.len]),
+                    (o.scatter_seq(&g.delta, bs, e), seq),
+                    (g.a, vec![ke, s.state]),
+                    (o.scatter_bc(&g.b, bs, n), bknl.clone()),
+                    (o.scatter_bc(&g.c, bs, n), bknl),
+                    (g.d, vec![ke]),
+                ]
+            }
+        };
         for (parent, (values, dims)) in ops.parents.into_iter().zip(parts) {
             if let Some(node) = parent {
                 let grad = B::float_from_data(TensorData::new(values, dims), &device);

@@ -12,10 +12,9 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d
 use burn::tensor::activation::silu;
 use burn::tensor::{Device, Distribution, Tensor};
 
-use super::scan_op::{ScanOpError, ScanTensors, selective_scan_op};
+use super::scan_op::{ScanLayout, ScanOpError, ScanTensors, selective_scan_op};
 
-/// Number of scan directions of SS2D.
-pub const DIRECTIONS: usize = 4;
+pub use super::scan_op::ss2d::DIRECTIONS;
 
 /// Configuration of an [`Ss2d`] layer.
 #[derive(Config, Debug)]
@@ -125,24 +124,20 @@ impl Ss2d {
     pub fn forward(&self, x: Tensor<4>) -> Result<Tensor<4>, ScanOpError> {
         let [bs, e, h, w] = x.dims();
         let (k, n, r, l) = (DIRECTIONS, self.d_state, self.dt_rank, h * w);
-        // The four orders, each [B, E, L]: row-major (index h·W + w), column-major (w·H + h),
-        // and both reversed.
-        let rows = x.clone().reshape([bs, e, l]);
-        let cols = x.swap_dims(2, 3).reshape([bs, e, l]);
-        let xs = Tensor::stack::<4>(
-            vec![rows.clone(), cols.clone(), rows.flip([2]), cols.flip([2])],
-            1,
-        ); // [B, K, E, L]
+        // Everything is computed at row-major positions; the projections are per position, so
+        // they commute with the scan orders, which the op applies on its host buffers.
+        let map = x.reshape([bs, e, l]);
         let proj = self
             .x_proj
             .val()
-            .unsqueeze_dim::<4>(0)
-            .expand([bs, k, r + 2 * n, e])
-            .matmul(xs.clone()); // [B, K, R + 2N, L]
+            .reshape([k * (r + 2 * n), e])
+            .unsqueeze_dim::<3>(0)
+            .expand([bs, k * (r + 2 * n), e])
+            .matmul(map.clone())
+            .reshape([bs, k, r + 2 * n, l]);
         let dts = proj.clone().narrow(2, 0, r); // [B, K, R, L]
-        // The kernel wants B_t, C_t time-major: [B, K, L, N].
-        let b = proj.clone().narrow(2, r, n).swap_dims(2, 3);
-        let c = proj.narrow(2, r + n, n).swap_dims(2, 3);
+        let b = proj.clone().narrow(2, r, n); // [B, K, N, L]
+        let c = proj.narrow(2, r + n, n);
         let dt = self
             .dt_weight
             .val()
@@ -151,23 +146,20 @@ impl Ss2d {
             .matmul(dts)
             + self.dt_bias.val().reshape([1, k, e, 1]); // [B, K, E, L]
         // softplus is applied inside the scan op.
-        let delta = dt.reshape([bs, k * e, l]);
         let y = selective_scan_op(ScanTensors {
-            u: xs.reshape([bs, k * e, l]),
-            delta,
+            u: map,
+            delta: dt.reshape([bs, k * e, l]),
             a: self.a_log.val().exp().neg(),
             b,
             c,
             d: self.d.val(),
             delta_softplus: true,
-        })?
-        .reshape([bs, k, e, l]);
-        let dir = |i: usize| y.clone().narrow(1, i, 1).reshape([bs, e, l]);
-        // Column-major sequences back to row-major: [B, E, W·H] → [B, E, W, H] → [B, E, H, W].
-        let from_cols = |t: Tensor<3>| t.reshape([bs, e, w, h]).swap_dims(2, 3);
-        let rows = dir(0) + dir(2).flip([2]);
-        let cols = dir(1) + dir(3).flip([2]);
-        Ok(rows.reshape([bs, e, h, w]) + from_cols(cols))
+            layout: ScanLayout::Map {
+                height: h,
+                width: w,
+            },
+        })?;
+        Ok(y.reshape([bs, e, h, w]))
     }
 }
 

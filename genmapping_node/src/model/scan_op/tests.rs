@@ -47,6 +47,7 @@ impl Case {
             c: leaf(&self.c, bkln, device, grad),
             d: leaf(&self.d, [ke], device, grad),
             delta_softplus: false,
+            layout: ScanLayout::Sequences,
         }
     }
 
@@ -229,4 +230,142 @@ fn mismatched_shapes_are_errors() {
     let mut t = case.tensors(&device, false);
     t.b = Tensor::zeros([1, 3, 9, 3], &device);
     assert!(matches!(selective_scan_op(t), Err(ScanOpError::Shape(_))));
+}
+
+/// Direction `k`'s scan order of row-major `[B, C, H·W]` maps, with Burn ops (as SS2D did
+/// before the op took the map itself).
+fn burn_order(m: Tensor<3>, k: usize, h: usize, w: usize) -> Tensor<3> {
+    let [b, c, l] = m.dims();
+    let cols = |t: Tensor<3>| t.reshape([b, c, h, w]).swap_dims(2, 3).reshape([b, c, l]);
+    match k {
+        0 => m,
+        1 => cols(m),
+        2 => m.flip([2]),
+        _ => cols(m).flip([2]),
+    }
+}
+
+/// The inverse of [`burn_order`].
+fn burn_unorder(s: Tensor<3>, k: usize, h: usize, w: usize) -> Tensor<3> {
+    let [b, c, l] = s.dims();
+    let uncols = |t: Tensor<3>| t.reshape([b, c, w, h]).swap_dims(2, 3).reshape([b, c, l]);
+    match k {
+        0 => s,
+        1 => uncols(s),
+        2 => s.flip([2]),
+        _ => uncols(s.flip([2])),
+    }
+}
+
+#[test]
+fn map_layout_equals_four_sequence_scans_laid_out_with_burn_ops() {
+    let (bs, e, h, w, n, k) = (2, 3, 3, 5, 4, 4);
+    let l = h * w;
+    let mut r = ChaCha8Rng::seed_from_u64(21);
+    let mut v = |len: usize, lo: f32, hi: f32| -> Vec<f32> {
+        (0..len).map(|_| r.random_range(lo..hi)).collect()
+    };
+    let x = v(bs * e * l, -1.0, 1.0);
+    let raw_delta = v(bs * k * e * l, -5.0, 1.0);
+    let a = v(k * e * n, -8.0, -0.5);
+    let b = v(bs * k * n * l, -1.0, 1.0);
+    let c = v(bs * k * n * l, -1.0, 1.0);
+    let d = v(k * e, -1.0, 1.0);
+    let wts = v(bs * e * l, -1.0, 1.0);
+    let device = Device::default().autodiff();
+    let inputs = || ScanTensors {
+        u: leaf(&x, [bs, e, l], &device, true),
+        delta: leaf(&raw_delta, [bs, k * e, l], &device, true),
+        a: leaf(&a, [k * e, n], &device, true),
+        b: leaf(&b, [bs, k, n, l], &device, true),
+        c: leaf(&c, [bs, k, n, l], &device, true),
+        d: leaf(&d, [k * e], &device, true),
+        delta_softplus: true,
+        layout: ScanLayout::Map {
+            height: h,
+            width: w,
+        },
+    };
+    let weights = Tensor::<3>::from_data(TensorData::new(wts.clone(), [bs, e, l]), &device);
+    let grads_of = |t: &ScanTensors, y: Tensor<3>| {
+        let g = (y.clone() * weights.clone()).sum().backward();
+        (
+            values(y.detach()),
+            [
+                grad_values("u", t.u.grad(&g)),
+                grad_values("delta", t.delta.grad(&g)),
+                grad_values("a", t.a.grad(&g)),
+                grad_values("b", t.b.grad(&g)),
+                grad_values("c", t.c.grad(&g)),
+                grad_values("d", t.d.grad(&g)),
+            ],
+        )
+    };
+    let t = inputs();
+    let (y_op, g_op) = grads_of(&t, selective_scan_op(t.clone()).unwrap());
+
+    // The same scans laid out as sequences by Burn ops, through the naive reference.
+    let t = inputs();
+    let per_dir = |m: Tensor<4>| -> Vec<Tensor<3>> {
+        let [bb, kk, cc, ll] = m.dims();
+        (0..kk)
+            .map(|i| m.clone().narrow(1, i, 1).reshape([bb, cc, ll]))
+            .collect()
+    };
+    let u = Tensor::cat(
+        (0..k).map(|i| burn_order(t.u.clone(), i, h, w)).collect(),
+        1,
+    );
+    let delta_dirs = per_dir(t.delta.clone().reshape([bs, k, e, l]));
+    let delta = Tensor::cat(
+        delta_dirs
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| burn_order(m, i, h, w))
+            .collect(),
+        1,
+    );
+    let bc = |m: &Tensor<4>| {
+        let dirs: Vec<_> = per_dir(m.clone())
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| burn_order(m, i, h, w).unsqueeze_dim::<4>(1))
+            .collect();
+        Tensor::cat(dirs, 1).swap_dims(2, 3) // [B, K, L, N]
+    };
+    let seq = ScanTensors {
+        u,
+        delta,
+        a: t.a.clone(),
+        b: bc(&t.b),
+        c: bc(&t.c),
+        d: t.d.clone(),
+        delta_softplus: true,
+        layout: ScanLayout::Sequences,
+    };
+    let ys = selective_scan_reference(&seq)
+        .unwrap()
+        .reshape([bs, k, e, l]);
+    let y_ref = (0..k)
+        .map(|i| burn_unorder(ys.clone().narrow(1, i, 1).reshape([bs, e, l]), i, h, w))
+        .reduce(|p, q| p + q)
+        .unwrap();
+    let (y_want, g_want) = grads_of(&t, y_ref);
+
+    let err = max_rel_err(&y_op, &y_want);
+    assert!(err <= 1e-4, "forward: error {err}");
+    for (name, (go, gw)) in ["u", "delta", "a", "b", "c", "d"]
+        .iter()
+        .zip(g_op.iter().zip(&g_want))
+    {
+        let err = max_rel_err(go, gw);
+        assert!(err <= 1e-3, "∂/∂{name}: error {err}");
+    }
+    // A map that does not fit the sequence length is refused by name.
+    let mut bad = inputs();
+    bad.layout = ScanLayout::Map {
+        height: 4,
+        width: 5,
+    };
+    assert!(matches!(selective_scan_op(bad), Err(ScanOpError::Shape(_))));
 }

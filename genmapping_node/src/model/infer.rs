@@ -176,8 +176,7 @@ impl MapModel {
     pub fn forward_probs(&self, inputs: &FrameInputs) -> Result<Vec<f32>, ModelError> {
         let logits = self
             .net
-            .forward(to_network_input(&[inputs], &self.device))?
-            .logits;
+            .forward_bev(to_network_input(&[inputs], &self.device))?;
         softmax(logits, 1)
             .into_data()
             .try_into_vec::<f32>()

@@ -271,8 +271,18 @@ impl GenMapping {
         }
     }
 
-    /// One forward pass.
+    /// One forward pass, with the perspective road-map logits `M_pv` that training needs.
     pub fn forward(&self, input: NetworkInput) -> Result<NetworkOutput, ModelError> {
+        self.run(input, true)
+    }
+
+    /// The BEV class logits alone, [B, 4, rows, cols]: the same values as
+    /// [`Self::forward`]'s, without decoding `M_pv` (inference).
+    pub fn forward_bev(&self, input: NetworkInput) -> Result<Tensor<4>, ModelError> {
+        Ok(self.run(input, false)?.logits)
+    }
+
+    fn run(&self, input: NetworkInput, with_pv: bool) -> Result<NetworkOutput, ModelError> {
         let [b, _, rows, cols] = input.ipm.dims();
         let pad_to = |v: usize| v.div_ceil(DEEPEST_STRIDE) * DEEPEST_STRIDE;
         let (pr, pc) = (pad_to(rows), pad_to(cols));
@@ -283,8 +293,8 @@ impl GenMapping {
         let x = match (&self.patch_embed, &self.view) {
             (Some(embed), _) => embed.forward(pad(input.ipm)).permute([0, 2, 3, 1]),
             (None, Some(view)) => {
-                let (bev, out) = view.forward(input.images.clone(), &input.feature_ipm);
-                pv_logits = Some(out.logits);
+                let (bev, logits) = view.forward(input.images.clone(), &input.feature_ipm, with_pv);
+                pv_logits = logits;
                 // The placement grid is at stride 4 like the embedding; pad it likewise.
                 let [_, _, r, c] = bev.dims();
                 let bev = bev.pad(
@@ -316,8 +326,14 @@ impl GenMapping {
             deep = cb.forward(deep + f_o);
         }
         if let Some(pv) = &self.perspective {
-            let out = pv.branch.forward(input.images);
-            let f_pv = input.feature_ipm.apply(out.features); // [B, C_pv, rows/8, cols/8]
+            let features = if with_pv {
+                let out = pv.branch.forward(input.images);
+                pv_logits = Some(out.logits);
+                out.features
+            } else {
+                pv.branch.encode(input.images)
+            };
+            let f_pv = input.feature_ipm.apply(features); // [B, C_pv, rows/8, cols/8]
             let pool = DEEPEST_STRIDE / FEATURE_STRIDE;
             let pooled = avg_pool2d(f_pv, AvgPoolOptions::new([pool, pool]));
             let reduced = pv.reduce.forward(pooled);
@@ -328,7 +344,6 @@ impl GenMapping {
             );
             let padded = padded.narrow(2, 0, dh).narrow(3, 0, dw);
             deep = pv.merge.forward(Tensor::cat(vec![deep, padded], 1));
-            pv_logits = Some(out.logits);
         }
         // Decoder with skips.
         let mut x = deep.permute([0, 2, 3, 1]);
@@ -338,15 +353,25 @@ impl GenMapping {
                 x = self.expands[i].forward(x) + skips[2 - i].clone();
             }
         }
-        let x = self.final_expand.forward(x);
-        let logits = self
-            .head
-            .forward(x)
-            .permute([0, 3, 1, 2])
-            .narrow(2, 0, rows)
-            .narrow(3, 0, cols);
+        let logits = self.head_logits(x).narrow(2, 0, rows).narrow(3, 0, cols);
         debug_assert_eq!(logits.dims()[0], b);
         Ok(NetworkOutput { logits, pv_logits })
+    }
+}
+
+impl GenMapping {
+    /// The ×4 expansion, its LayerNorm and the class head: [B, H, W, C] → [B, 4, 4H, 4W].
+    /// All three act per output pixel, so they run before the pixel shuffle, which then moves
+    /// 4 channels instead of C (the same values as `head(final_expand(x))`).
+    fn head_logits(&self, x: Tensor<4>) -> Tensor<4> {
+        let fe = &self.final_expand;
+        let [b, h, w, _] = x.dims();
+        let p = fe.factor;
+        let y = fe.expand.forward(x).reshape([b, h, w, p * p, fe.out]);
+        let y = self.head.forward(fe.norm.forward(y)); // [B, H, W, p², classes]
+        y.reshape([b, h, w, p, p, CLASSES])
+            .permute([0, 5, 1, 3, 2, 4])
+            .reshape([b, CLASSES, h * p, w * p])
     }
 }
 

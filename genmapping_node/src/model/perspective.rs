@@ -285,17 +285,9 @@ impl PerspectiveBranch {
     pub fn forward(&self, images: Tensor<5>) -> PerspectiveOutput {
         let [b, cams, c, h, w] = images.dims();
         // Cameras become batch entries: one pass, the same weights for all.
-        let mut x = images.reshape([b * cams, c, h, w]);
-        x = self.down[0].forward(x);
-        x = self.down[1].forward(x);
-        for blk in &self.stage2 {
-            x = blk.forward(x);
-        }
-        x = self.down[2].forward(x);
-        for blk in &self.stage3 {
-            x = blk.forward(x);
-        }
+        let x = self.encode_batch(images.reshape([b * cams, c, h, w]));
         let features = x.clone();
+        let mut x = x;
         for (i, up) in self.up.iter().enumerate() {
             x = up.forward(x);
             for blk in &self.decoder_blocks[2 * i..2 * i + 2] {
@@ -309,6 +301,29 @@ impl PerspectiveBranch {
             features: features.reshape([b, cams, cf, hf, wf]),
             logits: logits.reshape([b, cams, cl, hl, wl]),
         }
+    }
+
+    /// The deep features `F_pv` alone, [B, cams, widths[2], H/8, W/8]: inference needs no
+    /// `M_pv`, so the decoder is skipped.
+    pub fn encode(&self, images: Tensor<5>) -> Tensor<5> {
+        let [b, cams, c, h, w] = images.dims();
+        let x = self.encode_batch(images.reshape([b * cams, c, h, w]));
+        let [_, cf, hf, wf] = x.dims();
+        x.reshape([b, cams, cf, hf, wf])
+    }
+
+    /// The encoder over [B·cams, 3, H, W].
+    fn encode_batch(&self, mut x: Tensor<4>) -> Tensor<4> {
+        x = self.down[0].forward(x);
+        x = self.down[1].forward(x);
+        for blk in &self.stage2 {
+            x = blk.forward(x);
+        }
+        x = self.down[2].forward(x);
+        for blk in &self.stage3 {
+            x = blk.forward(x);
+        }
+        x
     }
 }
 

@@ -12,7 +12,7 @@ use burn::tensor::activation::relu;
 
 use super::config::MlpViewConfig;
 use super::gather::BevGather;
-use super::perspective::{PerspectiveBranch, PerspectiveOutput};
+use super::perspective::PerspectiveBranch;
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::SparseIpm;
@@ -58,19 +58,25 @@ impl MlpView {
     }
 
     /// - `images`: [B, cams, 3, h, w]; `placement`: the rig's [`placement`] table as a gather
-    /// - returns the placed BEV features [B, C, rows, cols] on the placement grid, and the
-    ///   perspective branch's output (for `M_pv`)
+    /// - returns the placed BEV features [B, C, rows, cols] on the placement grid, and with
+    ///   `pv_logits` the perspective branch's `M_pv` logits (training needs them, inference not)
     pub fn forward(
         &self,
         images: Tensor<5>,
         placement: &BevGather,
-    ) -> (Tensor<4>, PerspectiveOutput) {
-        let out = self.branch.forward(images);
-        let [b, cams, c, h, w] = out.features.dims();
-        let flat = out.features.clone().reshape([b * cams * c, h * w]);
+        pv_logits: bool,
+    ) -> (Tensor<4>, Option<Tensor<5>>) {
+        let (features, logits) = if pv_logits {
+            let out = self.branch.forward(images);
+            (out.features, Some(out.logits))
+        } else {
+            (self.branch.encode(images), None)
+        };
+        let [b, cams, c, h, w] = features.dims();
+        let flat = features.reshape([b * cams * c, h * w]);
         let patch = relu(self.fc2.forward(relu(self.fc1.forward(flat))));
         let patch = patch.reshape([b, cams, c, self.patch_rows, self.patch_cols]);
-        (placement.apply(patch), out)
+        (placement.apply(patch), logits)
     }
 }
 

@@ -495,9 +495,7 @@ pub fn validate(
     let loader = Loader::start(cfg.clone(), sources.clone(), frames.to_vec(), false, 0, 1);
     while let Some(sample) = loader.next_sample() {
         let sample = sample?;
-        let logits = net
-            .forward(to_network_input(&[&sample.inputs], device))?
-            .logits;
+        let logits = net.forward_bev(to_network_input(&[&sample.inputs], device))?;
         let pred = argmax_classes(logits)?;
         acc.add(&pred, &sample.gt, None);
     }

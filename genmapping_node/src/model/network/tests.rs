@@ -1,7 +1,7 @@
 use std::path::Path;
 
 use burn::module::Module;
-use burn::tensor::Device;
+use burn::tensor::{Device, Distribution};
 use rand::{Rng, SeedableRng};
 
 use super::*;
@@ -268,5 +268,47 @@ fn the_baseline_sees_no_ipm_and_no_intrinsics_while_genmapping_does() {
             "{}: camera images",
             cfg.name
         );
+    }
+}
+
+#[test]
+fn inference_without_m_pv_gives_the_training_forwards_logits() {
+    let device = Device::default();
+    let rig = load_rig("nuscenes", 160, 90);
+    let imgs = random_images(6, 160, 90, 7);
+    for cfg in [tiny(), tiny_baseline()] {
+        let net = GenMapping::new(&cfg, &device);
+        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+        let full = logits(&net, &inp, &device);
+        let bev: Vec<f32> = net
+            .forward_bev(to_network_input(&[&inp], &device))
+            .unwrap()
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        assert_eq!(full, bev, "{}", cfg.name);
+    }
+}
+
+#[test]
+fn the_head_before_the_pixel_shuffle_equals_the_head_after_it() {
+    let device = Device::default();
+    let net = GenMapping::new(&tiny(), &device);
+    let x = Tensor::<4>::random([1, 3, 5, 8], Distribution::Default, &device);
+    let fused: Vec<f32> = net
+        .head_logits(x.clone())
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    let plain: Vec<f32> = net
+        .head
+        .forward(net.final_expand.forward(x))
+        .permute([0, 3, 1, 2])
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(fused.len(), plain.len());
+    for (a, b) in fused.iter().zip(&plain) {
+        assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
     }
 }

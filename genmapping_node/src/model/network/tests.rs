@@ -312,3 +312,16 @@ fn the_head_before_the_pixel_shuffle_equals_the_head_after_it() {
         assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
     }
 }
+
+#[test]
+fn the_committed_baseline_weights_fit_the_baseline_config_only() {
+    let device = Device::default();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/weights/baseline.bpk");
+    let baseline = NetworkConfig::named("baseline").unwrap();
+    load_weights_file(GenMapping::new(&baseline, &device), &path).unwrap();
+    let lite = NetworkConfig::named("lite").unwrap();
+    let err = load_weights_file(GenMapping::new(&lite, &device), &path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("baseline.bpk"), "{err}");
+}

@@ -17,7 +17,7 @@ fn exp_nonpositive(y: f32) -> f32 {
     // y = n·ln 2 + r, |r| ≤ ln 2 / 2; e^r by its Taylor series to r⁶ (next term < 1.3e-7).
     let n = fma(y, std::f32::consts::LOG2_E, 0.5).floor();
     // Cody–Waite: ln 2 in two parts, the first exact in n·LN2_HI for |n| < 2¹⁴.
-    const LN2_HI: f32 = 0.693_359_375;
+    const LN2_HI: f32 = 355.0 / 512.0;
     const LN2_LO: f32 = -2.121_944_4e-4;
     let r = fma(n, -LN2_LO, fma(n, -LN2_HI, y));
     let p = fma(r, 1.0 / 720.0, 1.0 / 120.0);

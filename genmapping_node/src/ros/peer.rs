@@ -194,7 +194,18 @@ where
         .block_on(async {
             tokio::time::timeout(timeout, async {
                 client.wait_for_service(node).await;
-                client.async_call_service(req).await
+                // The server's reply writer can match this client's reply reader only after
+                // the request went out, and a reply sent to nobody is lost (seen under load):
+                // ask again, with growing patience, until an answer comes. The calls are
+                // idempotent (list, get, or set to the same value).
+                let mut patience = Duration::from_millis(500);
+                loop {
+                    let call = client.async_call_service(req.clone());
+                    if let Ok(answer) = tokio::time::timeout(patience, call).await {
+                        break answer;
+                    }
+                    patience = (patience * 2).min(Duration::from_secs(4));
+                }
             })
             .await
         })

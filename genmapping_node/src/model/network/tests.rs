@@ -73,20 +73,29 @@ fn inputs(cfg: &NetworkConfig, rig: &Rig, imgs: &[Vec<u8>], w: usize, h: usize) 
 #[test]
 fn shapes_for_six_and_seven_camera_rigs() {
     let device = Device::default();
-    let cfg = tiny();
-    let net = GenMapping::new(&cfg, &device);
-    for (rig, cams) in [("nuscenes", 6), ("argoverse2", 7)] {
-        let rig = load_rig(rig, 160, 90);
-        assert_eq!(rig.cameras.len(), cams);
-        let imgs = random_images(cams, 160, 90, 1);
-        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
-        let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
-        let grid = small_grid();
-        assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
-        assert_eq!(
-            out.pv_logits.unwrap().dims(),
-            [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
-        );
+    for cfg in [tiny(), tiny_baseline()] {
+        let net = GenMapping::new(&cfg, &device);
+        let baseline = cfg.mlp_view.is_some();
+        // The baseline has no IPM embedding and no feature-IPM merge, only its view MLP.
+        assert_eq!(net.patch_embed.is_none(), baseline);
+        assert_eq!(net.perspective.is_none(), baseline);
+        assert_eq!(net.view.is_some(), baseline);
+        for (rig, cams) in [("nuscenes", 6), ("argoverse2", 7)] {
+            let rig = load_rig(rig, 160, 90);
+            assert_eq!(rig.cameras.len(), cams);
+            let imgs = random_images(cams, 160, 90, 1);
+            let inp = inputs(&cfg, &rig, &imgs, 160, 90);
+            if baseline {
+                assert_eq!(inp.feature_ipm.source_len, cams * 12 * 12);
+            }
+            let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
+            let grid = small_grid();
+            assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
+            assert_eq!(
+                out.pv_logits.unwrap().dims(),
+                [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
+            );
+        }
     }
 }
 
@@ -205,27 +214,6 @@ fn logits(net: &GenMapping, inp: &FrameInputs, device: &Device) -> Vec<f32> {
         .into_data()
         .try_into_vec()
         .unwrap()
-}
-
-#[test]
-fn baseline_shapes_for_six_and_seven_camera_rigs() {
-    let device = Device::default();
-    let cfg = tiny_baseline();
-    let net = GenMapping::new(&cfg, &device);
-    assert!(net.patch_embed.is_none() && net.perspective.is_none() && net.view.is_some());
-    for (rig, cams) in [("nuscenes", 6), ("argoverse2", 7)] {
-        let rig = load_rig(rig, 160, 90);
-        let imgs = random_images(cams, 160, 90, 5);
-        let inp = inputs(&cfg, &rig, &imgs, 160, 90);
-        assert_eq!(inp.feature_ipm.source_len, cams * 12 * 12);
-        let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
-        let grid = small_grid();
-        assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
-        assert_eq!(
-            out.pv_logits.unwrap().dims(),
-            [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
-        );
-    }
 }
 
 #[test]

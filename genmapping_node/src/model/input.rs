@@ -162,12 +162,12 @@ pub fn prepare(
     let small = rig
         .resized(&vec![(w as u32, h as u32); n])
         .map_err(|e| ModelError::Input(e.to_string()))?;
-    let (fw, fh) = (w / FEATURE_STRIDE, h / FEATURE_STRIDE);
-    let feat_rig = small
-        .resized(&vec![(fw as u32, fh as u32); n])
-        .map_err(|e| ModelError::Input(e.to_string()))?;
     let (feature_ipm, feature_grid) = match &cfg.mlp_view {
         None => {
+            let (fw, fh) = (w / FEATURE_STRIDE, h / FEATURE_STRIDE);
+            let feat_rig = small
+                .resized(&vec![(fw as u32, fh as u32); n])
+                .map_err(|e| ModelError::Input(e.to_string()))?;
             let fine = grid.downsampled(FEATURE_STRIDE);
             let table = tables
                 .feature

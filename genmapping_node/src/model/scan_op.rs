@@ -64,6 +64,16 @@ pub enum ScanLayout {
     },
 }
 
+impl ScanLayout {
+    /// The SS2D scan orders of a map layout; `None` for sequences.
+    fn orders(self) -> Option<Ss2dOrders> {
+        match self {
+            Self::Sequences => None,
+            Self::Map { height, width } => Some(Ss2dOrders::new(height, width)),
+        }
+    }
+}
+
 /// The six inputs of a selective scan as tensors, in the layouts of [`ScanInputs`] (or of
 /// [`ScanLayout::Map`]).
 #[derive(Debug, Clone)]
@@ -157,13 +167,12 @@ fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, Sc
 /// D in the op's layout).
 fn scan_buffers(
     shape: ScanShape,
-    layout: ScanLayout,
+    orders: Option<&Ss2dOrders>,
     softplus: bool,
     raw: [Vec<f32>; 6],
 ) -> ScanBuffers {
     let [mut u, mut delta, a, mut b, mut c, d] = raw;
-    if let ScanLayout::Map { height, width } = layout {
-        let orders = Ss2dOrders::new(height, width);
+    if let Some(orders) = orders {
         let (bs, e, n) = (shape.batch, shape.channels, shape.state);
         u = orders.gather_map(&u, bs, e);
         delta = orders.gather_seq(&delta, bs, e);
@@ -185,18 +194,21 @@ fn scan_buffers(
 }
 
 /// The kernel's `y` (scan order) in the op's layout, with its dims.
-fn output(shape: ScanShape, layout: ScanLayout, y: Vec<f32>) -> (Vec<f32>, [usize; 3]) {
-    match layout {
-        ScanLayout::Sequences => (y, [shape.batch, shape.total_channels(), shape.len]),
-        ScanLayout::Map { height, width } => {
-            let orders = Ss2dOrders::new(height, width);
+fn output(shape: ScanShape, orders: Option<&Ss2dOrders>, y: Vec<f32>) -> (Vec<f32>, [usize; 3]) {
+    match orders {
+        None => (y, [shape.batch, shape.total_channels(), shape.len]),
+        Some(orders) => {
             let y = orders.scatter_sum(&y, shape.batch, shape.channels);
             (y, [shape.batch, shape.channels, shape.len])
         }
     }
 }
 
-fn read_all(t: ScanTensors, shape: ScanShape) -> Result<ScanBuffers, ScanOpError> {
+fn read_all(
+    t: ScanTensors,
+    shape: ScanShape,
+    orders: Option<&Ss2dOrders>,
+) -> Result<ScanBuffers, ScanOpError> {
     let raw = [
         host("u", t.u)?,
         host("delta", t.delta)?,
@@ -205,7 +217,7 @@ fn read_all(t: ScanTensors, shape: ScanShape) -> Result<ScanBuffers, ScanOpError
         host("c", t.c)?,
         host("d", t.d)?,
     ];
-    Ok(scan_buffers(shape, t.layout, t.delta_softplus, raw))
+    Ok(scan_buffers(shape, orders, t.delta_softplus, raw))
 }
 
 /// The selective scan `y_t = C_tᵀ h_t + D u_t`, `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t`, as a
@@ -217,9 +229,9 @@ pub fn selective_scan_op(t: ScanTensors) -> Result<Tensor<3>, ScanOpError> {
     let shape = t.shape()?;
     if !t.u.device().is_autodiff() {
         let device = t.u.device();
-        let layout = t.layout;
-        let host = read_all(t, shape)?;
-        let (y, dims) = output(shape, layout, selective_scan(&host.view())?);
+        let orders = t.layout.orders();
+        let host = read_all(t, shape, orders.as_ref())?;
+        let (y, dims) = output(shape, orders.as_ref(), selective_scan(&host.view())?);
         return Ok(Tensor::from_data(TensorData::new(y, dims), &device));
     }
     autodiff_dispatch(t, shape)
@@ -293,12 +305,14 @@ where
         host("c", Tensor::<4>::from_primitive::<B>(c))?,
         host("d", Tensor::<1>::from_primitive::<B>(d))?,
     ];
-    let host = scan_buffers(shape, t.layout, t.delta_softplus, raw);
-    let (y, dims) = output(shape, t.layout, selective_scan(&host.view())?);
+    // Built once here; the backward scatters its gradients through the same orders.
+    let orders = t.layout.orders();
+    let host = scan_buffers(shape, orders.as_ref(), t.delta_softplus, raw);
+    let (y, dims) = output(shape, orders.as_ref(), selective_scan(&host.view())?);
     let y = B::float_from_data(TensorData::new(y, dims), &device);
     let backward = ScanBackward {
         softplus: t.delta_softplus,
-        layout: t.layout,
+        orders,
     };
     let out = match backward
         .prepare::<C>([gu, gdelta, ga, gb, gc, gd])
@@ -367,8 +381,8 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
 struct ScanBackward {
     /// Whether the Δ parent is softplus's pre-activation.
     softplus: bool,
-    /// The parents' layout.
-    layout: ScanLayout,
+    /// The parents' SS2D scan orders, for a map layout.
+    orders: Option<Ss2dOrders>,
 }
 
 impl<B> Backward<B, 6> for ScanBackward
@@ -389,10 +403,7 @@ where
             Err(e) => panic!("selective scan backward: {e}"),
         };
         let s = host_in.shape;
-        let orders = match self.layout {
-            ScanLayout::Sequences => None,
-            ScanLayout::Map { height, width } => Some(Ss2dOrders::new(height, width)),
-        };
+        let orders = self.orders;
         // The map's gradient reaches every direction, each in its own order.
         let dy = match &orders {
             Some(o) => o.gather_map(&dy, s.batch, s.channels),

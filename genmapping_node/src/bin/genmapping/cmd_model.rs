@@ -41,11 +41,9 @@ pub fn run(args: ModelArgs) -> Result<()> {
     let counts = model.param_counts();
     println!("parameters:");
     println!("  principal (VM-UNet)      {:>10}", counts.principal);
-    if baseline {
-        println!("  perspective (ERFNet, MLP) {:>9}", counts.perspective);
-    } else {
-        println!("  perspective (ERFNet, L_d) {:>9}", counts.perspective);
-    }
+    // The baseline's perspective branch ends in its view MLP, GenMapping's in `L_d`.
+    let tail = if baseline { "MLP" } else { "L_d" };
+    println!("  perspective (ERFNet, {tail}) {:>9}", counts.perspective);
     println!("  prior (OSM)              {:>10}", counts.prior);
     println!("  total                    {:>10}", counts.total());
     let rig = Rig::load(Path::new(&args.rig))

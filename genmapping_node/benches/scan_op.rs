@@ -13,9 +13,7 @@ use std::time::Duration;
 use burn::tensor::{Device, Tensor, TensorData};
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use genmapping::model::scan::ScanShape;
-use genmapping::model::scan_op::{
-    ScanLayout, ScanTensors, selective_scan_op, selective_scan_reference,
-};
+use genmapping::model::scan_op::{ScanTensors, selective_scan_op, selective_scan_reference};
 
 fn ramp<const D: usize>(dims: [usize; D], lo: f32, hi: f32, device: &Device) -> Tensor<D> {
     // Deterministic, non-constant values: the cost does not depend on them.
@@ -40,7 +38,6 @@ fn inputs(s: ScanShape, device: &Device, grad: bool) -> ScanTensors {
         c: leaf4(ramp(bc, -1.0, 1.0, device)),
         d: ramp([ke], -1.0, 1.0, device),
         delta_softplus: false,
-        layout: ScanLayout::Sequences,
     }
 }
 

@@ -1,5 +1,7 @@
-//! The selective scan of [`super::scan`] as a Burn operation: forward and backward both run the
+//! The selective scan of [`super::scan`] as Burn operations: forward and backward both run the
 //! plain-Rust kernel on host buffers, so inference and training share one implementation.
+//! [`selective_scan_op`] scans sequences; [`ss2d::ss2d_scan_op`] is SS2D's four-direction scan
+//! over a channels-last map, which the network uses.
 //!
 //! On a plain device the op reads its inputs back (`into_data`), scans and uploads `y`. On an
 //! autodiff device it unwraps the inner backend's primitives, records one graph node with six
@@ -7,21 +9,20 @@
 //! [`selective_scan_backward`] on the incoming gradient. One node instead of `~10 · L` tensor
 //! ops keeps both the graph and the dispatch cost flat in L (NOTES.md, "Selective scan").
 
+use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::{
     BalancedCheckpointing, CheckpointStrategy, NoCheckpointing,
 };
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, NodeGuard, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, DispatchKindConversion, DispatchTensor, TensorMetadata};
 use burn::tensor::{Tensor, TensorData};
 use thiserror::Error;
 
 use super::scan::softplus::{softplus_grad_in_place, softplus_in_place};
-use ss2d::Ss2dOrders;
 
-pub mod ss2d;
 use super::scan::{ScanBuffers, ScanError, ScanShape, selective_scan, selective_scan_backward};
 
 /// Why the scan op could not run.
@@ -46,36 +47,8 @@ pub enum ScanOpError {
     Backend(String),
 }
 
-/// How the op's tensors are laid out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ScanLayout {
-    /// K·E independent sequences, as the kernel reads them (the shapes below).
-    Sequences,
-    /// SS2D over a `height` × `width` map: `u` is the map itself, [B, E, H·W] row-major, and
-    /// Δ, B and C are given at row-major positions, Δ [B, 4·E, L] and B, C [B, 4, N, L]
-    /// (channel-major, as the projection gives them). The op scans each of the four orders of
-    /// [`ss2d::Ss2dOrders`] and returns the sum of their outputs at row-major positions,
-    /// [B, E, L].
-    Map {
-        /// H.
-        height: usize,
-        /// W.
-        width: usize,
-    },
-}
-
-impl ScanLayout {
-    /// The SS2D scan orders of a map layout; `None` for sequences.
-    fn orders(self) -> Option<Ss2dOrders> {
-        match self {
-            Self::Sequences => None,
-            Self::Map { height, width } => Some(Ss2dOrders::new(height, width)),
-        }
-    }
-}
-
-/// The six inputs of a selective scan as tensors, in the layouts of [`ScanInputs`] (or of
-/// [`ScanLayout::Map`]).
+/// The six inputs of a selective scan as tensors, in the layouts of
+/// [`super::scan::ScanInputs`].
 #[derive(Debug, Clone)]
 pub struct ScanTensors {
     /// Input sequence, shape [B, K·E, L].
@@ -94,19 +67,13 @@ pub struct ScanTensors {
     /// Whether the op applies softplus to `delta` itself (and its derivative in the
     /// backward), which saves Burn's two elementwise passes and their libm calls.
     pub delta_softplus: bool,
-    /// The layout of the tensors.
-    pub layout: ScanLayout,
 }
 
 impl ScanTensors {
     /// The scan sizes these tensors describe, checked against each other.
     pub fn shape(&self) -> Result<ScanShape, ScanOpError> {
         let [batch, ke, len] = self.delta.dims();
-        let [bb, groups, b2, b3] = self.b.dims();
-        let (bl, state) = match self.layout {
-            ScanLayout::Sequences => (b2, b3),
-            ScanLayout::Map { .. } => (b3, b2),
-        };
+        let [bb, groups, bl, state] = self.b.dims();
         let bad = |what: String| Err(ScanOpError::Shape(what));
         if groups == 0 || ke % groups != 0 {
             return bad(format!("{ke} channels do not split into {groups} groups"));
@@ -125,26 +92,10 @@ impl ScanTensors {
                 self.delta.dims()
             ));
         }
-        let (u_dims, bc_dims) = match self.layout {
-            ScanLayout::Sequences => (vec![batch, ke, len], vec![batch, groups, len, state]),
-            ScanLayout::Map { height, width } => {
-                if groups != ss2d::DIRECTIONS || height * width != len {
-                    return bad(format!(
-                        "an SS2D map of {height}×{width} needs {} groups and L = {}, got {groups} and {len}",
-                        ss2d::DIRECTIONS,
-                        height * width
-                    ));
-                }
-                (
-                    vec![batch, shape.channels, len],
-                    vec![batch, groups, state, len],
-                )
-            }
-        };
         for (name, got, want) in [
-            ("u", self.u.dims().to_vec(), u_dims),
+            ("u", self.u.dims().to_vec(), vec![batch, ke, len]),
             ("a", self.a.dims().to_vec(), vec![ke, state]),
-            ("c", self.c.dims().to_vec(), bc_dims),
+            ("c", self.c.dims().to_vec(), vec![batch, groups, len, state]),
             ("d", self.d.dims().to_vec(), vec![ke]),
         ] {
             if got != want {
@@ -163,22 +114,9 @@ fn host<const D: usize>(name: &'static str, t: Tensor<D>) -> Result<Vec<f32>, Sc
         .map_err(|e| read(format!("{e:?}")))
 }
 
-/// The kernel's buffers, in scan order, from the op's inputs read back as `raw` (u, Δ, A, B, C,
-/// D in the op's layout).
-fn scan_buffers(
-    shape: ScanShape,
-    orders: Option<&Ss2dOrders>,
-    softplus: bool,
-    raw: [Vec<f32>; 6],
-) -> ScanBuffers {
-    let [mut u, mut delta, a, mut b, mut c, d] = raw;
-    if let Some(orders) = orders {
-        let (bs, e, n) = (shape.batch, shape.channels, shape.state);
-        u = orders.gather_map(&u, bs, e);
-        delta = orders.gather_seq(&delta, bs, e);
-        b = orders.gather_bc(&b, bs, n);
-        c = orders.gather_bc(&c, bs, n);
-    }
+/// The kernel's buffers from the op's inputs read back as `raw` (u, Δ, A, B, C, D).
+fn scan_buffers(shape: ScanShape, softplus: bool, raw: [Vec<f32>; 6]) -> ScanBuffers {
+    let [u, mut delta, a, b, c, d] = raw;
     if softplus {
         softplus_in_place(&mut delta);
     }
@@ -193,32 +131,38 @@ fn scan_buffers(
     }
 }
 
-/// The kernel's `y` (scan order) in the op's layout, with its dims.
-fn output(shape: ScanShape, orders: Option<&Ss2dOrders>, y: Vec<f32>) -> (Vec<f32>, [usize; 3]) {
-    match orders {
-        None => (y, [shape.batch, shape.total_channels(), shape.len]),
-        Some(orders) => {
-            let y = orders.scatter_sum(&y, shape.batch, shape.channels);
-            (y, [shape.batch, shape.channels, shape.len])
+/// Runs `$op::<B, C>(args…)` for each compiled-in inner backend B and checkpointing strategy
+/// C until one accepts the inputs: the autodiff primitive is typed by both, and the dispatch
+/// tensor only says which at run time. `$first` names the input whose device is reported when
+/// none does.
+macro_rules! autodiff_dispatch {
+    ($op:ident($($arg:expr),*), $first:expr) => {{
+        macro_rules! try_backend {
+            ($b:ty) => {
+                if let Some(y) = $op::<$b, NoCheckpointing>($($arg),*)? {
+                    return Ok(y);
+                }
+                if let Some(y) = $op::<$b, BalancedCheckpointing>($($arg),*)? {
+                    return Ok(y);
+                }
+            };
         }
-    }
+        // Not gated on this crate's `flex` feature: the workspace dependency enables burn's
+        // flex unconditionally, so flex tensors exist in every build (the default device
+        // among them).
+        try_backend!(burn::backend::Flex);
+        // NdArray is deprecated upstream; DESIGN.md keeps its feature for compatibility.
+        #[cfg(feature = "ndarray")]
+        #[allow(deprecated)]
+        {
+            try_backend!(burn::backend::NdArray);
+        }
+        #[cfg(any(feature = "wgpu", feature = "cuda"))]
+        try_backend!(burn::backend::Cube);
+        Err(ScanOpError::Backend(format!("{:?}", $first.device())))
+    }};
 }
-
-fn read_all(
-    t: ScanTensors,
-    shape: ScanShape,
-    orders: Option<&Ss2dOrders>,
-) -> Result<ScanBuffers, ScanOpError> {
-    let raw = [
-        host("u", t.u)?,
-        host("delta", t.delta)?,
-        host("a", t.a)?,
-        host("b", t.b)?,
-        host("c", t.c)?,
-        host("d", t.d)?,
-    ];
-    Ok(scan_buffers(shape, orders, t.delta_softplus, raw))
-}
+pub mod ss2d;
 
 /// The selective scan `y_t = C_tᵀ h_t + D u_t`, `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t`, as a
 /// differentiable Burn op on any device.
@@ -229,37 +173,20 @@ pub fn selective_scan_op(t: ScanTensors) -> Result<Tensor<3>, ScanOpError> {
     let shape = t.shape()?;
     if !t.u.device().is_autodiff() {
         let device = t.u.device();
-        let orders = t.layout.orders();
-        let host = read_all(t, shape, orders.as_ref())?;
-        let (y, dims) = output(shape, orders.as_ref(), selective_scan(&host.view())?);
+        let raw = [
+            host("u", t.u)?,
+            host("delta", t.delta)?,
+            host("a", t.a)?,
+            host("b", t.b)?,
+            host("c", t.c)?,
+            host("d", t.d)?,
+        ];
+        let host = scan_buffers(shape, t.delta_softplus, raw);
+        let y = selective_scan(&host.view())?;
+        let dims = [shape.batch, shape.total_channels(), shape.len];
         return Ok(Tensor::from_data(TensorData::new(y, dims), &device));
     }
-    autodiff_dispatch(t, shape)
-}
-
-/// Tries each compiled-in inner backend and checkpointing strategy in turn: the autodiff
-/// primitive is typed by both, and the dispatch tensor only says which at run time.
-// NdArray is deprecated upstream; DESIGN.md keeps its feature for compatibility.
-#[cfg_attr(feature = "ndarray", allow(deprecated))]
-fn autodiff_dispatch(t: ScanTensors, shape: ScanShape) -> Result<Tensor<3>, ScanOpError> {
-    macro_rules! try_backend {
-        ($b:ty) => {
-            if let Some(y) = scan_autodiff::<$b, NoCheckpointing>(&t, shape)? {
-                return Ok(y);
-            }
-            if let Some(y) = scan_autodiff::<$b, BalancedCheckpointing>(&t, shape)? {
-                return Ok(y);
-            }
-        };
-    }
-    // Not gated on this crate's `flex` feature: the workspace dependency enables burn's flex
-    // unconditionally, so flex tensors exist in every build (the default device among them).
-    try_backend!(burn::backend::Flex);
-    #[cfg(feature = "ndarray")]
-    try_backend!(burn::backend::NdArray);
-    #[cfg(any(feature = "wgpu", feature = "cuda"))]
-    try_backend!(burn::backend::Cube);
-    Err(ScanOpError::Backend(format!("{:?}", t.u.device())))
+    autodiff_dispatch!(scan_autodiff(&t, shape), t.u)
 }
 
 /// Unwraps one autodiff input: `None` when it lives on another backend or strategy.
@@ -273,6 +200,112 @@ where
     t.clone().try_into_primitive::<Autodiff<B, C>>().ok()
 }
 
+/// One parent of a host op on `Autodiff<B, C>`, read back.
+pub(crate) struct Parent<B: Backend> {
+    /// Its place in the graph.
+    guard: NodeGuard,
+    /// Its values on the host.
+    values: Vec<f32>,
+    /// Its inner device.
+    device: B::Device,
+}
+
+/// Unwraps and reads one parent; `Ok(None)` when it is not on `Autodiff<B, C>`.
+pub(crate) fn parent<B, C, const D: usize>(
+    name: &'static str,
+    t: &Tensor<D>,
+) -> Result<Option<Parent<B>>, ScanOpError>
+where
+    B: Backend,
+    C: CheckpointStrategy,
+    DispatchTensor: DispatchKindConversion<B> + DispatchKindConversion<Autodiff<B, C>>,
+{
+    let Some(ad) = unwrap_ad::<B, C, D>(t) else {
+        return Ok(None);
+    };
+    let (inner, guard) = ad.into_parts();
+    let device = inner.device();
+    // The inner primitive as a plain tensor, only to read it back synchronously.
+    let values = host(name, Tensor::<D>::from_primitive::<B>(inner))?;
+    Ok(Some(Parent {
+        guard,
+        values,
+        device,
+    }))
+}
+
+/// A host op's parents read back, all on the backend of the first.
+pub(crate) struct Parents<B: Backend, const N: usize> {
+    /// Their places in the graph, in order.
+    guards: [NodeGuard; N],
+    /// Their values, in order.
+    values: [Vec<f32>; N],
+    /// The first parent's inner device.
+    device: B::Device,
+}
+
+/// Reads every parent: `Ok(None)` when the first is not on this backend, an error naming the
+/// parent when a later one is not where the first is.
+pub(crate) fn parents<B: Backend, const N: usize>(
+    read: [Result<Option<Parent<B>>, ScanOpError>; N],
+    names: [&'static str; N],
+) -> Result<Option<Parents<B, N>>, ScanOpError> {
+    let mut guards = Vec::with_capacity(N);
+    let mut values = Vec::with_capacity(N);
+    let mut device = None;
+    for (i, (p, name)) in read.into_iter().zip(names).enumerate() {
+        match p? {
+            Some(p) => {
+                guards.push(p.guard);
+                values.push(p.values);
+                device.get_or_insert(p.device);
+            }
+            None if i == 0 => return Ok(None),
+            None => {
+                return Err(ScanOpError::Backend(format!(
+                    "{name} is not on the backend of {}",
+                    names[0]
+                )));
+            }
+        }
+    }
+    let count = || ScanOpError::Backend(format!("expected {N} parents"));
+    Ok(Some(Parents {
+        guards: guards.try_into().map_err(|_| count())?,
+        values: values.try_into().map_err(|_| count())?,
+        device: device.ok_or_else(count)?,
+    }))
+}
+
+/// Records a host op's output `y` as a graph node whose backward is `backward`, keeping
+/// `state` for it when any parent is tracked.
+pub(crate) fn record<B, C, BO, const N: usize>(
+    backward: BO,
+    guards: [NodeGuard; N],
+    state: BO::State,
+    y: Vec<f32>,
+    dims: [usize; 3],
+    device: &B::Device,
+) -> Tensor<3>
+where
+    B: Backend,
+    C: CheckpointStrategy,
+    BO: Backward<B, N>,
+    DispatchTensor: DispatchKindConversion<Autodiff<B, C>>,
+{
+    let y = B::float_from_data(TensorData::new(y, dims), device);
+    let out = match backward
+        .prepare::<C>(guards)
+        // The kernel is the expensive part: keep its output, never recompute it.
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(state, y),
+        OpsKind::UnTracked(prep) => prep.finish(y),
+    };
+    Tensor::<3>::from_primitive::<Autodiff<B, C>>(out)
+}
+
 /// The op on `Autodiff<B, C>`; `Ok(None)` when the inputs are not on that backend.
 fn scan_autodiff<B, C>(t: &ScanTensors, shape: ScanShape) -> Result<Option<Tensor<3>>, ScanOpError>
 where
@@ -280,50 +313,29 @@ where
     C: CheckpointStrategy,
     DispatchTensor: DispatchKindConversion<B> + DispatchKindConversion<Autodiff<B, C>>,
 {
-    let Some(u) = unwrap_ad::<B, C, 3>(&t.u) else {
+    let Some(p) = parents::<B, 6>(
+        [
+            parent::<B, C, 3>("u", &t.u),
+            parent::<B, C, 3>("delta", &t.delta),
+            parent::<B, C, 2>("a", &t.a),
+            parent::<B, C, 4>("b", &t.b),
+            parent::<B, C, 4>("c", &t.c),
+            parent::<B, C, 1>("d", &t.d),
+        ],
+        ["u", "delta", "a", "b", "c", "d"],
+    )?
+    else {
         return Ok(None);
     };
-    let missing = |name| ScanOpError::Backend(format!("{name} is not on the backend of u"));
-    let delta = unwrap_ad::<B, C, 3>(&t.delta).ok_or_else(|| missing("delta"))?;
-    let a = unwrap_ad::<B, C, 2>(&t.a).ok_or_else(|| missing("a"))?;
-    let b = unwrap_ad::<B, C, 4>(&t.b).ok_or_else(|| missing("b"))?;
-    let c = unwrap_ad::<B, C, 4>(&t.c).ok_or_else(|| missing("c"))?;
-    let d = unwrap_ad::<B, C, 1>(&t.d).ok_or_else(|| missing("d"))?;
-    let (u, gu) = u.into_parts();
-    let (delta, gdelta) = delta.into_parts();
-    let (a, ga) = a.into_parts();
-    let (b, gb) = b.into_parts();
-    let (c, gc) = c.into_parts();
-    let (d, gd) = d.into_parts();
-    let device = u.device();
-    // The inner primitives as plain tensors, only to read them back synchronously.
-    let raw = [
-        host("u", Tensor::<3>::from_primitive::<B>(u))?,
-        host("delta", Tensor::<3>::from_primitive::<B>(delta))?,
-        host("a", Tensor::<2>::from_primitive::<B>(a))?,
-        host("b", Tensor::<4>::from_primitive::<B>(b))?,
-        host("c", Tensor::<4>::from_primitive::<B>(c))?,
-        host("d", Tensor::<1>::from_primitive::<B>(d))?,
-    ];
-    // Built once here; the backward scatters its gradients through the same orders.
-    let orders = t.layout.orders();
-    let host = scan_buffers(shape, orders.as_ref(), t.delta_softplus, raw);
-    let (y, dims) = output(shape, orders.as_ref(), selective_scan(&host.view())?);
-    let y = B::float_from_data(TensorData::new(y, dims), &device);
+    let host = scan_buffers(shape, t.delta_softplus, p.values);
+    let y = selective_scan(&host.view())?;
+    let dims = [shape.batch, shape.total_channels(), shape.len];
     let backward = ScanBackward {
         softplus: t.delta_softplus,
-        orders,
     };
-    let out = match backward
-        .prepare::<C>([gu, gdelta, ga, gb, gc, gd])
-        // The kernel is the expensive part: keep its output, never recompute it.
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(host, y),
-        OpsKind::UnTracked(prep) => prep.finish(y),
-    };
-    Ok(Some(Tensor::<3>::from_primitive::<Autodiff<B, C>>(out)))
+    Ok(Some(record::<B, C, _, 6>(
+        backward, p.guards, host, y, dims, &p.device,
+    )))
 }
 
 /// The same scan written naively, one Burn op per time step: the reference the op is tested
@@ -332,11 +344,6 @@ where
 /// Input shapes as in [`ScanTensors`] (checked); output `y` of shape [B, K·E, L].
 pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpError> {
     let s = t.shape()?;
-    if t.layout != ScanLayout::Sequences {
-        return Err(ScanOpError::Shape(
-            "the reference scans sequences; lay an SS2D map out as sequences first".into(),
-        ));
-    }
     let (bs, k, e, l, n, ke) = (
         s.batch,
         s.groups,
@@ -381,8 +388,6 @@ pub fn selective_scan_reference(t: &ScanTensors) -> Result<Tensor<3>, ScanOpErro
 struct ScanBackward {
     /// Whether the Δ parent is softplus's pre-activation.
     softplus: bool,
-    /// The parents' SS2D scan orders, for a map layout.
-    orders: Option<Ss2dOrders>,
 }
 
 impl<B> Backward<B, 6> for ScanBackward
@@ -403,12 +408,6 @@ where
             Err(e) => panic!("selective scan backward: {e}"),
         };
         let s = host_in.shape;
-        let orders = self.orders;
-        // The map's gradient reaches every direction, each in its own order.
-        let dy = match &orders {
-            Some(o) => o.gather_map(&dy, s.batch, s.channels),
-            None => dy,
-        };
         let mut g = match selective_scan_backward(&host_in.view(), &dy) {
             Ok(g) => g,
             Err(e) => panic!("selective scan backward: {e}"),
@@ -418,36 +417,32 @@ where
         }
         let ke = s.total_channels();
         let seq = vec![s.batch, ke, s.len];
-        let parts: [(Vec<f32>, Vec<usize>); 6] = match &orders {
-            None => {
-                let bkln = vec![s.batch, s.groups, s.len, s.state];
-                [
-                    (g.u, seq.clone()),
-                    (g.delta, seq),
-                    (g.a, vec![ke, s.state]),
-                    (g.b, bkln.clone()),
-                    (g.c, bkln),
-                    (g.d, vec![ke]),
-                ]
-            }
-            Some(o) => {
-                let bknl = vec![s.batch, s.groups, s.state, s.len];
-                let (bs, e, n) = (s.batch, s.channels, s.state);
-                [
-                    (o.scatter_sum(&g.u, bs, e), vec![bs, e, s.len]),
-                    (o.scatter_seq(&g.delta, bs, e), seq),
-                    (g.a, vec![ke, s.state]),
-                    (o.scatter_bc(&g.b, bs, n), bknl.clone()),
-                    (o.scatter_bc(&g.c, bs, n), bknl),
-                    (g.d, vec![ke]),
-                ]
-            }
-        };
-        for (parent, (values, dims)) in ops.parents.into_iter().zip(parts) {
-            if let Some(node) = parent {
-                let grad = B::float_from_data(TensorData::new(values, dims), &device);
-                grads.register::<B>(node.id, grad);
-            }
+        let bkln = vec![s.batch, s.groups, s.len, s.state];
+        let parts = [
+            (g.u, seq.clone()),
+            (g.delta, seq),
+            (g.a, vec![ke, s.state]),
+            (g.b, bkln.clone()),
+            (g.c, bkln),
+            (g.d, vec![ke]),
+        ];
+        register_grads::<B, 6>(ops.parents.map(|p| p.map(|n| n.id)), parts, &device, grads);
+    }
+}
+
+/// Registers each tracked parent's gradient (host values and dims) on `device`.
+pub(crate) fn register_grads<B, const N: usize>(
+    parents: [Option<NodeId>; N],
+    parts: [(Vec<f32>, Vec<usize>); N],
+    device: &B::Device,
+    grads: &mut Gradients,
+) where
+    B: Backend,
+{
+    for (parent, (values, dims)) in parents.into_iter().zip(parts) {
+        if let Some(id) = parent {
+            let grad = B::float_from_data(TensorData::new(values, dims), device);
+            grads.register::<B>(id, grad);
         }
     }
 }

@@ -12,7 +12,8 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d
 use burn::tensor::activation::silu;
 use burn::tensor::{Device, Distribution, Tensor};
 
-use super::scan_op::{ScanLayout, ScanOpError, ScanTensors, selective_scan_op};
+use super::scan_op::ScanOpError;
+use super::scan_op::ss2d::{Ss2dTensors, ss2d_scan_op};
 
 pub use super::scan_op::ss2d::DIRECTIONS;
 
@@ -117,49 +118,30 @@ impl Ss2dConfig {
 }
 
 impl Ss2d {
-    /// Scans the map in four directions and sums the outputs.
+    /// Scans the map in four directions and sums the outputs, channels last.
     ///
-    /// - input `x`: [B, E, H, W]
-    /// - output: [B, E, H, W]
+    /// - input `x`: [B, H, W, E]
+    /// - output: [B, H, W, E]
     pub fn forward(&self, x: Tensor<4>) -> Result<Tensor<4>, ScanOpError> {
-        let [bs, e, h, w] = x.dims();
-        let (k, n, r, l) = (DIRECTIONS, self.d_state, self.dt_rank, h * w);
-        // Everything is computed at row-major positions; the projections are per position, so
-        // they commute with the scan orders, which the op applies on its host buffers.
-        let map = x.reshape([bs, e, l]);
-        let proj = self
-            .x_proj
-            .val()
-            .reshape([k * (r + 2 * n), e])
-            .unsqueeze_dim::<3>(0)
-            .expand([bs, k * (r + 2 * n), e])
-            .matmul(map.clone())
-            .reshape([bs, k, r + 2 * n, l]);
-        let dts = proj.clone().narrow(2, 0, r); // [B, K, R, L]
-        let b = proj.clone().narrow(2, r, n); // [B, K, N, L]
-        let c = proj.narrow(2, r + n, n);
-        let dt = self
-            .dt_weight
-            .val()
-            .unsqueeze_dim::<4>(0)
-            .expand([bs, k, e, r])
-            .matmul(dts)
-            + self.dt_bias.val().reshape([1, k, e, 1]); // [B, K, E, L]
-        // softplus is applied inside the scan op.
-        let y = selective_scan_op(ScanTensors {
+        let [bs, h, w, e] = x.dims();
+        let (k, n, r) = (DIRECTIONS, self.d_state, self.dt_rank);
+        // The projections are per position, so they commute with the scan orders, which the
+        // op applies on its host buffers; channels last, each position's (dt, B, C) of all
+        // four directions are contiguous, as the op reads them.
+        let map = x.reshape([bs, h * w, e]);
+        let weight = self.x_proj.val().reshape([k * (r + 2 * n), e]).transpose();
+        let proj = map.clone().matmul(weight.unsqueeze_dim::<3>(0));
+        let y = ss2d_scan_op(Ss2dTensors {
             u: map,
-            delta: dt.reshape([bs, k * e, l]),
+            proj,
+            dt_weight: self.dt_weight.val(),
+            dt_bias: self.dt_bias.val(),
             a: self.a_log.val().exp().neg(),
-            b,
-            c,
             d: self.d.val(),
-            delta_softplus: true,
-            layout: ScanLayout::Map {
-                height: h,
-                width: w,
-            },
+            height: h,
+            width: w,
         })?;
-        Ok(y.reshape([bs, e, h, w]))
+        Ok(y.reshape([bs, h, w, e]))
     }
 }
 
@@ -246,8 +228,8 @@ impl VssBlock {
         let xn = self.norm.forward(x.clone());
         let gate = silu(self.gate_proj.forward(xn.clone())); // [B, H, W, E]
         let inner = self.in_proj.forward(xn).permute([0, 3, 1, 2]); // [B, E, H, W]
-        let inner = silu(self.conv.forward(inner));
-        let scanned = self.ss2d.forward(inner)?.permute([0, 2, 3, 1]); // [B, H, W, E]
+        let inner = silu(self.conv.forward(inner)).permute([0, 2, 3, 1]); // [B, H, W, E]
+        let scanned = self.ss2d.forward(inner)?;
         let y = self.out_norm.forward(scanned) * gate;
         Ok(x + self.out_proj.forward(y))
     }

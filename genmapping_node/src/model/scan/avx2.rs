@@ -49,9 +49,12 @@ fn hsum(v: __m256) -> f32 {
 /// Per-block working buffers, time-major with the eight channels of a step contiguous.
 #[derive(Default)]
 pub(super) struct Scratch {
-    u: Vec<f32>,
-    delta: Vec<f32>,
-    out: Vec<f32>,
+    /// u, `[L, 8]`.
+    pub(super) u: Vec<f32>,
+    /// Δ, `[L, 8]`.
+    pub(super) delta: Vec<f32>,
+    /// y, `[L, 8]`.
+    pub(super) out: Vec<f32>,
     out2: Vec<f32>,
     states: Vec<f32>,
 }
@@ -74,19 +77,24 @@ fn block<'a>(s: ScanShape, inp: &ScanInputs<'a>, bg: usize, j0: usize) -> Block<
     let (batch, g) = (bg / s.groups, bg % s.groups);
     let first = g * s.channels + j0;
     let seq = std::array::from_fn(|c| (batch * s.total_channels() + first + c) * l);
-    let mut a = vec![0.0; n * BLOCK];
-    for c in 0..BLOCK {
-        for i in 0..n {
-            a[i * BLOCK + c] = inp.a[(first + c) * n + i];
-        }
-    }
     Block {
         seq,
-        a,
+        a: lane_interleaved(&inp.a[first * n..(first + BLOCK) * n], n),
         d: std::array::from_fn(|c| inp.d[first + c]),
         b: &inp.b[bg * l * n..(bg + 1) * l * n],
         c: &inp.c[bg * l * n..(bg + 1) * l * n],
     }
+}
+
+/// Eight channels' A rows (`[8, N]`) as `[N, 8]`, one lane per channel.
+fn lane_interleaved(rows: &[f32], n: usize) -> Vec<f32> {
+    let mut a = vec![0.0; n * BLOCK];
+    for c in 0..BLOCK {
+        for i in 0..n {
+            a[i * BLOCK + c] = rows[c * n + i];
+        }
+    }
+    a
 }
 
 /// Gathers the block's channels of `src` (`[B, K·E, L]`) into `dst` as `[L, 8]`.
@@ -184,6 +192,39 @@ unsafe fn run_forward(
             _mm256_storeu_ps(yp.add(t * BLOCK), acc);
         }
     }
+}
+
+/// Forward scan of eight channels whose inputs the caller has already put in `sc.u` and
+/// `sc.delta` (`[L, 8]`, scan order): A rows `a` (`[8, N]`), skips `d`, and their group's
+/// time-major B and C (`[L, N]`). Writes y into `sc.out` (`[L, 8]`).
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn forward_interleaved(
+    n: usize,
+    a: &[f32],
+    d: &[f32],
+    b: &[f32],
+    c: &[f32],
+    sc: &mut Scratch,
+) {
+    let l = sc.u.len() / BLOCK;
+    assert!(
+        a.len() == BLOCK * n
+            && d.len() == BLOCK
+            && b.len() == l * n
+            && c.len() == l * n
+            && sc.delta.len() == l * BLOCK,
+        "forward_interleaved: buffers do not fit L = {l}, N = {n}"
+    );
+    let blk = Block {
+        seq: [0; BLOCK],
+        a: lane_interleaved(a, n),
+        d: std::array::from_fn(|i| d[i]),
+        b,
+        c,
+    };
+    let av = a_lanes(&blk, n);
+    // SAFETY: the caller has checked the CPU features; the buffers were checked above.
+    unsafe { run_forward(n, l, &blk, &av, sc, false) };
 }
 
 /// Forward scan of the eight channels from `j0` of (batch, group) `bg` into the group's y.

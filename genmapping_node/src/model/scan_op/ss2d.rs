@@ -1,177 +1,201 @@
-//! SS2D's four scan orders over an H×W map, applied to host buffers: the op takes the map and
-//! the per-direction projections in row-major positions and builds each direction's sequence
-//! here, so Burn never materializes the transposed, flipped and stacked copies (and their
-//! inverses on the way back).
+//! SS2D's four-direction scan ([`crate::model::scan::map`]) as a Burn op: the map and the
+//! per-position projections come in channels last, as the block's linear layers give them, and
+//! Δ's low-rank projection and softplus happen inside, so Burn never materializes a
+//! `[B, K·E, L]` tensor of Δ, nor the four reordered copies of the map and their inverses.
 
-/// Scan directions of SS2D.
-pub const DIRECTIONS: usize = 4;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::{
+    BalancedCheckpointing, CheckpointStrategy, NoCheckpointing,
+};
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops};
+use burn::backend::{Backend, DispatchKindConversion, DispatchTensor, TensorMetadata};
+use burn::tensor::{Tensor, TensorData};
 
-/// Row-major positions of every scan step, per direction: row-major, column-major, and both
-/// reversed (the order of `vss::Ss2d`).
+pub use crate::model::scan::map::DIRECTIONS;
+use crate::model::scan::map::{MapBuffers, MapShape, map_backward, map_forward};
+
+use super::{ScanOpError, host, parent, parents, record, register_grads};
+
+/// The six inputs of SS2D's scan as tensors, in the layouts of
+/// [`crate::model::scan::map::MapInputs`].
 #[derive(Debug, Clone)]
-pub struct Ss2dOrders {
-    pos: [Vec<u32>; DIRECTIONS],
+pub struct Ss2dTensors {
+    /// The map, channels last: [B, L, E] with L = H·W row-major.
+    pub u: Tensor<3>,
+    /// Per-position projections: [B, L, K·(R + 2N)], direction k's dt, B_t, C_t from k·(R + 2N).
+    pub proj: Tensor<3>,
+    /// W_Δ: [K, E, R].
+    pub dt_weight: Tensor<3>,
+    /// b_Δ: [K, E].
+    pub dt_bias: Tensor<2>,
+    /// State matrix A (negative): [K·E, N].
+    pub a: Tensor<2>,
+    /// Skip D: [K·E].
+    pub d: Tensor<1>,
+    /// Map height H.
+    pub height: usize,
+    /// Map width W.
+    pub width: usize,
 }
 
-impl Ss2dOrders {
-    /// The orders of a `height` × `width` map.
-    pub fn new(height: usize, width: usize) -> Self {
-        let l = height * width;
-        let rows: Vec<u32> = (0..l as u32).collect();
-        // Column-major step t = w·H + h visits row-major position h·W + w.
-        let cols: Vec<u32> = (0..width)
-            .flat_map(|x| (0..height).map(move |y| (y * width + x) as u32))
-            .collect();
-        let rev = |v: &[u32]| v.iter().rev().copied().collect::<Vec<_>>();
-        Self {
-            pos: [rows.clone(), cols.clone(), rev(&rows), rev(&cols)],
+impl Ss2dTensors {
+    /// The scan sizes these tensors describe, checked against each other.
+    pub fn shape(&self) -> Result<MapShape, ScanOpError> {
+        let [batch, len, channels] = self.u.dims();
+        let [_, _, rank] = self.dt_weight.dims();
+        let [_, state] = self.a.dims();
+        let shape = MapShape {
+            batch,
+            height: self.height,
+            width: self.width,
+            channels,
+            state,
+            rank,
+        };
+        if shape.len() != len {
+            return Err(ScanOpError::Shape(format!(
+                "an SS2D map of {}×{} has {} positions, u has {len}",
+                self.height,
+                self.width,
+                shape.len()
+            )));
         }
-    }
-
-    /// Sequence length H·W.
-    pub fn len(&self) -> usize {
-        self.pos[0].len()
-    }
-
-    /// Whether the map is empty.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// `[B, E, L]` (row-major) → `[B, K·E, L]`, direction k's copy in its scan order.
-    pub fn gather_map(&self, x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
-        let l = self.len();
-        let mut out = vec![0.0; batch * DIRECTIONS * channels * l];
-        for b in 0..batch {
-            for (k, pos) in self.pos.iter().enumerate() {
-                for e in 0..channels {
-                    let src = &x[(b * channels + e) * l..][..l];
-                    let dst = &mut out[((b * DIRECTIONS + k) * channels + e) * l..][..l];
-                    for (d, &p) in dst.iter_mut().zip(pos) {
-                        *d = src[p as usize];
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    /// `[B, K·E, L]` in scan orders → `[B, E, L]` row-major, summed over directions.
-    pub fn scatter_sum(&self, y: &[f32], batch: usize, channels: usize) -> Vec<f32> {
-        let l = self.len();
-        let mut out = vec![0.0; batch * channels * l];
-        for b in 0..batch {
-            for (k, pos) in self.pos.iter().enumerate() {
-                for e in 0..channels {
-                    let src = &y[((b * DIRECTIONS + k) * channels + e) * l..][..l];
-                    let dst = &mut out[(b * channels + e) * l..][..l];
-                    for (&v, &p) in src.iter().zip(pos) {
-                        dst[p as usize] += v;
-                    }
-                }
+        let ke = DIRECTIONS * channels;
+        for (name, got, want) in [
+            (
+                "proj",
+                self.proj.dims().to_vec(),
+                vec![batch, len, shape.proj_width()],
+            ),
+            (
+                "dt_weight",
+                self.dt_weight.dims().to_vec(),
+                vec![DIRECTIONS, channels, rank],
+            ),
+            (
+                "dt_bias",
+                self.dt_bias.dims().to_vec(),
+                vec![DIRECTIONS, channels],
+            ),
+            ("a", self.a.dims().to_vec(), vec![ke, state]),
+            ("d", self.d.dims().to_vec(), vec![ke]),
+        ] {
+            if got != want {
+                return Err(ScanOpError::Shape(format!(
+                    "{name} is {got:?}, expected {want:?}"
+                )));
             }
         }
-        out
-    }
-
-    /// `[B, K·E, L]` in row-major positions → the same shape in each direction's scan order.
-    pub fn gather_seq(&self, x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
-        self.per_row(x, batch, channels, |dst, src, pos| {
-            for (d, &p) in dst.iter_mut().zip(pos) {
-                *d = src[p as usize];
-            }
-        })
-    }
-
-    /// The inverse of [`Self::gather_seq`].
-    pub fn scatter_seq(&self, x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
-        self.per_row(x, batch, channels, |dst, src, pos| {
-            for (&v, &p) in src.iter().zip(pos) {
-                dst[p as usize] = v;
-            }
-        })
-    }
-
-    fn per_row(
-        &self,
-        x: &[f32],
-        batch: usize,
-        channels: usize,
-        f: impl Fn(&mut [f32], &[f32], &[u32]),
-    ) -> Vec<f32> {
-        let l = self.len();
-        let mut out = vec![0.0; x.len()];
-        for b in 0..batch {
-            for (k, pos) in self.pos.iter().enumerate() {
-                for e in 0..channels {
-                    let at = ((b * DIRECTIONS + k) * channels + e) * l;
-                    f(&mut out[at..at + l], &x[at..at + l], pos);
-                }
-            }
-        }
-        out
-    }
-
-    /// `[B, K, N, L]` (channel-major, row-major positions) → `[B, K, L, N]` (time-major, scan
-    /// order), the layout the kernel reads B_t and C_t in.
-    pub fn gather_bc(&self, x: &[f32], batch: usize, state: usize) -> Vec<f32> {
-        let l = self.len();
-        let mut out = vec![0.0; x.len()];
-        for b in 0..batch {
-            for (k, pos) in self.pos.iter().enumerate() {
-                let base = (b * DIRECTIONS + k) * state * l;
-                for (t, &p) in pos.iter().enumerate() {
-                    for n in 0..state {
-                        out[base + t * state + n] = x[base + n * l + p as usize];
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    /// The inverse of [`Self::gather_bc`].
-    pub fn scatter_bc(&self, g: &[f32], batch: usize, state: usize) -> Vec<f32> {
-        let l = self.len();
-        let mut out = vec![0.0; g.len()];
-        for b in 0..batch {
-            for (k, pos) in self.pos.iter().enumerate() {
-                let base = (b * DIRECTIONS + k) * state * l;
-                for (t, &p) in pos.iter().enumerate() {
-                    for n in 0..state {
-                        out[base + n * l + p as usize] = g[base + t * state + n];
-                    }
-                }
-            }
-        }
-        out
+        Ok(shape)
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn orders_visit_every_cell_once_as_ss2d_defines_them() {
-        let o = Ss2dOrders::new(2, 3);
-        assert_eq!(o.pos[0], [0, 1, 2, 3, 4, 5]);
-        assert_eq!(o.pos[1], [0, 3, 1, 4, 2, 5]);
-        assert_eq!(o.pos[2], [5, 4, 3, 2, 1, 0]);
-        assert_eq!(o.pos[3], [5, 2, 4, 1, 3, 0]);
+/// Owned host buffers from the six values read back in [`Ss2dTensors`] order.
+fn buffers(shape: MapShape, raw: [Vec<f32>; 6]) -> MapBuffers {
+    let [u, proj, dt_weight, dt_bias, a, d] = raw;
+    MapBuffers {
+        shape,
+        u,
+        proj,
+        dt_weight,
+        dt_bias,
+        a,
+        d,
     }
+}
 
-    #[test]
-    fn scatters_invert_gathers() {
-        let o = Ss2dOrders::new(3, 5);
-        let (b, e, n, l) = (2, 3, 4, 15);
-        let seq: Vec<f32> = (0..b * DIRECTIONS * e * l).map(|i| i as f32).collect();
-        assert_eq!(o.scatter_seq(&o.gather_seq(&seq, b, e), b, e), seq);
-        let bc: Vec<f32> = (0..b * DIRECTIONS * n * l).map(|i| i as f32).collect();
-        assert_eq!(o.scatter_bc(&o.gather_bc(&bc, b, n), b, n), bc);
-        // Every direction holds the whole map: summing them back gives 4·x.
-        let map: Vec<f32> = (0..b * e * l).map(|i| i as f32).collect();
-        let back = o.scatter_sum(&o.gather_map(&map, b, e), b, e);
-        assert!(back.iter().zip(&map).all(|(y, x)| *y == 4.0 * x));
+/// SS2D's scan: `y` [B, L, E], the sum over the four directions of the selective scan with
+/// Δ = softplus(b_Δ + W_Δ dt), at row-major positions. Differentiable in all six inputs.
+pub fn ss2d_scan_op(t: Ss2dTensors) -> Result<Tensor<3>, ScanOpError> {
+    let shape = t.shape()?;
+    if !t.u.device().is_autodiff() {
+        let device = t.u.device();
+        let raw = [
+            host("u", t.u)?,
+            host("proj", t.proj)?,
+            host("dt_weight", t.dt_weight)?,
+            host("dt_bias", t.dt_bias)?,
+            host("a", t.a)?,
+            host("d", t.d)?,
+        ];
+        let y = map_forward(&buffers(shape, raw).view())?;
+        let dims = [shape.batch, shape.len(), shape.channels];
+        return Ok(Tensor::from_data(TensorData::new(y, dims), &device));
+    }
+    autodiff_dispatch!(ss2d_autodiff(&t, shape), t.u)
+}
+
+/// The op on `Autodiff<B, C>`; `Ok(None)` when the inputs are not on that backend.
+fn ss2d_autodiff<B, C>(t: &Ss2dTensors, shape: MapShape) -> Result<Option<Tensor<3>>, ScanOpError>
+where
+    B: Backend,
+    C: CheckpointStrategy,
+    DispatchTensor:
+        DispatchKindConversion<B> + DispatchKindConversion<burn::backend::Autodiff<B, C>>,
+{
+    let Some(p) = parents::<B, 6>(
+        [
+            parent::<B, C, 3>("u", &t.u),
+            parent::<B, C, 3>("proj", &t.proj),
+            parent::<B, C, 3>("dt_weight", &t.dt_weight),
+            parent::<B, C, 2>("dt_bias", &t.dt_bias),
+            parent::<B, C, 2>("a", &t.a),
+            parent::<B, C, 1>("d", &t.d),
+        ],
+        ["u", "proj", "dt_weight", "dt_bias", "a", "d"],
+    )?
+    else {
+        return Ok(None);
+    };
+    let host = buffers(shape, p.values);
+    let y = map_forward(&host.view())?;
+    let dims = [shape.batch, shape.len(), shape.channels];
+    Ok(Some(record::<B, C, _, 6>(
+        Ss2dBackward,
+        p.guards,
+        host,
+        y,
+        dims,
+        &p.device,
+    )))
+}
+
+/// The backward node of SS2D's scan: parents u, proj, W_Δ, b_Δ, A, D in that order.
+#[derive(Debug)]
+struct Ss2dBackward;
+
+impl<B> Backward<B, 6> for Ss2dBackward
+where
+    B: Backend,
+    DispatchTensor: DispatchKindConversion<B>,
+{
+    type State = MapBuffers;
+
+    fn backward(self, ops: Ops<MapBuffers, 6>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let dy = grads.consume::<B>(&ops.node);
+        let device = dy.device();
+        let host_in = ops.state;
+        // The forward checked every shape and the gradient has y's shape, so failures here are
+        // broken invariants of this module, not bad input; the Backward trait cannot return them.
+        let dy = match host("dy", Tensor::<3>::from_primitive::<B>(dy)) {
+            Ok(v) => v,
+            Err(e) => panic!("SS2D scan backward: {e}"),
+        };
+        let g = match map_backward(&host_in.view(), &dy) {
+            Ok(g) => g,
+            Err(e) => panic!("SS2D scan backward: {e}"),
+        };
+        let s = host_in.shape;
+        let (k, e) = (DIRECTIONS, s.channels);
+        let parts = [
+            (g.u, vec![s.batch, s.len(), e]),
+            (g.proj, vec![s.batch, s.len(), s.proj_width()]),
+            (g.dt_weight, vec![k, e, s.rank]),
+            (g.dt_bias, vec![k, e]),
+            (g.a, vec![k * e, s.state]),
+            (g.d, vec![k * e]),
+        ];
+        register_grads::<B, 6>(ops.parents.map(|p| p.map(|n| n.id)), parts, &device, grads);
     }
 }

@@ -47,7 +47,6 @@ impl Case {
             c: leaf(&self.c, bkln, device, grad),
             d: leaf(&self.d, [ke], device, grad),
             delta_softplus: false,
-            layout: ScanLayout::Sequences,
         }
     }
 
@@ -257,91 +256,88 @@ fn burn_unorder(s: Tensor<3>, k: usize, h: usize, w: usize) -> Tensor<3> {
     }
 }
 
+/// SS2D's op against its definition written with Burn ops: Δ = softplus(b_Δ + W_Δ dt) per
+/// direction, each direction's sequences laid out by Burn (transpose, flip), the naive
+/// reference scan, the outputs mapped back and summed. Ten channels: one AVX2 block and two
+/// on the portable path.
 #[test]
-fn map_layout_equals_four_sequence_scans_laid_out_with_burn_ops() {
-    let (bs, e, h, w, n, k) = (2, 3, 3, 5, 4, 4);
-    let l = h * w;
-    let mut r = ChaCha8Rng::seed_from_u64(21);
+fn ss2d_op_equals_four_sequence_scans_laid_out_with_burn_ops() {
+    use super::ss2d::{Ss2dTensors, ss2d_scan_op};
+    let (bs, e, h, w, n, r, k) = (2, 10, 3, 5, 4, 2, 4);
+    let (l, pd) = (h * w, r + 2 * n);
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
     let mut v = |len: usize, lo: f32, hi: f32| -> Vec<f32> {
-        (0..len).map(|_| r.random_range(lo..hi)).collect()
+        (0..len).map(|_| rng.random_range(lo..hi)).collect()
     };
-    let x = v(bs * e * l, -1.0, 1.0);
-    let raw_delta = v(bs * k * e * l, -5.0, 1.0);
+    let x = v(bs * l * e, -1.0, 1.0);
+    let proj = v(bs * l * k * pd, -1.0, 1.0);
+    let dt_w = v(k * e * r, -1.0, 1.0);
+    let dt_b = v(k * e, -5.0, -1.0);
     let a = v(k * e * n, -8.0, -0.5);
-    let b = v(bs * k * n * l, -1.0, 1.0);
-    let c = v(bs * k * n * l, -1.0, 1.0);
     let d = v(k * e, -1.0, 1.0);
-    let wts = v(bs * e * l, -1.0, 1.0);
+    let wts = v(bs * l * e, -1.0, 1.0);
     let device = Device::default().autodiff();
-    let inputs = || ScanTensors {
-        u: leaf(&x, [bs, e, l], &device, true),
-        delta: leaf(&raw_delta, [bs, k * e, l], &device, true),
+    let inputs = || Ss2dTensors {
+        u: leaf(&x, [bs, l, e], &device, true),
+        proj: leaf(&proj, [bs, l, k * pd], &device, true),
+        dt_weight: leaf(&dt_w, [k, e, r], &device, true),
+        dt_bias: leaf(&dt_b, [k, e], &device, true),
         a: leaf(&a, [k * e, n], &device, true),
-        b: leaf(&b, [bs, k, n, l], &device, true),
-        c: leaf(&c, [bs, k, n, l], &device, true),
         d: leaf(&d, [k * e], &device, true),
-        delta_softplus: true,
-        layout: ScanLayout::Map {
-            height: h,
-            width: w,
-        },
+        height: h,
+        width: w,
     };
-    let weights = Tensor::<3>::from_data(TensorData::new(wts.clone(), [bs, e, l]), &device);
-    let grads_of = |t: &ScanTensors, y: Tensor<3>| {
+    let weights = Tensor::<3>::from_data(TensorData::new(wts.clone(), [bs, l, e]), &device);
+    let grads_of = |t: &Ss2dTensors, y: Tensor<3>| {
         let g = (y.clone() * weights.clone()).sum().backward();
         (
             values(y.detach()),
             [
                 grad_values("u", t.u.grad(&g)),
-                grad_values("delta", t.delta.grad(&g)),
+                grad_values("proj", t.proj.grad(&g)),
+                grad_values("dt_weight", t.dt_weight.grad(&g)),
+                grad_values("dt_bias", t.dt_bias.grad(&g)),
                 grad_values("a", t.a.grad(&g)),
-                grad_values("b", t.b.grad(&g)),
-                grad_values("c", t.c.grad(&g)),
                 grad_values("d", t.d.grad(&g)),
             ],
         )
     };
     let t = inputs();
-    let (y_op, g_op) = grads_of(&t, selective_scan_op(t.clone()).unwrap());
+    let (y_op, g_op) = grads_of(&t, ss2d_scan_op(t.clone()).unwrap());
 
-    // The same scans laid out as sequences by Burn ops, through the naive reference.
     let t = inputs();
-    let per_dir = |m: Tensor<4>| -> Vec<Tensor<3>> {
-        let [bb, kk, cc, ll] = m.dims();
-        (0..kk)
-            .map(|i| m.clone().narrow(1, i, 1).reshape([bb, cc, ll]))
-            .collect()
-    };
-    let u = Tensor::cat(
-        (0..k).map(|i| burn_order(t.u.clone(), i, h, w)).collect(),
-        1,
-    );
-    let delta_dirs = per_dir(t.delta.clone().reshape([bs, k, e, l]));
-    let delta = Tensor::cat(
-        delta_dirs
-            .into_iter()
-            .enumerate()
-            .map(|(i, m)| burn_order(m, i, h, w))
-            .collect(),
-        1,
-    );
-    let bc = |m: &Tensor<4>| {
-        let dirs: Vec<_> = per_dir(m.clone())
-            .into_iter()
-            .enumerate()
-            .map(|(i, m)| burn_order(m, i, h, w).unsqueeze_dim::<4>(1))
-            .collect();
-        Tensor::cat(dirs, 1).swap_dims(2, 3) // [B, K, L, N]
-    };
+    let map = t.u.clone().swap_dims(1, 2); // [B, E, L]
+    let mut us = Vec::new();
+    let mut deltas = Vec::new();
+    let mut bs_k = Vec::new();
+    let mut cs_k = Vec::new();
+    for i in 0..k {
+        let p = t.proj.clone().narrow(2, i * pd, pd); // [B, L, R + 2N]
+        let wk = t.dt_weight.clone().narrow(0, i, 1).reshape([e, r]);
+        let bias = t.dt_bias.clone().narrow(0, i, 1).reshape([1, 1, e]);
+        let raw = p
+            .clone()
+            .narrow(2, 0, r)
+            .matmul(wk.transpose().unsqueeze_dim::<3>(0))
+            + bias;
+        us.push(burn_order(map.clone(), i, h, w));
+        deltas.push(burn_order(raw.swap_dims(1, 2), i, h, w));
+        let time_major = |m: Tensor<3>| {
+            burn_order(m.swap_dims(1, 2), i, h, w)
+                .swap_dims(1, 2)
+                .unsqueeze_dim::<4>(1)
+        };
+        bs_k.push(time_major(p.clone().narrow(2, r, n)));
+        cs_k.push(time_major(p.narrow(2, r + n, n)));
+    }
     let seq = ScanTensors {
-        u,
-        delta,
+        u: Tensor::cat(us, 1),
+        delta: Tensor::cat(deltas, 1),
         a: t.a.clone(),
-        b: bc(&t.b),
-        c: bc(&t.c),
+        b: Tensor::cat(bs_k, 1),
+        c: Tensor::cat(cs_k, 1),
         d: t.d.clone(),
         delta_softplus: true,
-        layout: ScanLayout::Sequences,
     };
     let ys = selective_scan_reference(&seq)
         .unwrap()
@@ -349,23 +345,21 @@ fn map_layout_equals_four_sequence_scans_laid_out_with_burn_ops() {
     let y_ref = (0..k)
         .map(|i| burn_unorder(ys.clone().narrow(1, i, 1).reshape([bs, e, l]), i, h, w))
         .reduce(|p, q| p + q)
-        .unwrap();
+        .unwrap()
+        .swap_dims(1, 2);
     let (y_want, g_want) = grads_of(&t, y_ref);
 
     let err = max_rel_err(&y_op, &y_want);
     assert!(err <= 1e-4, "forward: error {err}");
-    for (name, (go, gw)) in ["u", "delta", "a", "b", "c", "d"]
+    for (name, (go, gw)) in ["u", "proj", "dt_weight", "dt_bias", "a", "d"]
         .iter()
         .zip(g_op.iter().zip(&g_want))
     {
         let err = max_rel_err(go, gw);
         assert!(err <= 1e-3, "∂/∂{name}: error {err}");
     }
-    // A map that does not fit the sequence length is refused by name.
+    // A map that does not fit the positions is refused by name.
     let mut bad = inputs();
-    bad.layout = ScanLayout::Map {
-        height: 4,
-        width: 5,
-    };
-    assert!(matches!(selective_scan_op(bad), Err(ScanOpError::Shape(_))));
+    bad.height = 4;
+    assert!(matches!(ss2d_scan_op(bad), Err(ScanOpError::Shape(_))));
 }

@@ -8,8 +8,8 @@ fn max_abs_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
 fn ss2d_keeps_the_shape() {
     let device = Device::default();
     let ss2d = Ss2dConfig::new(8).with_d_state(4).init(&device);
-    let x = Tensor::<4>::random([2, 8, 5, 7], Distribution::Normal(0.0, 1.0), &device);
-    assert_eq!(ss2d.forward(x).unwrap().dims(), [2, 8, 5, 7]);
+    let x = Tensor::<4>::random([2, 5, 7, 8], Distribution::Normal(0.0, 1.0), &device);
+    assert_eq!(ss2d.forward(x).unwrap().dims(), [2, 5, 7, 8]);
 }
 
 /// With the same parameters in all four directions, the row-major scans of xᵀ are the
@@ -35,10 +35,10 @@ fn ss2d_commutes_with_transpose_when_directions_share_parameters() {
     let d = Tensor::<1>::random([e], Distribution::Uniform(-1.0, 1.0), &device).repeat_dim(0, k);
     ss2d.d = Param::from_tensor(d);
 
-    let x = Tensor::<4>::random([1, e, 3, 5], Distribution::Normal(0.0, 1.0), &device);
+    let x = Tensor::<4>::random([1, 3, 5, e], Distribution::Normal(0.0, 1.0), &device);
     let y = ss2d.forward(x.clone()).unwrap();
-    let yt = ss2d.forward(x.swap_dims(2, 3)).unwrap();
-    let diff = max_abs_diff(yt, y.swap_dims(2, 3));
+    let yt = ss2d.forward(x.swap_dims(1, 2)).unwrap();
+    let diff = max_abs_diff(yt, y.swap_dims(1, 2));
     assert!(diff < 1e-4, "max difference {diff}");
 }
 

@@ -1,0 +1,622 @@
+//! SS2D's four-direction scan over a channels-last map, with Δ's low-rank projection and its
+//! softplus inside the kernel.
+//!
+//! The network hands over the map `u` and the per-position projections (dt, B, C of every
+//! direction) as they come out of its linear layers, channels last. Each task takes eight
+//! channels (one AVX2 block) of one batch element, and for each direction gathers their u in
+//! scan order, forms Δ = softplus(b_Δ + W_Δ dt) for them, runs the recurrence and adds y back at
+//! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized, which was
+//! two thirds of the op's time when Burn and the op's host code built them (session 5 laps:
+//! 8–14 ms of 14–20 ms at stride 4).
+//!
+//! The backward lays the inputs out as the kernel's sequences ([`map_sequences`]), runs
+//! [`selective_scan_backward`] and folds the gradients back onto the map, the projections and
+//! W_Δ, b_Δ.
+
+use rayon::prelude::*;
+
+use super::softplus::{softplus_grad_in_place, softplus_in_place};
+use super::{
+    Channel, ScanBuffers, ScanError, ScanShape, channel_forward, has_avx2, selective_scan_backward,
+};
+
+/// Scan directions of SS2D.
+pub const DIRECTIONS: usize = 4;
+
+/// Row-major positions of every scan step, per direction: row-major, column-major, and both
+/// reversed (the order of `vss::Ss2d`).
+#[derive(Debug, Clone)]
+pub struct Ss2dOrders {
+    pos: [Vec<u32>; DIRECTIONS],
+}
+
+impl Ss2dOrders {
+    /// The orders of a `height` × `width` map.
+    pub fn new(height: usize, width: usize) -> Self {
+        let l = height * width;
+        let rows: Vec<u32> = (0..l as u32).collect();
+        // Column-major step t = w·H + h visits row-major position h·W + w.
+        let cols: Vec<u32> = (0..width)
+            .flat_map(|x| (0..height).map(move |y| (y * width + x) as u32))
+            .collect();
+        let rev = |v: &[u32]| v.iter().rev().copied().collect::<Vec<_>>();
+        Self {
+            pos: [rows.clone(), cols.clone(), rev(&rows), rev(&cols)],
+        }
+    }
+
+    /// Row-major position of each step of direction `k`.
+    pub fn direction(&self, k: usize) -> &[u32] {
+        &self.pos[k]
+    }
+}
+
+/// The map and its projections read in scan order: row `t` of direction `k` is the row-major
+/// position `orders.direction(k)[t]`.
+struct Ordered<'a> {
+    inp: &'a MapInputs<'a>,
+    orders: &'a Ss2dOrders,
+}
+
+impl<'a> Ordered<'a> {
+    fn new(inp: &'a MapInputs<'a>, orders: &'a Ss2dOrders) -> Self {
+        Self { inp, orders }
+    }
+
+    /// u (E values) and direction k's projections (R + 2N) at step t of direction k, batch b.
+    #[inline(always)]
+    fn step(&self, b: usize, k: usize, t: usize) -> (&'a [f32], &'a [f32]) {
+        let s = self.inp.shape;
+        let (l, e, pw, pd) = (s.len(), s.channels, s.proj_width(), s.per_direction());
+        let row = b * l + self.orders.direction(k)[t] as usize;
+        let at = row * pw + k * pd;
+        (
+            &self.inp.u[row * e..(row + 1) * e],
+            &self.inp.proj[at..at + pd],
+        )
+    }
+}
+
+/// Sizes of one SS2D scan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MapShape {
+    /// Batch size B.
+    pub batch: usize,
+    /// Map height H.
+    pub height: usize,
+    /// Map width W.
+    pub width: usize,
+    /// Channels E.
+    pub channels: usize,
+    /// State size N.
+    pub state: usize,
+    /// Rank R of Δ's projection.
+    pub rank: usize,
+}
+
+impl MapShape {
+    /// Positions L = H·W.
+    pub fn len(&self) -> usize {
+        self.height * self.width
+    }
+
+    /// Whether the map has no positions.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Projection values per direction and position: R + 2N (dt, then B, then C).
+    pub fn per_direction(&self) -> usize {
+        self.rank + 2 * self.state
+    }
+
+    /// Projection values per position: K·(R + 2N).
+    pub fn proj_width(&self) -> usize {
+        DIRECTIONS * self.per_direction()
+    }
+
+    /// The four directions as the kernel's sequences.
+    pub fn sequences(&self) -> ScanShape {
+        ScanShape {
+            batch: self.batch,
+            groups: DIRECTIONS,
+            channels: self.channels,
+            len: self.len(),
+            state: self.state,
+        }
+    }
+}
+
+/// The inputs of an SS2D scan, borrowed.
+///
+/// Layouts: `u` [B, L, E] (channels last, row-major positions); `proj` [B, L, K·(R + 2N)], at
+/// each position direction k's dt (R values), B_t and C_t (N each) from k·(R + 2N);
+/// `dt_weight` [K, E, R]; `dt_bias` [K, E]; `a` [K·E, N] (negative); `d` [K·E].
+#[derive(Debug, Clone, Copy)]
+pub struct MapInputs<'a> {
+    /// Sizes.
+    pub shape: MapShape,
+    /// The map.
+    pub u: &'a [f32],
+    /// Per-position projections.
+    pub proj: &'a [f32],
+    /// W_Δ.
+    pub dt_weight: &'a [f32],
+    /// b_Δ.
+    pub dt_bias: &'a [f32],
+    /// State matrix A.
+    pub a: &'a [f32],
+    /// Skip D.
+    pub d: &'a [f32],
+}
+
+/// Owned copies of the inputs of an SS2D scan, in the layouts of [`MapInputs`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapBuffers {
+    /// Sizes.
+    pub shape: MapShape,
+    /// The map.
+    pub u: Vec<f32>,
+    /// Per-position projections.
+    pub proj: Vec<f32>,
+    /// W_Δ.
+    pub dt_weight: Vec<f32>,
+    /// b_Δ.
+    pub dt_bias: Vec<f32>,
+    /// State matrix A.
+    pub a: Vec<f32>,
+    /// Skip D.
+    pub d: Vec<f32>,
+}
+
+impl MapBuffers {
+    /// The buffers borrowed as kernel inputs.
+    pub fn view(&self) -> MapInputs<'_> {
+        MapInputs {
+            shape: self.shape,
+            u: &self.u,
+            proj: &self.proj,
+            dt_weight: &self.dt_weight,
+            dt_bias: &self.dt_bias,
+            a: &self.a,
+            d: &self.d,
+        }
+    }
+}
+
+/// Gradients of an SS2D scan with respect to every input, in the inputs' layouts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapGrads {
+    /// ∂loss/∂u.
+    pub u: Vec<f32>,
+    /// ∂loss/∂proj.
+    pub proj: Vec<f32>,
+    /// ∂loss/∂W_Δ.
+    pub dt_weight: Vec<f32>,
+    /// ∂loss/∂b_Δ.
+    pub dt_bias: Vec<f32>,
+    /// ∂loss/∂A.
+    pub a: Vec<f32>,
+    /// ∂loss/∂D.
+    pub d: Vec<f32>,
+}
+
+impl MapInputs<'_> {
+    fn check(&self) -> Result<(), ScanError> {
+        let s = self.shape;
+        let (ke, pl) = (DIRECTIONS * s.channels, s.batch * s.len());
+        for (name, got, want) in [
+            ("u", self.u.len(), pl * s.channels),
+            ("proj", self.proj.len(), pl * s.proj_width()),
+            ("dt_weight", self.dt_weight.len(), ke * s.rank),
+            ("dt_bias", self.dt_bias.len(), ke),
+            ("a", self.a.len(), ke * s.state),
+            ("d", self.d.len(), ke),
+        ] {
+            if got != want {
+                return Err(ScanError {
+                    name,
+                    got,
+                    want,
+                    shape: s.sequences(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Δ's pre-activation b_Δ + W_Δ dt of channel `ke` (of K·E) for the projections `pr`.
+    #[inline(always)]
+    fn delta_raw(&self, ke: usize, pr: &[f32]) -> f32 {
+        let r = self.shape.rank;
+        let w = &self.dt_weight[ke * r..(ke + 1) * r];
+        w.iter()
+            .zip(pr)
+            .fold(self.dt_bias[ke], |acc, (w, x)| acc + w * x)
+    }
+}
+
+/// B_t and C_t of every (batch, direction) in scan order, time-major: [B, K, L, N] each.
+fn gather_bc(ord: &Ordered<'_>) -> (Vec<f32>, Vec<f32>) {
+    let s = ord.inp.shape;
+    let (l, n, r) = (s.len(), s.state, s.rank);
+    let mut b_seq = vec![0.0; s.batch * DIRECTIONS * l * n];
+    let mut c_seq = vec![0.0; b_seq.len()];
+    for b in 0..s.batch {
+        for k in 0..DIRECTIONS {
+            let base = (b * DIRECTIONS + k) * l * n;
+            for t in 0..l {
+                let (_, pr) = ord.step(b, k, t);
+                b_seq[base + t * n..][..n].copy_from_slice(&pr[r..r + n]);
+                c_seq[base + t * n..][..n].copy_from_slice(&pr[r + n..r + 2 * n]);
+            }
+        }
+    }
+    (b_seq, c_seq)
+}
+
+/// The forward scan: y [B, L, E], the sum of the four directions' outputs at row-major
+/// positions.
+pub fn map_forward(inp: &MapInputs<'_>) -> Result<Vec<f32>, ScanError> {
+    inp.check()?;
+    let s = inp.shape;
+    let (l, e) = (s.len(), s.channels);
+    let mut y = vec![0.0f32; s.batch * l * e];
+    if y.is_empty() || s.state == 0 {
+        return Ok(y);
+    }
+    let orders = Ss2dOrders::new(s.height, s.width);
+    let ord = Ordered::new(inp, &orders);
+    let (b_seq, c_seq) = gather_bc(&ord);
+    let fast = has_avx2();
+    // Tasks: eight channels at a time on AVX2, the rest one by one.
+    let mut tasks = Vec::new();
+    for b in 0..s.batch {
+        let mut j = 0;
+        #[cfg(target_arch = "x86_64")]
+        if fast {
+            while j + super::avx2::BLOCK <= e {
+                tasks.push((b, j, super::avx2::BLOCK));
+                j += super::avx2::BLOCK;
+            }
+        }
+        tasks.extend((j..e).map(|j| (b, j, 1)));
+    }
+    let ctx = TaskInputs {
+        ord: &ord,
+        orders: &orders,
+        b_seq: &b_seq,
+        c_seq: &c_seq,
+    };
+    let outs: Vec<Vec<f32>> = tasks
+        .par_iter()
+        .map(|&(b, j, width)| ctx.run(b, j, width))
+        .collect();
+    for (&(b, j, width), out) in tasks.iter().zip(&outs) {
+        for (p, vals) in out.chunks_exact(width).enumerate() {
+            y[(b * l + p) * e + j..][..width].copy_from_slice(vals);
+        }
+    }
+    Ok(y)
+}
+
+/// What every forward task reads.
+struct TaskInputs<'a> {
+    ord: &'a Ordered<'a>,
+    orders: &'a Ss2dOrders,
+    b_seq: &'a [f32],
+    c_seq: &'a [f32],
+}
+
+impl TaskInputs<'_> {
+    /// Channels `j..j + width` of batch element `b`, summed over the directions: [L, width].
+    fn run(&self, b: usize, j: usize, width: usize) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if width == super::avx2::BLOCK {
+            // SAFETY: blocks of eight are only scheduled when the CPU has AVX2 and FMA.
+            return unsafe { self.block(b, j) };
+        }
+        debug_assert_eq!(width, 1);
+        self.channel(b, j)
+    }
+
+    /// One channel on the portable kernel.
+    fn channel(&self, b: usize, j: usize) -> Vec<f32> {
+        let (inp, s) = (self.ord.inp, self.ord.inp.shape);
+        let (l, e, n) = (s.len(), s.channels, s.state);
+        let mut out = vec![0.0f32; l];
+        let (mut u, mut delta, mut y, mut h) =
+            (vec![0.0; l], vec![0.0; l], vec![0.0; l], vec![0.0; n]);
+        for k in 0..DIRECTIONS {
+            let ke = k * e + j;
+            let pos = self.orders.direction(k);
+            for t in 0..l {
+                let (row, pr) = self.ord.step(b, k, t);
+                u[t] = row[j];
+                delta[t] = inp.delta_raw(ke, pr);
+            }
+            softplus_in_place(&mut delta);
+            let group = (b * DIRECTIONS + k) * l * n;
+            let ch = Channel {
+                u: &u,
+                delta: &delta,
+                a: &inp.a[ke * n..(ke + 1) * n],
+                b: &self.b_seq[group..group + l * n],
+                c: &self.c_seq[group..group + l * n],
+                d: inp.d[ke],
+            };
+            channel_forward(&ch, &mut y, &mut h, None);
+            for (&p, v) in pos.iter().zip(&y) {
+                out[p as usize] += v;
+            }
+        }
+        out
+    }
+
+    /// Eight channels on the AVX2 kernel.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn block(&self, b: usize, j: usize) -> Vec<f32> {
+        use super::avx2::{BLOCK, Scratch, forward_interleaved};
+        let (inp, s) = (self.ord.inp, self.ord.inp.shape);
+        let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
+        let mut out = vec![0.0f32; l * BLOCK];
+        let mut sc = Scratch::default();
+        sc.u.resize(l * BLOCK, 0.0);
+        sc.delta.resize(l * BLOCK, 0.0);
+        for k in 0..DIRECTIONS {
+            let ke = k * e + j;
+            // W_Δ transposed to [R, 8] and b_Δ, so that Δ's eight lanes are one vector each.
+            let mut w = vec![[0.0f32; BLOCK]; r];
+            for c in 0..BLOCK {
+                for (q, wq) in w.iter_mut().enumerate() {
+                    wq[c] = inp.dt_weight[(ke + c) * r + q];
+                }
+            }
+            let bias: [f32; BLOCK] = std::array::from_fn(|c| inp.dt_bias[ke + c]);
+            let pos = self.orders.direction(k);
+            // Fixed-size chunks: the copies become single vector moves, not memcpy calls.
+            for (t, (us, ds)) in
+                sc.u.chunks_exact_mut(BLOCK)
+                    .zip(sc.delta.chunks_exact_mut(BLOCK))
+                    .enumerate()
+            {
+                let (row, pr) = self.ord.step(b, k, t);
+                us.copy_from_slice(&row[j..j + BLOCK]);
+                ds.copy_from_slice(&bias);
+                for (wq, &x) in w.iter().zip(&pr[..r]) {
+                    for (d, wc) in ds.iter_mut().zip(wq) {
+                        *d += wc * x;
+                    }
+                }
+            }
+            softplus_in_place(&mut sc.delta);
+            let group = (b * DIRECTIONS + k) * l * n;
+            // SAFETY: the caller guarantees AVX2 and FMA; the buffers hold L·8 and L·N values.
+            unsafe {
+                forward_interleaved(
+                    n,
+                    &inp.a[ke * n..(ke + BLOCK) * n],
+                    &inp.d[ke..ke + BLOCK],
+                    &self.b_seq[group..group + l * n],
+                    &self.c_seq[group..group + l * n],
+                    &mut sc,
+                )
+            };
+            for (&p, ys) in pos.iter().zip(sc.out.chunks_exact(BLOCK)) {
+                let acc = &mut out[p as usize * BLOCK..(p as usize + 1) * BLOCK];
+                for (a, v) in acc.iter_mut().zip(ys) {
+                    *a += v;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The four directions laid out as the kernel's sequences ([`ScanBuffers`], Δ after softplus):
+/// what [`map_forward`] scans, materialized, for the backward and for tests.
+pub fn map_sequences(inp: &MapInputs<'_>) -> Result<ScanBuffers, ScanError> {
+    inp.check()?;
+    let s = inp.shape;
+    let (l, e) = (s.len(), s.channels);
+    let orders = Ss2dOrders::new(s.height, s.width);
+    let ord = Ordered::new(inp, &orders);
+    let seq = s.sequences();
+    let mut u = vec![0.0; seq.seq_len()];
+    let mut delta = vec![0.0; seq.seq_len()];
+    for b in 0..s.batch {
+        for k in 0..DIRECTIONS {
+            let at = (b * DIRECTIONS + k) * e * l;
+            for t in 0..l {
+                let (row, pr) = ord.step(b, k, t);
+                for (j, &v) in row.iter().enumerate() {
+                    u[at + j * l + t] = v;
+                    delta[at + j * l + t] = inp.delta_raw(k * e + j, pr);
+                }
+            }
+        }
+    }
+    softplus_in_place(&mut delta);
+    let (b, c) = gather_bc(&ord);
+    Ok(ScanBuffers {
+        shape: seq,
+        u,
+        delta,
+        a: inp.a.to_vec(),
+        b,
+        c,
+        d: inp.d.to_vec(),
+    })
+}
+
+/// The backward scan: gradients of every input given ∂loss/∂y ([B, L, E]).
+pub fn map_backward(inp: &MapInputs<'_>, dy: &[f32]) -> Result<MapGrads, ScanError> {
+    let seq = map_sequences(inp)?;
+    let s = inp.shape;
+    let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
+    if dy.len() != inp.u.len() {
+        return Err(ScanError {
+            name: "dy",
+            got: dy.len(),
+            want: inp.u.len(),
+            shape: seq.shape,
+        });
+    }
+    let orders = Ss2dOrders::new(s.height, s.width);
+    // y sums the directions, so each one's sequence receives the map's gradient.
+    let mut dy_seq = vec![0.0; seq.u.len()];
+    for b in 0..s.batch {
+        for k in 0..DIRECTIONS {
+            let at = (b * DIRECTIONS + k) * e * l;
+            for (t, &p) in orders.direction(k).iter().enumerate() {
+                let row = &dy[(b * l + p as usize) * e..][..e];
+                for (j, &v) in row.iter().enumerate() {
+                    dy_seq[at + j * l + t] = v;
+                }
+            }
+        }
+    }
+    let mut g = selective_scan_backward(&seq.view(), &dy_seq)?;
+    softplus_grad_in_place(&mut g.delta, &seq.delta);
+    let ke = DIRECTIONS * e;
+    let mut du = vec![0.0f32; inp.u.len()];
+    let mut dproj = vec![0.0f32; inp.proj.len()];
+    let mut dw = vec![0.0f32; ke * r];
+    let mut dbias = vec![0.0f32; ke];
+    let (pw, pd) = (s.proj_width(), s.per_direction());
+    for b in 0..s.batch {
+        for k in 0..DIRECTIONS {
+            let group = (b * DIRECTIONS + k) * l * n;
+            let rows = (b * DIRECTIONS + k) * e * l;
+            // Position by position, so that du and dproj are written a row at a time.
+            for (t, &p) in orders.direction(k).iter().enumerate() {
+                let p = b * l + p as usize;
+                let at = p * pw + k * pd;
+                let (dts, rest) = dproj[at..at + pd].split_at_mut(r);
+                rest[..n].copy_from_slice(&g.b[group + t * n..][..n]);
+                rest[n..].copy_from_slice(&g.c[group + t * n..][..n]);
+                let x = &inp.proj[at..at + r];
+                for (j, du) in du[p * e..(p + 1) * e].iter_mut().enumerate() {
+                    let ch = k * e + j;
+                    *du += g.u[rows + j * l + t];
+                    let gd = g.delta[rows + j * l + t];
+                    dbias[ch] += gd;
+                    let w = &inp.dt_weight[ch * r..(ch + 1) * r];
+                    let dwc = &mut dw[ch * r..(ch + 1) * r];
+                    for q in 0..r {
+                        dwc[q] += gd * x[q];
+                        dts[q] += gd * w[q];
+                    }
+                }
+            }
+        }
+    }
+    Ok(MapGrads {
+        u: du,
+        proj: dproj,
+        dt_weight: dw,
+        dt_bias: dbias,
+        a: g.a,
+        d: g.d,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::scan::selective_scan;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn orders_visit_every_cell_once_as_ss2d_defines_them() {
+        let o = Ss2dOrders::new(2, 3);
+        assert_eq!(o.direction(0), [0, 1, 2, 3, 4, 5]);
+        assert_eq!(o.direction(1), [0, 3, 1, 4, 2, 5]);
+        assert_eq!(o.direction(2), [5, 4, 3, 2, 1, 0]);
+        assert_eq!(o.direction(3), [5, 2, 4, 1, 3, 0]);
+    }
+
+    fn random(shape: MapShape, seed: u64) -> MapBuffers {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut v = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+            (0..n).map(|_| rng.random_range(lo..hi)).collect()
+        };
+        let s = shape;
+        let (pl, ke) = (s.batch * s.len(), DIRECTIONS * s.channels);
+        MapBuffers {
+            shape,
+            u: v(pl * s.channels, -1.0, 1.0),
+            proj: v(pl * s.proj_width(), -1.0, 1.0),
+            dt_weight: v(ke * s.rank, -1.0, 1.0),
+            dt_bias: v(ke, -5.0, -1.0),
+            a: v(ke * s.state, -8.0, -0.5),
+            d: v(ke, -1.0, 1.0),
+        }
+    }
+
+    /// The fused forward against the materialized sequences through the kernel, summed back.
+    fn check_forward(shape: MapShape) {
+        let case = random(shape, 7);
+        let inp = case.view();
+        let y = map_forward(&inp).unwrap();
+        let seq = map_sequences(&inp).unwrap();
+        let ys = selective_scan(&seq.view()).unwrap();
+        let (l, e) = (shape.len(), shape.channels);
+        let orders = Ss2dOrders::new(shape.height, shape.width);
+        let mut want = vec![0.0f32; y.len()];
+        for b in 0..shape.batch {
+            for k in 0..DIRECTIONS {
+                for j in 0..e {
+                    let at = ((b * DIRECTIONS + k) * e + j) * l;
+                    for (t, &p) in orders.direction(k).iter().enumerate() {
+                        want[(b * l + p as usize) * e + j] += ys[at + t];
+                    }
+                }
+            }
+        }
+        for (i, (g, w)) in y.iter().zip(&want).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-5 * w.abs().max(1.0),
+                "{shape:?} y[{i}]: {g} vs {w}"
+            );
+        }
+    }
+
+    #[test]
+    fn fused_forward_equals_the_materialized_sequences() {
+        // 16 channels: two AVX2 blocks; 11: one block and three channels on the portable path.
+        for channels in [16, 11, 3] {
+            check_forward(MapShape {
+                batch: 2,
+                height: 5,
+                width: 7,
+                channels,
+                state: 4,
+                rank: 2,
+            });
+        }
+    }
+
+    #[test]
+    fn buffers_that_do_not_fit_are_refused_by_name() {
+        let shape = MapShape {
+            batch: 1,
+            height: 2,
+            width: 3,
+            channels: 8,
+            state: 2,
+            rank: 1,
+        };
+        let case = random(shape, 1);
+        let mut inp = case.view();
+        inp.proj = &inp.proj[1..];
+        assert_eq!(map_forward(&inp).unwrap_err().name, "proj");
+        let inp = case.view();
+        assert_eq!(map_backward(&inp, &[0.0; 3]).unwrap_err().name, "dy");
+    }
+}

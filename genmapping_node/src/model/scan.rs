@@ -259,6 +259,7 @@ fn channel<'a>(s: ScanShape, inp: &ScanInputs<'a>, bg: usize, j: usize) -> Chann
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 pub mod map;
+pub mod silu;
 pub mod softplus;
 
 /// Whether the AVX2 + FMA kernels can run here (checked once per call; the check is cached).

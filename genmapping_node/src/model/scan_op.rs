@@ -162,6 +162,7 @@ macro_rules! autodiff_dispatch {
         Err(ScanOpError::Backend(format!("{:?}", $first.device())))
     }};
 }
+pub mod silu;
 pub mod ss2d;
 
 /// The selective scan `y_t = C_tᵀ h_t + D u_t`, `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t`, as a

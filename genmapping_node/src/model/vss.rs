@@ -9,10 +9,10 @@ use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::silu;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use super::scan_op::ScanOpError;
+use super::scan_op::silu::silu_op;
 use super::scan_op::ss2d::{Ss2dTensors, ss2d_scan_op};
 
 pub use super::scan_op::ss2d::DIRECTIONS;
@@ -226,9 +226,9 @@ impl VssBlock {
     /// - output: [B, H, W, C]
     pub fn forward(&self, x: Tensor<4>) -> Result<Tensor<4>, ScanOpError> {
         let xn = self.norm.forward(x.clone());
-        let gate = silu(self.gate_proj.forward(xn.clone())); // [B, H, W, E]
+        let gate = silu_op(self.gate_proj.forward(xn.clone()))?; // [B, H, W, E]
         let inner = self.in_proj.forward(xn).permute([0, 3, 1, 2]); // [B, E, H, W]
-        let inner = silu(self.conv.forward(inner)).permute([0, 2, 3, 1]); // [B, H, W, E]
+        let inner = silu_op(self.conv.forward(inner))?.permute([0, 2, 3, 1]); // [B, H, W, E]
         let scanned = self.ss2d.forward(inner)?;
         let y = self.out_norm.forward(scanned) * gate;
         Ok(x + self.out_proj.forward(y))

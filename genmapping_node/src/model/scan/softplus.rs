@@ -6,13 +6,13 @@
 
 /// `a·b + c`, unfused: `f32::mul_add` is a libm call on CPUs without FMA.
 #[inline(always)]
-fn fma(a: f32, b: f32, c: f32) -> f32 {
+pub(super) fn fma(a: f32, b: f32, c: f32) -> f32 {
     a * b + c
 }
 
 /// `e^y` for `y ≤ 0` (inputs below −87 give ~0), relative error ≈ 2e-7.
 #[inline(always)]
-fn exp_nonpositive(y: f32) -> f32 {
+pub(super) fn exp_nonpositive(y: f32) -> f32 {
     let y = y.max(-87.0);
     // y = n·ln 2 + r, |r| ≤ ln 2 / 2; e^r by its Taylor series to r⁶ (next term < 1.3e-7).
     let n = fma(y, std::f32::consts::LOG2_E, 0.5).floor();

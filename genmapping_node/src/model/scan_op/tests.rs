@@ -363,3 +363,33 @@ fn ss2d_op_equals_four_sequence_scans_laid_out_with_burn_ops() {
     bad.height = 4;
     assert!(matches!(ss2d_scan_op(bad), Err(ScanOpError::Shape(_))));
 }
+
+/// The SiLU op against Burn's `silu`: values and the gradient, on an autodiff device and a
+/// plain one, over a range with saturated tails, on a 4-D tensor that comes back in its shape.
+#[test]
+fn silu_op_matches_burns_silu_and_its_gradient() {
+    use super::silu::silu_op;
+    use burn::tensor::activation::silu;
+    let dims = [2, 3, 4, 5];
+    let n: usize = dims.iter().product();
+    let xs: Vec<f32> = (0..n).map(|i| (i as f32 - 60.0) * 0.45).collect();
+    let ws: Vec<f32> = (0..n).map(|i| ((i * 37) % 11) as f32 - 5.0).collect();
+    let device = Device::default().autodiff();
+    let run = |f: &dyn Fn(Tensor<4>) -> Tensor<4>| {
+        let x = leaf(&xs, dims, &device, true);
+        let y = f(x.clone());
+        assert_eq!(y.dims(), dims);
+        let w = Tensor::<4>::from_data(TensorData::new(ws.clone(), dims), &device);
+        let g = (y.clone() * w).sum().backward();
+        (values(y.detach()), grad_values("x", x.grad(&g)))
+    };
+    let (y_op, g_op) = run(&|x| silu_op(x).unwrap());
+    let (y_ref, g_ref) = run(&|x| silu(x));
+    let e = max_rel_err(&y_op, &y_ref);
+    assert!(e <= 1e-6, "forward: error {e}");
+    let e = max_rel_err(&g_op, &g_ref);
+    assert!(e <= 1e-5, "gradient: error {e}");
+    let plain = Device::default();
+    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), dims), &plain);
+    assert_eq!(values(silu_op(x).unwrap()), y_op);
+}

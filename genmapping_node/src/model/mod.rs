@@ -5,6 +5,7 @@
 
 pub mod config;
 pub mod gather;
+pub mod head;
 pub mod infer;
 pub mod input;
 pub mod network;

@@ -8,15 +8,20 @@ use burn::nn::{BatchNorm, BatchNormConfig, LayerNorm, LayerNormConfig, Linear, L
 use burn::tensor::activation::relu;
 use burn::tensor::module::avg_pool2d;
 use burn::tensor::ops::{AvgPoolOptions, PadMode};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelError;
 use super::config::{DEEPEST_STRIDE, FEATURE_STRIDE, NetworkConfig};
 use super::gather::BevGather;
+use super::head::{HeadWeights, head_forward};
 use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
 use super::prior::{PriorBranch, PriorBranchConfig};
 use super::view::MlpView;
 use super::vss::{VssBlock, VssBlockConfig};
+
+/// ε of the final expansion's LayerNorm (Burn's default, named because the fused inference
+/// head needs it and Burn keeps it private).
+const LAYER_NORM_EPSILON: f64 = 1e-5;
 
 /// Output classes: background, divider, ped_crossing, boundary.
 pub const CLASSES: usize = 4;
@@ -96,7 +101,9 @@ impl PatchExpand {
             expand: LinearConfig::new(c, factor * factor * out)
                 .with_bias(false)
                 .init(device),
-            norm: LayerNormConfig::new(out).init(device),
+            norm: LayerNormConfig::new(out)
+                .with_epsilon(LAYER_NORM_EPSILON)
+                .init(device),
             factor,
             out,
         }
@@ -353,17 +360,27 @@ impl GenMapping {
                 x = self.expands[i].forward(x) + skips[2 - i].clone();
             }
         }
-        let logits = self.head_logits(x).narrow(2, 0, rows).narrow(3, 0, cols);
+        let logits = self.head_logits(x)?.narrow(2, 0, rows).narrow(3, 0, cols);
         debug_assert_eq!(logits.dims()[0], b);
         Ok(NetworkOutput { logits, pv_logits })
     }
 }
 
 impl GenMapping {
-    /// The ×4 expansion, its LayerNorm and the class head: [B, H, W, C] → [B, 4, 4H, 4W].
-    /// All three act per output pixel, so they run before the pixel shuffle, which then moves
-    /// 4 channels instead of C (the same values as `head(final_expand(x))`).
-    fn head_logits(&self, x: Tensor<4>) -> Tensor<4> {
+    /// The ×4 expansion, its LayerNorm and the class head: [B, H, W, C] → [B, 4, 4H, 4W]. On
+    /// a plain device one fused host pass ([`super::head`]); under autodiff Burn ops, whose
+    /// values are the same.
+    fn head_logits(&self, x: Tensor<4>) -> Result<Tensor<4>, ModelError> {
+        if x.device().is_autodiff() {
+            return Ok(self.head_logits_ops(x));
+        }
+        self.head_logits_host(x)
+    }
+
+    /// [`Self::head_logits`] as Burn ops. All three act per output pixel, so they run before
+    /// the pixel shuffle, which then moves 4 channels instead of C (the same values as
+    /// `head(final_expand(x))`).
+    fn head_logits_ops(&self, x: Tensor<4>) -> Tensor<4> {
         let fe = &self.final_expand;
         let [b, h, w, _] = x.dims();
         let p = fe.factor;
@@ -372,6 +389,55 @@ impl GenMapping {
         y.reshape([b, h, w, p, p, CLASSES])
             .permute([0, 5, 1, 3, 2, 4])
             .reshape([b, CLASSES, h * p, w * p])
+    }
+
+    /// [`Self::head_logits`] in one host pass.
+    fn head_logits_host(&self, x: Tensor<4>) -> Result<Tensor<4>, ModelError> {
+        let fe = &self.final_expand;
+        let [b, h, w, c] = x.dims();
+        let device = x.device();
+        let read = |name: &str, t: Tensor<1>| {
+            t.into_data()
+                .try_into_vec::<f32>()
+                .map_err(|e| ModelError::Readback(format!("{name}: {e:?}")))
+        };
+        let flat = |t: Tensor<2>| t.flatten::<1>(0, 1);
+        let zeros = || Tensor::<1>::zeros([fe.out], &device);
+        let expand = read("final expand", flat(fe.expand.weight.val()))?;
+        let gamma = read("final norm scale", fe.norm.gamma.val())?;
+        let beta = read(
+            "final norm shift",
+            fe.norm.beta.as_ref().map_or_else(zeros, |p| p.val()),
+        )?;
+        let head = read("head", flat(self.head.weight.val()))?;
+        let bias = read(
+            "head bias",
+            self.head
+                .bias
+                .as_ref()
+                .map_or_else(|| Tensor::zeros([CLASSES], &device), |p| p.val()),
+        )?;
+        let xs = x
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| ModelError::Readback(format!("head input: {e:?}")))?;
+        let weights = HeadWeights {
+            channels: c,
+            factor: fe.factor,
+            classes: CLASSES,
+            expand: &expand,
+            gamma: &gamma,
+            beta: &beta,
+            epsilon: LAYER_NORM_EPSILON as f32,
+            head: &head,
+            bias: &bias,
+        };
+        let logits = head_forward(&xs, b, h, w, &weights);
+        let p = fe.factor;
+        Ok(Tensor::from_data(
+            TensorData::new(logits, [b, CLASSES, h * p, w * p]),
+            &device,
+        ))
     }
 }
 

@@ -263,7 +263,7 @@ pub mod silu;
 pub mod softplus;
 
 /// Whether the AVX2 + FMA kernels can run here (checked once per call; the check is cached).
-fn has_avx2() -> bool {
+pub(crate) fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")

@@ -278,26 +278,37 @@ fn inference_without_m_pv_gives_the_training_forwards_logits() {
     }
 }
 
+/// The head as Burn ops (before the pixel shuffle, training's path) and fused on the host
+/// (inference) both equal `head(final_expand(x))`, with a LayerNorm and a head bias that are
+/// not at their initial values.
 #[test]
-fn the_head_before_the_pixel_shuffle_equals_the_head_after_it() {
+fn the_head_ops_and_the_fused_host_head_equal_the_plain_head() {
     let device = Device::default();
-    let net = GenMapping::new(&tiny(), &device);
-    let x = Tensor::<4>::random([1, 3, 5, 8], Distribution::Default, &device);
-    let fused: Vec<f32> = net
-        .head_logits(x.clone())
-        .into_data()
-        .try_into_vec()
-        .unwrap();
-    let plain: Vec<f32> = net
-        .head
-        .forward(net.final_expand.forward(x))
-        .permute([0, 3, 1, 2])
-        .into_data()
-        .try_into_vec()
-        .unwrap();
-    assert_eq!(fused.len(), plain.len());
-    for (a, b) in fused.iter().zip(&plain) {
-        assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
+    let mut net = GenMapping::new(&tiny(), &device);
+    let c = net.final_expand.out;
+    let random = |dims: usize| Tensor::<1>::random([dims], Distribution::Normal(0.0, 1.0), &device);
+    net.final_expand.norm.gamma = burn::module::Param::from_tensor(random(c));
+    net.final_expand.norm.beta = Some(burn::module::Param::from_tensor(random(c)));
+    net.head.bias = Some(burn::module::Param::from_tensor(random(CLASSES)));
+    let x = Tensor::<4>::random([2, 3, 5, c], Distribution::Normal(0.0, 1.0), &device);
+    let vals = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_into_vec().unwrap() };
+    let plain = vals(
+        net.head
+            .forward(net.final_expand.forward(x.clone()))
+            .permute([0, 3, 1, 2]),
+    );
+    for (name, got) in [
+        ("ops", vals(net.head_logits_ops(x.clone()))),
+        ("host", vals(net.head_logits_host(x.clone()).unwrap())),
+        ("dispatched", vals(net.head_logits(x.clone()).unwrap())),
+    ] {
+        assert_eq!(got.len(), plain.len());
+        for (i, (a, b)) in got.iter().zip(&plain).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-4 * b.abs().max(1.0),
+                "{name}[{i}]: {a} vs {b}"
+            );
+        }
     }
 }
 

@@ -28,6 +28,8 @@ pub const DIRECTIONS: usize = 4;
 #[derive(Debug, Clone)]
 pub struct Ss2dOrders {
     pos: [Vec<u32>; DIRECTIONS],
+    /// The step at which each direction visits each row-major position.
+    step: [Vec<u32>; DIRECTIONS],
 }
 
 impl Ss2dOrders {
@@ -40,14 +42,25 @@ impl Ss2dOrders {
             .flat_map(|x| (0..height).map(move |y| (y * width + x) as u32))
             .collect();
         let rev = |v: &[u32]| v.iter().rev().copied().collect::<Vec<_>>();
-        Self {
-            pos: [rows.clone(), cols.clone(), rev(&rows), rev(&cols)],
-        }
+        let pos = [rows.clone(), cols.clone(), rev(&rows), rev(&cols)];
+        let step = std::array::from_fn(|k| {
+            let mut inv = vec![0u32; l];
+            for (t, &p) in pos[k].iter().enumerate() {
+                inv[p as usize] = t as u32;
+            }
+            inv
+        });
+        Self { pos, step }
     }
 
     /// Row-major position of each step of direction `k`.
     pub fn direction(&self, k: usize) -> &[u32] {
         &self.pos[k]
+    }
+
+    /// Step of direction `k` at each row-major position (the inverse of [`Self::direction`]).
+    pub fn steps(&self, k: usize) -> &[u32] {
+        &self.step[k]
     }
 }
 
@@ -422,25 +435,33 @@ impl TaskInputs<'_> {
 pub fn map_sequences(inp: &MapInputs<'_>) -> Result<ScanBuffers, ScanError> {
     inp.check()?;
     let s = inp.shape;
-    let (l, e) = (s.len(), s.channels);
+    let (l, e, r) = (s.len(), s.channels, s.rank);
     let orders = Ss2dOrders::new(s.height, s.width);
     let ord = Ordered::new(inp, &orders);
     let seq = s.sequences();
     let mut u = vec![0.0; seq.seq_len()];
     let mut delta = vec![0.0; seq.seq_len()];
-    for b in 0..s.batch {
-        for k in 0..DIRECTIONS {
-            let at = (b * DIRECTIONS + k) * e * l;
-            for t in 0..l {
-                let (row, pr) = ord.step(b, k, t);
-                for (j, &v) in row.iter().enumerate() {
-                    u[at + j * l + t] = v;
-                    delta[at + j * l + t] = inp.delta_raw(k * e + j, pr);
+    if l > 0 {
+        // One task per sequence (b, k, channel): its rows of u and Δ are written in order.
+        u.par_chunks_mut(l)
+            .zip(delta.par_chunks_mut(l))
+            .enumerate()
+            .for_each(|(row, (us, ds))| {
+                let (bk, j) = (row / e, row % e);
+                let (b, k) = (bk / DIRECTIONS, bk % DIRECTIONS);
+                let ke = k * e + j;
+                let w = &inp.dt_weight[ke * r..(ke + 1) * r];
+                for (t, (uo, d)) in us.iter_mut().zip(ds.iter_mut()).enumerate() {
+                    let (urow, pr) = ord.step(b, k, t);
+                    *uo = urow[j];
+                    *d = w
+                        .iter()
+                        .zip(pr)
+                        .fold(inp.dt_bias[ke], |acc, (w, x)| acc + w * x);
                 }
-            }
-        }
+                softplus_in_place(ds);
+            });
     }
-    softplus_in_place(&mut delta);
     let (b, c) = gather_bc(&ord);
     Ok(ScanBuffers {
         shape: seq,
@@ -469,50 +490,75 @@ pub fn map_backward(inp: &MapInputs<'_>, dy: &[f32]) -> Result<MapGrads, ScanErr
     let orders = Ss2dOrders::new(s.height, s.width);
     // y sums the directions, so each one's sequence receives the map's gradient.
     let mut dy_seq = vec![0.0; seq.u.len()];
-    for b in 0..s.batch {
-        for k in 0..DIRECTIONS {
-            let at = (b * DIRECTIONS + k) * e * l;
-            for (t, &p) in orders.direction(k).iter().enumerate() {
-                let row = &dy[(b * l + p as usize) * e..][..e];
-                for (j, &v) in row.iter().enumerate() {
-                    dy_seq[at + j * l + t] = v;
-                }
+    if l > 0 {
+        dy_seq.par_chunks_mut(l).enumerate().for_each(|(row, out)| {
+            let (bk, j) = (row / e, row % e);
+            let (b, k) = (bk / DIRECTIONS, bk % DIRECTIONS);
+            for (o, &p) in out.iter_mut().zip(orders.direction(k)) {
+                *o = dy[(b * l + p as usize) * e + j];
             }
-        }
+        });
     }
     let mut g = selective_scan_backward(&seq.view(), &dy_seq)?;
     softplus_grad_in_place(&mut g.delta, &seq.delta);
     let ke = DIRECTIONS * e;
+    let (pw, pd) = (s.proj_width(), s.per_direction());
+    // Sequence (b, k, channel) of a [B, K·E, L] buffer.
+    let seq_row = |b: usize, k: usize, j: usize| ((b * DIRECTIONS + k) * e + j) * l;
+    // ∂u and ∂proj position by position, in parallel: each position's row of both is written
+    // by one task, reading every direction's step at that position.
     let mut du = vec![0.0f32; inp.u.len()];
     let mut dproj = vec![0.0f32; inp.proj.len()];
-    let mut dw = vec![0.0f32; ke * r];
-    let mut dbias = vec![0.0f32; ke];
-    let (pw, pd) = (s.proj_width(), s.per_direction());
-    for b in 0..s.batch {
-        for k in 0..DIRECTIONS {
-            let group = (b * DIRECTIONS + k) * l * n;
-            let rows = (b * DIRECTIONS + k) * e * l;
-            // Position by position, so that du and dproj are written a row at a time.
-            for (t, &p) in orders.direction(k).iter().enumerate() {
-                let p = b * l + p as usize;
-                let at = p * pw + k * pd;
-                let (dts, rest) = dproj[at..at + pd].split_at_mut(r);
-                rest[..n].copy_from_slice(&g.b[group + t * n..][..n]);
-                rest[n..].copy_from_slice(&g.c[group + t * n..][..n]);
-                let x = &inp.proj[at..at + r];
-                for (j, du) in du[p * e..(p + 1) * e].iter_mut().enumerate() {
-                    let ch = k * e + j;
-                    *du += g.u[rows + j * l + t];
-                    let gd = g.delta[rows + j * l + t];
-                    dbias[ch] += gd;
-                    let w = &inp.dt_weight[ch * r..(ch + 1) * r];
-                    let dwc = &mut dw[ch * r..(ch + 1) * r];
-                    for q in 0..r {
-                        dwc[q] += gd * x[q];
-                        dts[q] += gd * w[q];
+    if l > 0 && e > 0 {
+        du.par_chunks_mut(e)
+            .zip(dproj.par_chunks_mut(pw))
+            .enumerate()
+            .for_each(|(bp, (du, dp))| {
+                let (b, p) = (bp / l, bp % l);
+                for k in 0..DIRECTIONS {
+                    let t = orders.steps(k)[p] as usize;
+                    let group = (b * DIRECTIONS + k) * l * n;
+                    let (dts, rest) = dp[k * pd..(k + 1) * pd].split_at_mut(r);
+                    rest[..n].copy_from_slice(&g.b[group + t * n..][..n]);
+                    rest[n..].copy_from_slice(&g.c[group + t * n..][..n]);
+                    for (j, du) in du.iter_mut().enumerate() {
+                        let at = seq_row(b, k, j) + t;
+                        *du += g.u[at];
+                        let gd = g.delta[at];
+                        let w = &inp.dt_weight[(k * e + j) * r..][..r];
+                        for (d, &wq) in dts.iter_mut().zip(w) {
+                            *d += gd * wq;
+                        }
                     }
                 }
-            }
+            });
+    }
+    // ∂W_Δ and ∂b_Δ channel by channel, summed over the batch and the steps.
+    let mut dw = vec![0.0f32; ke * r];
+    let mut dbias = vec![0.0f32; ke];
+    if r > 0 {
+        dw.par_chunks_mut(r)
+            .zip(dbias.par_iter_mut())
+            .enumerate()
+            .for_each(|(ch, (dwc, db))| {
+                let (k, j) = (ch / e, ch % e);
+                for b in 0..s.batch {
+                    let gd = &g.delta[seq_row(b, k, j)..][..l];
+                    for (&gv, &p) in gd.iter().zip(orders.direction(k)) {
+                        *db += gv;
+                        let x = &inp.proj[(b * l + p as usize) * pw + k * pd..][..r];
+                        for (d, &xq) in dwc.iter_mut().zip(x) {
+                            *d += gv * xq;
+                        }
+                    }
+                }
+            });
+    } else {
+        for (ch, db) in dbias.iter_mut().enumerate() {
+            let (k, j) = (ch / e, ch % e);
+            *db = (0..s.batch)
+                .map(|b| g.delta[seq_row(b, k, j)..][..l].iter().sum::<f32>())
+                .sum();
         }
     }
     Ok(MapGrads {
@@ -539,6 +585,11 @@ mod tests {
         assert_eq!(o.direction(1), [0, 3, 1, 4, 2, 5]);
         assert_eq!(o.direction(2), [5, 4, 3, 2, 1, 0]);
         assert_eq!(o.direction(3), [5, 2, 4, 1, 3, 0]);
+        for k in 0..DIRECTIONS {
+            for (t, &p) in o.direction(k).iter().enumerate() {
+                assert_eq!(o.steps(k)[p as usize] as usize, t);
+            }
+        }
     }
 
     fn random(shape: MapShape, seed: u64) -> MapBuffers {

@@ -402,21 +402,17 @@ impl GenMapping {
                 .map_err(|e| ModelError::Readback(format!("{name}: {e:?}")))
         };
         let flat = |t: Tensor<2>| t.flatten::<1>(0, 1);
-        let zeros = || Tensor::<1>::zeros([fe.out], &device);
         let expand = read("final expand", flat(fe.expand.weight.val()))?;
         let gamma = read("final norm scale", fe.norm.gamma.val())?;
-        let beta = read(
-            "final norm shift",
-            fe.norm.beta.as_ref().map_or_else(zeros, |p| p.val()),
-        )?;
+        let beta = match &fe.norm.beta {
+            Some(p) => read("final norm shift", p.val())?,
+            None => vec![0.0; fe.out],
+        };
         let head = read("head", flat(self.head.weight.val()))?;
-        let bias = read(
-            "head bias",
-            self.head
-                .bias
-                .as_ref()
-                .map_or_else(|| Tensor::zeros([CLASSES], &device), |p| p.val()),
-        )?;
+        let bias = match &self.head.bias {
+            Some(p) => read("head bias", p.val())?,
+            None => vec![0.0; CLASSES],
+        };
         let xs = x
             .into_data()
             .try_into_vec::<f32>()

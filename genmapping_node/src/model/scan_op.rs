@@ -162,6 +162,7 @@ macro_rules! autodiff_dispatch {
         Err(ScanOpError::Backend(format!("{:?}", $first.device())))
     }};
 }
+
 pub mod silu;
 pub mod ss2d;
 
@@ -399,15 +400,8 @@ where
     type State = ScanBuffers;
 
     fn backward(self, ops: Ops<ScanBuffers, 6>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let dy = grads.consume::<B>(&ops.node);
-        let device = dy.device();
-        let host_in = ops.state;
-        // The forward checked every shape and the gradient has y's shape, so failures here are
-        // broken invariants of this module, not bad input; the Backward trait cannot return them.
-        let dy = match host("dy", Tensor::<3>::from_primitive::<B>(dy)) {
-            Ok(v) => v,
-            Err(e) => panic!("selective scan backward: {e}"),
-        };
+        let (dy, device) = incoming::<B, _, 6>(&ops, grads, "selective scan");
+        let host_in = &ops.state;
         let s = host_in.shape;
         let mut g = match selective_scan_backward(&host_in.view(), &dy) {
             Ok(g) => g,
@@ -428,6 +422,29 @@ where
             (g.d, vec![ke]),
         ];
         register_grads::<B, 6>(ops.parents.map(|p| p.map(|n| n.id)), parts, &device, grads);
+    }
+}
+
+/// The gradient reaching a host op's node, read back, and the device it lives on.
+///
+/// # Panics
+/// If it cannot be read back: the forward checked every shape and the gradient has the
+/// output's, so that is a broken invariant of the op (`what`), and the Backward trait cannot
+/// return an error.
+pub(crate) fn incoming<B, S, const N: usize>(
+    ops: &Ops<S, N>,
+    grads: &mut Gradients,
+    what: &str,
+) -> (Vec<f32>, B::Device)
+where
+    B: Backend,
+    DispatchTensor: DispatchKindConversion<B>,
+{
+    let dy = grads.consume::<B>(&ops.node);
+    let device = dy.device();
+    match host("dy", Tensor::<3>::from_primitive::<B>(dy)) {
+        Ok(v) => (v, device),
+        Err(e) => panic!("{what} backward: {e}"),
     }
 }
 

@@ -5,9 +5,12 @@
 //! direction) as they come out of its linear layers, channels last. Each task takes eight
 //! channels (one AVX2 block) of one batch element, and for each direction gathers their u in
 //! scan order, forms Δ = softplus(b_Δ + W_Δ dt) for them, runs the recurrence and adds y back at
-//! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized, which was
-//! two thirds of the op's time when Burn and the op's host code built them (session 5 laps:
-//! 8–14 ms of 14–20 ms at stride 4).
+//! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized; reading them
+//! back and reordering them on the host was 6–14 ms of the previous op's ~14 ms at stride 4
+//! (session 5 laps), besides Burn's ~2 ms for Δ's projection.
+//!
+//! Every entry point takes the [`Ss2dOrders`] of the map, so that a forward and its backward
+//! build them once.
 //!
 //! The backward lays the inputs out as the kernel's sequences ([`map_sequences`]), runs
 //! [`selective_scan_backward`] and folds the gradients back onto the map, the projections and
@@ -27,6 +30,8 @@ pub const DIRECTIONS: usize = 4;
 /// reversed (the order of `vss::Ss2d`).
 #[derive(Debug, Clone)]
 pub struct Ss2dOrders {
+    height: usize,
+    width: usize,
     pos: [Vec<u32>; DIRECTIONS],
     /// The step at which each direction visits each row-major position.
     step: [Vec<u32>; DIRECTIONS],
@@ -50,7 +55,25 @@ impl Ss2dOrders {
             }
             inv
         });
-        Self { pos, step }
+        Self {
+            height,
+            width,
+            pos,
+            step,
+        }
+    }
+
+    /// Panics unless these are the orders of `shape`'s map: passing another map's orders is a
+    /// programming error, not bad input.
+    fn assert_fits(&self, shape: MapShape) {
+        assert!(
+            (self.height, self.width) == (shape.height, shape.width),
+            "SS2D orders of a {}×{} map given for a {}×{} map",
+            self.height,
+            self.width,
+            shape.height,
+            shape.width
+        );
     }
 
     /// Row-major position of each step of direction `k`.
@@ -270,16 +293,19 @@ fn gather_bc(ord: &Ordered<'_>) -> (Vec<f32>, Vec<f32>) {
 
 /// The forward scan: y [B, L, E], the sum of the four directions' outputs at row-major
 /// positions.
-pub fn map_forward(inp: &MapInputs<'_>) -> Result<Vec<f32>, ScanError> {
+///
+/// # Panics
+/// If `orders` are not those of the inputs' map.
+pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>, ScanError> {
     inp.check()?;
     let s = inp.shape;
+    orders.assert_fits(s);
     let (l, e) = (s.len(), s.channels);
     let mut y = vec![0.0f32; s.batch * l * e];
     if y.is_empty() || s.state == 0 {
         return Ok(y);
     }
-    let orders = Ss2dOrders::new(s.height, s.width);
-    let ord = Ordered::new(inp, &orders);
+    let ord = Ordered::new(inp, orders);
     let (b_seq, c_seq) = gather_bc(&ord);
     let fast = has_avx2();
     // Tasks: eight channels at a time on AVX2, the rest one by one.
@@ -295,9 +321,10 @@ pub fn map_forward(inp: &MapInputs<'_>) -> Result<Vec<f32>, ScanError> {
         }
         tasks.extend((j..e).map(|j| (b, j, 1)));
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = fast;
     let ctx = TaskInputs {
         ord: &ord,
-        orders: &orders,
         b_seq: &b_seq,
         c_seq: &c_seq,
     };
@@ -316,7 +343,6 @@ pub fn map_forward(inp: &MapInputs<'_>) -> Result<Vec<f32>, ScanError> {
 /// What every forward task reads.
 struct TaskInputs<'a> {
     ord: &'a Ordered<'a>,
-    orders: &'a Ss2dOrders,
     b_seq: &'a [f32],
     c_seq: &'a [f32],
 }
@@ -342,7 +368,7 @@ impl TaskInputs<'_> {
             (vec![0.0; l], vec![0.0; l], vec![0.0; l], vec![0.0; n]);
         for k in 0..DIRECTIONS {
             let ke = k * e + j;
-            let pos = self.orders.direction(k);
+            let pos = self.ord.orders.direction(k);
             for t in 0..l {
                 let (row, pr) = self.ord.step(b, k, t);
                 u[t] = row[j];
@@ -390,7 +416,7 @@ impl TaskInputs<'_> {
                 }
             }
             let bias: [f32; BLOCK] = std::array::from_fn(|c| inp.dt_bias[ke + c]);
-            let pos = self.orders.direction(k);
+            let pos = self.ord.orders.direction(k);
             // Fixed-size chunks: the copies become single vector moves, not memcpy calls.
             for (t, (us, ds)) in
                 sc.u.chunks_exact_mut(BLOCK)
@@ -432,12 +458,15 @@ impl TaskInputs<'_> {
 
 /// The four directions laid out as the kernel's sequences ([`ScanBuffers`], Δ after softplus):
 /// what [`map_forward`] scans, materialized, for the backward and for tests.
-pub fn map_sequences(inp: &MapInputs<'_>) -> Result<ScanBuffers, ScanError> {
+///
+/// # Panics
+/// If `orders` are not those of the inputs' map.
+pub fn map_sequences(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<ScanBuffers, ScanError> {
     inp.check()?;
     let s = inp.shape;
-    let (l, e, r) = (s.len(), s.channels, s.rank);
-    let orders = Ss2dOrders::new(s.height, s.width);
-    let ord = Ordered::new(inp, &orders);
+    orders.assert_fits(s);
+    let (l, e) = (s.len(), s.channels);
+    let ord = Ordered::new(inp, orders);
     let seq = s.sequences();
     let mut u = vec![0.0; seq.seq_len()];
     let mut delta = vec![0.0; seq.seq_len()];
@@ -449,15 +478,10 @@ pub fn map_sequences(inp: &MapInputs<'_>) -> Result<ScanBuffers, ScanError> {
             .for_each(|(row, (us, ds))| {
                 let (bk, j) = (row / e, row % e);
                 let (b, k) = (bk / DIRECTIONS, bk % DIRECTIONS);
-                let ke = k * e + j;
-                let w = &inp.dt_weight[ke * r..(ke + 1) * r];
                 for (t, (uo, d)) in us.iter_mut().zip(ds.iter_mut()).enumerate() {
                     let (urow, pr) = ord.step(b, k, t);
                     *uo = urow[j];
-                    *d = w
-                        .iter()
-                        .zip(pr)
-                        .fold(inp.dt_bias[ke], |acc, (w, x)| acc + w * x);
+                    *d = inp.delta_raw(k * e + j, pr);
                 }
                 softplus_in_place(ds);
             });
@@ -475,8 +499,15 @@ pub fn map_sequences(inp: &MapInputs<'_>) -> Result<ScanBuffers, ScanError> {
 }
 
 /// The backward scan: gradients of every input given ∂loss/∂y ([B, L, E]).
-pub fn map_backward(inp: &MapInputs<'_>, dy: &[f32]) -> Result<MapGrads, ScanError> {
-    let seq = map_sequences(inp)?;
+///
+/// # Panics
+/// If `orders` are not those of the inputs' map.
+pub fn map_backward(
+    inp: &MapInputs<'_>,
+    orders: &Ss2dOrders,
+    dy: &[f32],
+) -> Result<MapGrads, ScanError> {
+    let seq = map_sequences(inp, orders)?;
     let s = inp.shape;
     let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
     if dy.len() != inp.u.len() {
@@ -487,7 +518,6 @@ pub fn map_backward(inp: &MapInputs<'_>, dy: &[f32]) -> Result<MapGrads, ScanErr
             shape: seq.shape,
         });
     }
-    let orders = Ss2dOrders::new(s.height, s.width);
     // y sums the directions, so each one's sequence receives the map's gradient.
     let mut dy_seq = vec![0.0; seq.u.len()];
     if l > 0 {
@@ -614,11 +644,11 @@ mod tests {
     fn check_forward(shape: MapShape) {
         let case = random(shape, 7);
         let inp = case.view();
-        let y = map_forward(&inp).unwrap();
-        let seq = map_sequences(&inp).unwrap();
+        let orders = Ss2dOrders::new(shape.height, shape.width);
+        let y = map_forward(&inp, &orders).unwrap();
+        let seq = map_sequences(&inp, &orders).unwrap();
         let ys = selective_scan(&seq.view()).unwrap();
         let (l, e) = (shape.len(), shape.channels);
-        let orders = Ss2dOrders::new(shape.height, shape.width);
         let mut want = vec![0.0f32; y.len()];
         for b in 0..shape.batch {
             for k in 0..DIRECTIONS {
@@ -664,10 +694,14 @@ mod tests {
             rank: 1,
         };
         let case = random(shape, 1);
+        let orders = Ss2dOrders::new(2, 3);
         let mut inp = case.view();
         inp.proj = &inp.proj[1..];
-        assert_eq!(map_forward(&inp).unwrap_err().name, "proj");
+        assert_eq!(map_forward(&inp, &orders).unwrap_err().name, "proj");
         let inp = case.view();
-        assert_eq!(map_backward(&inp, &[0.0; 3]).unwrap_err().name, "dy");
+        assert_eq!(
+            map_backward(&inp, &orders, &[0.0; 3]).unwrap_err().name,
+            "dy"
+        );
     }
 }

@@ -6,12 +6,12 @@ use burn::backend::autodiff::checkpoint::strategy::{
 };
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops};
-use burn::backend::{Backend, DispatchKindConversion, DispatchTensor, TensorMetadata};
+use burn::backend::{Backend, DispatchKindConversion, DispatchTensor};
 use burn::tensor::{Tensor, TensorData};
 
 use crate::model::scan::silu::{silu_grad_in_place, silu_in_place};
 
-use super::{ScanOpError, host, parent, parents, record, register_grads};
+use super::{ScanOpError, host, incoming, parent, parents, record, register_grads};
 
 /// `x·σ(x)` elementwise, differentiable, any shape.
 pub fn silu_op<const D: usize>(x: Tensor<D>) -> Result<Tensor<D>, ScanOpError> {
@@ -71,15 +71,8 @@ where
     type State = Vec<f32>;
 
     fn backward(self, ops: Ops<Vec<f32>, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let dy = grads.consume::<B>(&ops.node);
-        let device = dy.device();
+        let (mut g, device) = incoming::<B, _, 1>(&ops, grads, "SiLU");
         let dims = vec![1, 1, ops.state.len()];
-        // The gradient has the output's shape, which is the input's: a failed read is a broken
-        // invariant, and the Backward trait cannot return it.
-        let mut g = match host("dy", Tensor::<3>::from_primitive::<B>(dy)) {
-            Ok(v) => v,
-            Err(e) => panic!("SiLU backward: {e}"),
-        };
         silu_grad_in_place(&mut g, &ops.state);
         register_grads::<B, 1>(
             ops.parents.map(|p| p.map(|n| n.id)),

@@ -9,13 +9,13 @@ use burn::backend::autodiff::checkpoint::strategy::{
 };
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops};
-use burn::backend::{Backend, DispatchKindConversion, DispatchTensor, TensorMetadata};
+use burn::backend::{Backend, DispatchKindConversion, DispatchTensor};
 use burn::tensor::{Tensor, TensorData};
 
 pub use crate::model::scan::map::DIRECTIONS;
-use crate::model::scan::map::{MapBuffers, MapShape, map_backward, map_forward};
+use crate::model::scan::map::{MapBuffers, MapShape, Ss2dOrders, map_backward, map_forward};
 
-use super::{ScanOpError, host, parent, parents, record, register_grads};
+use super::{ScanOpError, host, incoming, parent, parents, record, register_grads};
 
 /// The six inputs of SS2D's scan as tensors, in the layouts of
 /// [`crate::model::scan::map::MapInputs`].
@@ -119,7 +119,8 @@ pub fn ss2d_scan_op(t: Ss2dTensors) -> Result<Tensor<3>, ScanOpError> {
             host("a", t.a)?,
             host("d", t.d)?,
         ];
-        let y = map_forward(&buffers(shape, raw).view())?;
+        let orders = Ss2dOrders::new(shape.height, shape.width);
+        let y = map_forward(&buffers(shape, raw).view(), &orders)?;
         let dims = [shape.batch, shape.len(), shape.channels];
         return Ok(Tensor::from_data(TensorData::new(y, dims), &device));
     }
@@ -149,12 +150,14 @@ where
         return Ok(None);
     };
     let host = buffers(shape, p.values);
-    let y = map_forward(&host.view())?;
+    // Built once here; the backward reads the same orders.
+    let orders = Ss2dOrders::new(shape.height, shape.width);
+    let y = map_forward(&host.view(), &orders)?;
     let dims = [shape.batch, shape.len(), shape.channels];
     Ok(Some(record::<B, C, _, 6>(
         Ss2dBackward,
         p.guards,
-        host,
+        (host, orders),
         y,
         dims,
         &p.device,
@@ -170,19 +173,20 @@ where
     B: Backend,
     DispatchTensor: DispatchKindConversion<B>,
 {
-    type State = MapBuffers;
+    /// The inputs on the host and the map's scan orders.
+    type State = (MapBuffers, Ss2dOrders);
 
-    fn backward(self, ops: Ops<MapBuffers, 6>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let dy = grads.consume::<B>(&ops.node);
-        let device = dy.device();
-        let host_in = ops.state;
-        // The forward checked every shape and the gradient has y's shape, so failures here are
-        // broken invariants of this module, not bad input; the Backward trait cannot return them.
-        let dy = match host("dy", Tensor::<3>::from_primitive::<B>(dy)) {
-            Ok(v) => v,
-            Err(e) => panic!("SS2D scan backward: {e}"),
-        };
-        let g = match map_backward(&host_in.view(), &dy) {
+    fn backward(
+        self,
+        ops: Ops<(MapBuffers, Ss2dOrders), 6>,
+        grads: &mut Gradients,
+        _: &mut Checkpointer,
+    ) {
+        let (dy, device) = incoming::<B, _, 6>(&ops, grads, "SS2D scan");
+        let (host_in, orders) = &ops.state;
+        // The forward checked every shape and the gradient has y's shape, so a failure here is
+        // a broken invariant of this module; the Backward trait cannot return it.
+        let g = match map_backward(&host_in.view(), orders, &dy) {
             Ok(g) => g,
             Err(e) => panic!("SS2D scan backward: {e}"),
         };

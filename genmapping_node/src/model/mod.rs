@@ -4,6 +4,7 @@
 //! inputs and [`MapModel`], the plain-data face the pipeline calls.
 
 pub mod config;
+pub mod conv;
 pub mod gather;
 pub mod head;
 pub mod infer;

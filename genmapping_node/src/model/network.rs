@@ -12,6 +12,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelError;
 use super::config::{DEEPEST_STRIDE, FEATURE_STRIDE, NetworkConfig};
+use super::conv::{Epilogue, HostConv, conv2d, read_maps};
 use super::gather::BevGather;
 use super::head::{HeadWeights, head_forward};
 use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
@@ -297,10 +298,15 @@ impl GenMapping {
 
         // Principal encoder, channels last, over the IPM image or the baseline's placed patches.
         let mut pv_logits = None;
+        // On a plain device the convolutions of the embedding and the two auxiliary branches
+        // run on the host (`super::conv`); under autodiff, as Burn ops.
+        let host = !input.ipm.device().is_autodiff();
         let x = match (&self.patch_embed, &self.view) {
+            (Some(embed), _) if host => embed_host(embed, input.ipm, [pr, pc])?,
             (Some(embed), _) => embed.forward(pad(input.ipm)).permute([0, 2, 3, 1]),
             (None, Some(view)) => {
-                let (bev, logits) = view.forward(input.images.clone(), &input.feature_ipm, with_pv);
+                let (bev, logits) =
+                    view.forward(input.images.clone(), &input.feature_ipm, with_pv)?;
                 pv_logits = logits;
                 // The placement grid is at stride 4 like the embedding; pad it likewise.
                 let [_, _, r, c] = bev.dims();
@@ -329,17 +335,18 @@ impl GenMapping {
         let mut deep = x.permute([0, 3, 1, 2]);
         let [_, _, dh, dw] = deep.dims();
         if let (Some(prior), Some(cb)) = (&self.prior, &self.prior_merge) {
-            let f_o = prior.forward(pad(input.osm));
+            let f_o = if host {
+                prior.forward_host(input.osm, [pr, pc])?
+            } else {
+                prior.forward(pad(input.osm))
+            };
             deep = cb.forward(deep + f_o);
         }
         if let Some(pv) = &self.perspective {
-            let features = if with_pv {
-                let out = pv.branch.forward(input.images);
-                pv_logits = Some(out.logits);
-                out.features
-            } else {
-                pv.branch.encode(input.images)
-            };
+            let features = pv.branch.encode(input.images)?;
+            if with_pv {
+                pv_logits = Some(pv.branch.decode(features.clone()));
+            }
             let f_pv = input.feature_ipm.apply(features); // [B, C_pv, rows/8, cols/8]
             let pool = DEEPEST_STRIDE / FEATURE_STRIDE;
             let pooled = avg_pool2d(f_pv, AvgPoolOptions::new([pool, pool]));
@@ -435,6 +442,27 @@ impl GenMapping {
             &device,
         ))
     }
+}
+
+/// The patch embedding of the IPM image on the host, channels last [B, H/4, W/4, dim]: the
+/// padding to `padded` rows and columns (zeros below and to the right) is the convolution's.
+fn embed_host(embed: &Conv2d, ipm: Tensor<4>, padded: [usize; 2]) -> Result<Tensor<4>, ModelError> {
+    let device = ipm.device();
+    let [_, _, h, w] = ipm.dims();
+    let mut hc = HostConv::read(embed, "patch embedding")?;
+    hc.shape.padding[2] += padded[0].saturating_sub(h);
+    hc.shape.padding[3] += padded[1].saturating_sub(w);
+    let x = read_maps(ipm, "IPM image")?;
+    if hc.shape.output(x.h, x.w).is_none() {
+        return Err(ModelError::Input(format!(
+            "IPM image {h}×{w} is smaller than a patch"
+        )));
+    }
+    let y = conv2d(&x, &hc.weights(), &Epilogue::default());
+    Ok(Tensor::from_data(
+        TensorData::new(y.to_nhwc(), [y.n, y.h, y.w, y.c]),
+        &device,
+    ))
 }
 
 /// Parameter counts of the network and of each branch.

@@ -14,6 +14,12 @@ use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, PaddingConfig
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+use super::ModelError;
+use super::conv::{
+    Epilogue, HostConv, RowMaps, conv2d, conv2d_into, maps_tensor, max_pool2_into, read_batch_norm,
+    read_maps,
+};
+
 /// Configuration of a [`NonBottleneck1d`] block.
 #[derive(Config, Debug)]
 pub struct NonBottleneck1dConfig {
@@ -93,6 +99,37 @@ impl NonBottleneck1d {
         let y = self.bn2.forward(self.conv2_h.forward(y));
         relu(self.dropout.forward(y) + x)
     }
+
+    /// [`Self::forward`] at inference on host maps (dropout is the identity there).
+    ///
+    /// # Errors
+    /// A failed read-back of the weights.
+    pub fn forward_host(&self, x: &RowMaps) -> Result<RowMaps, ModelError> {
+        let name = "ERFNet non-bottleneck-1D";
+        let [c1v, c1h, c2v, c2h] = [&self.conv1_v, &self.conv1_h, &self.conv2_v, &self.conv2_h]
+            .map(|c| HostConv::read(c, name));
+        let (bn1, bn2) = (
+            read_batch_norm(&self.bn1, name)?,
+            read_batch_norm(&self.bn2, name)?,
+        );
+        let relu = Epilogue {
+            relu: true,
+            ..Epilogue::default()
+        };
+        let y = conv2d(x, &c1v?.weights(), &relu);
+        let norm1 = Epilogue {
+            affine: Some(&bn1),
+            ..relu
+        };
+        let y = conv2d(&y, &c1h?.weights(), &norm1);
+        let y = conv2d(&y, &c2v?.weights(), &relu);
+        let last = Epilogue {
+            affine: Some(&bn2),
+            residual: Some(x),
+            ..relu
+        };
+        Ok(conv2d(&y, &c2h?.weights(), &last))
+    }
 }
 
 /// Configuration of a [`Downsampler`].
@@ -141,6 +178,34 @@ impl Downsampler {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let y = Tensor::cat(vec![self.conv.forward(x.clone()), self.pool.forward(x)], 1);
         relu(self.bn.forward(y))
+    }
+
+    /// [`Self::forward`] at inference on host maps: the conv and the pool write their
+    /// channels of one output, each with its part of the norm and the ReLU.
+    ///
+    /// # Errors
+    /// An odd-sized input or a failed read-back of the weights.
+    pub fn forward_host(&self, x: &RowMaps) -> Result<RowMaps, ModelError> {
+        if !x.h.is_multiple_of(2) || !x.w.is_multiple_of(2) {
+            return Err(ModelError::Input(format!(
+                "ERFNet downsampler needs an even-sized input, got {}×{}",
+                x.h, x.w
+            )));
+        }
+        let name = "ERFNet downsampler";
+        let conv = HostConv::read(&self.conv, name)?;
+        let bn = read_batch_norm(&self.bn, name)?;
+        let (made, kept) = (conv.cout, x.c);
+        let mut out = RowMaps::zeros(x.n, made + kept, x.h / 2, x.w / 2);
+        let (bn_conv, bn_pool) = (bn.slice(0, made), bn.slice(made, kept));
+        let epi = |affine| Epilogue {
+            affine: Some(affine),
+            relu: true,
+            ..Epilogue::default()
+        };
+        conv2d_into(x, &conv.weights(), &epi(&bn_conv), &mut out, 0);
+        max_pool2_into(x, &epi(&bn_pool), &mut out, made);
+        Ok(out)
     }
 }
 
@@ -282,12 +347,42 @@ impl PerspectiveBranch {
     ///
     /// - input `images`: [B, cams, 3, H, W], H and W multiples of 8, any number of cameras
     /// - output: features [B, cams, C₃, H/8, W/8] and logits [B, cams, classes, H, W]
-    pub fn forward(&self, images: Tensor<5>) -> PerspectiveOutput {
+    ///
+    /// # Errors
+    /// On a plain device, as [`Self::encode_host`].
+    pub fn forward(&self, images: Tensor<5>) -> Result<PerspectiveOutput, ModelError> {
+        let features = self.encode(images)?;
+        let logits = self.decode(features.clone());
+        Ok(PerspectiveOutput { features, logits })
+    }
+
+    /// The deep features `F_pv` alone, [B, cams, widths[2], H/8, W/8]: inference needs no
+    /// `M_pv`, so the decoder is skipped. On a plain device the encoder runs on the host
+    /// ([`Self::encode_host`]), under autodiff as Burn ops ([`Self::encode_ops`]).
+    ///
+    /// # Errors
+    /// On a plain device, as [`Self::encode_host`].
+    pub fn encode(&self, images: Tensor<5>) -> Result<Tensor<5>, ModelError> {
+        if images.device().is_autodiff() {
+            Ok(self.encode_ops(images))
+        } else {
+            self.encode_host(images)
+        }
+    }
+
+    /// [`Self::encode`] as Burn ops.
+    pub fn encode_ops(&self, images: Tensor<5>) -> Tensor<5> {
         let [b, cams, c, h, w] = images.dims();
         // Cameras become batch entries: one pass, the same weights for all.
         let x = self.encode_batch(images.reshape([b * cams, c, h, w]));
-        let features = x.clone();
-        let mut x = x;
+        let [_, cf, hf, wf] = x.dims();
+        x.reshape([b, cams, cf, hf, wf])
+    }
+
+    /// The road-map logits `M_pv` [B, cams, classes, H, W] of the features `F_pv`.
+    pub fn decode(&self, features: Tensor<5>) -> Tensor<5> {
+        let [b, cams, cf, hf, wf] = features.dims();
+        let mut x = features.reshape([b * cams, cf, hf, wf]);
         for (i, up) in self.up.iter().enumerate() {
             x = up.forward(x);
             for blk in &self.decoder_blocks[2 * i..2 * i + 2] {
@@ -295,21 +390,33 @@ impl PerspectiveBranch {
             }
         }
         let logits = self.output.forward(x);
-        let [_, cf, hf, wf] = features.dims();
         let [_, cl, hl, wl] = logits.dims();
-        PerspectiveOutput {
-            features: features.reshape([b, cams, cf, hf, wf]),
-            logits: logits.reshape([b, cams, cl, hl, wl]),
-        }
+        logits.reshape([b, cams, cl, hl, wl])
     }
 
-    /// The deep features `F_pv` alone, [B, cams, widths[2], H/8, W/8]: inference needs no
-    /// `M_pv`, so the decoder is skipped.
-    pub fn encode(&self, images: Tensor<5>) -> Tensor<5> {
+    /// [`Self::encode`] at inference on host buffers: the same values without Burn's
+    /// convolutions (see [`super::conv`]).
+    ///
+    /// # Errors
+    /// Image sizes that are not multiples of 8, or a failed read-back.
+    pub fn encode_host(&self, images: Tensor<5>) -> Result<Tensor<5>, ModelError> {
         let [b, cams, c, h, w] = images.dims();
-        let x = self.encode_batch(images.reshape([b * cams, c, h, w]));
-        let [_, cf, hf, wf] = x.dims();
-        x.reshape([b, cams, cf, hf, wf])
+        let device = images.device();
+        let mut x = read_maps(images.reshape([b * cams, c, h, w]), "camera images")?;
+        let [d0, d1, d2] = [0, 1, 2].map(|i| self.down.get(i));
+        let (Some(d0), Some(d1), Some(d2)) = (d0, d1, d2) else {
+            return Err(ModelError::Input("ERFNet needs three downsamplers".into()));
+        };
+        x = d1.forward_host(&d0.forward_host(&x)?)?;
+        for blk in &self.stage2 {
+            x = blk.forward_host(&x)?;
+        }
+        x = d2.forward_host(&x)?;
+        for blk in &self.stage3 {
+            x = blk.forward_host(&x)?;
+        }
+        let (cf, hf, wf) = (x.c, x.h, x.w);
+        Ok(maps_tensor(&x, &device).reshape([b, cams, cf, hf, wf]))
     }
 
     /// The encoder over [B·cams, 3, H, W].
@@ -345,7 +452,7 @@ mod tests {
         let branch = small().init(&device);
         for cams in [6, 7] {
             let x = Tensor::<5>::random([1, cams, 3, 16, 40], Distribution::Default, &device);
-            let out = branch.forward(x);
+            let out = branch.forward(x).unwrap();
             assert_eq!(out.features.dims(), [1, cams, 16, 2, 5]);
             assert_eq!(out.logits.dims(), [1, cams, 2, 16, 40]);
         }
@@ -359,12 +466,47 @@ mod tests {
         let branch = small().init(&device);
         let img = Tensor::<5>::random([1, 1, 3, 16, 16], Distribution::Default, &device);
         let other = Tensor::<5>::random([1, 1, 3, 16, 16], Distribution::Default, &device);
-        let out = branch.forward(Tensor::cat(vec![img.clone(), other, img], 1));
+        let out = branch
+            .forward(Tensor::cat(vec![img.clone(), other, img], 1))
+            .unwrap();
         let diff = (out.logits.clone().narrow(1, 0, 1) - out.logits.narrow(1, 2, 1))
             .abs()
             .max()
             .into_scalar::<f32>();
         assert!(diff == 0.0, "camera 0 and 2 differ by {diff}");
+    }
+
+    #[test]
+    fn host_encoder_is_the_burn_encoder() {
+        let device = Device::default();
+        let mut branch = PerspectiveBranchConfig::new()
+            .with_widths([5, 9, 14])
+            .with_stage2_blocks(2)
+            .with_stage3_dilations(vec![2, 4])
+            .init(&device);
+        // Norms away from their initial statistics, as in trained weights.
+        let mut norms: Vec<&mut BatchNorm> = branch.down.iter_mut().map(|d| &mut d.bn).collect();
+        for blk in branch.stage2.iter_mut().chain(branch.stage3.iter_mut()) {
+            norms.push(&mut blk.bn1);
+            norms.push(&mut blk.bn2);
+        }
+        for bn in norms {
+            let [c] = bn.gamma.dims();
+            let r =
+                |lo: f64, hi: f64| Tensor::<1>::random([c], Distribution::Uniform(lo, hi), &device);
+            bn.gamma = burn::module::Param::from_tensor(r(0.5, 1.5));
+            bn.beta = burn::module::Param::from_tensor(r(-0.5, 0.5));
+            bn.running_mean = burn::module::RunningState::new(r(-0.3, 0.3));
+            bn.running_var = burn::module::RunningState::new(r(0.2, 2.0));
+        }
+        let x = Tensor::<5>::random([2, 3, 3, 16, 40], Distribution::Default, &device);
+        let want = branch.encode_ops(x.clone());
+        let got = branch.encode(x).unwrap();
+        assert_eq!(got.dims(), [2, 3, 14, 2, 5]);
+        let diff = (got - want).abs().max().into_scalar::<f32>();
+        assert!(diff < 1e-4, "host and Burn encoder differ by {diff}");
+        let odd = Tensor::<5>::random([1, 1, 3, 12, 20], Distribution::Default, &device);
+        assert!(branch.encode(odd).is_err());
     }
 
     #[test]

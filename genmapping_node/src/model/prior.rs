@@ -11,6 +11,9 @@ use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+use super::ModelError;
+use super::conv::{Epilogue, HostConv, conv2d, maps_tensor, read_batch_norm, read_maps};
+
 /// Configuration of the [`PriorBranch`].
 #[derive(Config, Debug)]
 pub struct PriorBranchConfig {
@@ -83,6 +86,56 @@ impl PriorBranch {
         }
         self.d4_norm.forward(x)
     }
+
+    /// [`Self::forward`] on host buffers, for inference: `osm` [B, C_osm, h, w] unpadded,
+    /// `padded` the rows and columns `Pad` would give it (zeros below and to the right, which
+    /// the first convolution's padding supplies).
+    ///
+    /// # Errors
+    /// A raster larger than `padded`, or a failed read-back.
+    pub fn forward_host(
+        &self,
+        osm: Tensor<4>,
+        padded: [usize; 2],
+    ) -> Result<Tensor<4>, ModelError> {
+        let device = osm.device();
+        let [_, _, h, w] = osm.dims();
+        let (Some(extra_rows), Some(extra_cols)) =
+            (padded[0].checked_sub(h), padded[1].checked_sub(w))
+        else {
+            return Err(ModelError::Input(format!(
+                "OSM raster {h}×{w} is larger than its padded size {padded:?}"
+            )));
+        };
+        let mut x = read_maps(osm, "OSM raster")?;
+        let norm8 = read_batch_norm(&self.d8_norm, "prior L_d8 norm")?;
+        let norm4 = read_batch_norm(&self.d4_norm, "prior L_d4 norm")?;
+        let last8 = self.d8_convs.len().saturating_sub(1);
+        let last4 = self.d8_convs.len() + self.d4_convs.len().saturating_sub(1);
+        for (i, conv) in self.d8_convs.iter().chain(&self.d4_convs).enumerate() {
+            let mut hc = HostConv::read(conv, "prior conv")?;
+            if i == 0 {
+                hc.shape.padding[2] += extra_rows;
+                hc.shape.padding[3] += extra_cols;
+            }
+            // Each unit's BatchNorm follows its last conv's ReLU.
+            let affine = if i == last8 {
+                Some(&norm8)
+            } else if i == last4 {
+                Some(&norm4)
+            } else {
+                None
+            };
+            let epi = Epilogue {
+                relu_first: affine.is_some(),
+                affine,
+                residual: None,
+                relu: affine.is_none(),
+            };
+            x = conv2d(&x, &hc.weights(), &epi);
+        }
+        Ok(maps_tensor(&x, &device))
+    }
 }
 
 #[cfg(test)]
@@ -99,5 +152,34 @@ mod tests {
             .init(&device);
         let osm = Tensor::<4>::random([2, 1, 224, 416], Distribution::Default, &device);
         assert_eq!(branch.forward(osm).dims(), [2, 12, 7, 13]);
+    }
+
+    #[test]
+    fn host_forward_is_the_burn_forward_of_the_padded_raster() {
+        let device = Device::default();
+        let mut branch = PriorBranchConfig::new()
+            .with_d8([3, 6, 8])
+            .with_d4([9, 12, 10])
+            .init(&device);
+        // Norms away from their initial statistics, as in trained weights.
+        for bn in [&mut branch.d8_norm, &mut branch.d4_norm] {
+            let [c] = bn.gamma.dims();
+            let r =
+                |lo: f64, hi: f64| Tensor::<1>::random([c], Distribution::Uniform(lo, hi), &device);
+            bn.gamma = burn::module::Param::from_tensor(r(0.5, 1.5));
+            bn.beta = burn::module::Param::from_tensor(r(-0.5, 0.5));
+            bn.running_mean = burn::module::RunningState::new(r(-0.3, 0.3));
+            bn.running_var = burn::module::RunningState::new(r(0.2, 2.0));
+        }
+        let osm = Tensor::<4>::random([2, 1, 50, 90], Distribution::Bernoulli(0.2), &device);
+        let padded = osm
+            .clone()
+            .pad((0, 6, 0, 14), burn::tensor::ops::PadMode::Constant(0.0));
+        let want = branch.forward(padded);
+        let got = branch.forward_host(osm.clone(), [64, 96]).unwrap();
+        assert_eq!(got.dims(), [2, 10, 2, 3]);
+        let diff = (got - want).abs().max().into_scalar::<f32>();
+        assert!(diff < 1e-4, "host and Burn prior differ by {diff}");
+        assert!(branch.forward_host(osm, [48, 96]).is_err());
     }
 }

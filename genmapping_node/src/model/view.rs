@@ -10,6 +10,7 @@ use burn::tensor::Device;
 use burn::tensor::Tensor;
 use burn::tensor::activation::relu;
 
+use super::ModelError;
 use super::config::MlpViewConfig;
 use super::gather::BevGather;
 use super::perspective::PerspectiveBranch;
@@ -60,23 +61,22 @@ impl MlpView {
     /// - `images`: [B, cams, 3, h, w]; `placement`: the rig's [`placement`] table as a gather
     /// - returns the placed BEV features [B, C, rows, cols] on the placement grid, and with
     ///   `pv_logits` the perspective branch's `M_pv` logits (training needs them, inference not)
+    ///
+    /// # Errors
+    /// As [`PerspectiveBranch::encode`].
     pub fn forward(
         &self,
         images: Tensor<5>,
         placement: &BevGather,
         pv_logits: bool,
-    ) -> (Tensor<4>, Option<Tensor<5>>) {
-        let (features, logits) = if pv_logits {
-            let out = self.branch.forward(images);
-            (out.features, Some(out.logits))
-        } else {
-            (self.branch.encode(images), None)
-        };
+    ) -> Result<(Tensor<4>, Option<Tensor<5>>), ModelError> {
+        let features = self.branch.encode(images)?;
+        let logits = pv_logits.then(|| self.branch.decode(features.clone()));
         let [b, cams, c, h, w] = features.dims();
         let flat = features.reshape([b * cams * c, h * w]);
         let patch = relu(self.fc2.forward(relu(self.fc1.forward(flat))));
         let patch = patch.reshape([b, cams, c, self.patch_rows, self.patch_cols]);
-        (placement.apply(patch), logits)
+        Ok((placement.apply(patch), logits))
     }
 }
 

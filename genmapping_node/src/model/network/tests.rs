@@ -112,8 +112,8 @@ fn a_rig_change_changes_the_feature_ipm_and_nothing_else() {
     let b = to_network_input(&[&inputs(&cfg, &moved, &imgs, 160, 90)], &device);
     let pv = &net.perspective.as_ref().unwrap().branch;
     // The perspective branch works in camera space: identical features for both rigs.
-    let fa = pv.forward(a.images.clone()).features;
-    let fb = pv.forward(b.images.clone()).features;
+    let fa = pv.forward(a.images.clone()).unwrap().features;
+    let fb = pv.forward(b.images.clone()).unwrap().features;
     assert_eq!(
         (fa.clone() - fb).abs().max().into_scalar::<f32>(),
         0.0,

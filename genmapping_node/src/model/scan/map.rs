@@ -417,20 +417,20 @@ impl TaskInputs<'_> {
             }
             let bias: [f32; BLOCK] = std::array::from_fn(|c| inp.dt_bias[ke + c]);
             let pos = self.ord.orders.direction(k);
-            // Fixed-size chunks: the copies become single vector moves, not memcpy calls.
-            for (t, (us, ds)) in
-                sc.u.chunks_exact_mut(BLOCK)
-                    .zip(sc.delta.chunks_exact_mut(BLOCK))
-                    .enumerate()
-            {
+            // Fixed-size arrays: the copies become single vector moves, not memcpy calls, and
+            // Δ's eight lanes one vector (as slices of run-time length they stayed scalar).
+            let (us, _) = sc.u.as_chunks_mut::<BLOCK>();
+            let (ds, _) = sc.delta.as_chunks_mut::<BLOCK>();
+            for (t, (us, ds)) in us.iter_mut().zip(ds.iter_mut()).enumerate() {
                 let (row, pr) = self.ord.step(b, k, t);
                 us.copy_from_slice(&row[j..j + BLOCK]);
-                ds.copy_from_slice(&bias);
+                let mut d = bias;
                 for (wq, &x) in w.iter().zip(&pr[..r]) {
-                    for (d, wc) in ds.iter_mut().zip(wq) {
+                    for (d, wc) in d.iter_mut().zip(wq) {
                         *d += wc * x;
                     }
                 }
+                *ds = d;
             }
             softplus_in_place(&mut sc.delta);
             let group = (b * DIRECTIONS + k) * l * n;
@@ -445,9 +445,9 @@ impl TaskInputs<'_> {
                     &mut sc,
                 )
             };
-            for (&p, ys) in pos.iter().zip(sc.out.chunks_exact(BLOCK)) {
-                let acc = &mut out[p as usize * BLOCK..(p as usize + 1) * BLOCK];
-                for (a, v) in acc.iter_mut().zip(ys) {
+            let (acc, _) = out.as_chunks_mut::<BLOCK>();
+            for (&p, ys) in pos.iter().zip(sc.out.as_chunks::<BLOCK>().0) {
+                for (a, v) in acc[p as usize].iter_mut().zip(ys) {
                     *a += v;
                 }
             }

@@ -275,19 +275,13 @@ pub fn conv2d_into(
         );
         return;
     }
-    // Tap-major weights: for each (ci, ky, kx) the C_out weights one input row multiplies.
-    let mut taps = vec![0.0f32; cw.weight.len()];
-    for co in 0..cout {
-        for t in 0..cin * kh * kw {
-            taps[t * cout + co] = cw.weight[co * cin * kh * kw + t];
-        }
-    }
+    let plan = RowPlan::new(x, cw);
     out.data.par_chunks_mut(oc * wo).enumerate().for_each_init(
         || vec![0.0f32; wo],
         |tmp, (i, block)| {
             let (b, oy) = (i / ho, i % ho);
             let dst = &mut block[offset * wo..(offset + cout) * wo];
-            conv_row(x, cw, &taps, b, oy, dst, tmp);
+            plan.row(b, oy, dst, tmp);
             finish(dst, wo, bias, epi, b, oy);
         },
     );
@@ -415,87 +409,86 @@ fn check_epilogue(epi: &Epilogue<'_>, c: usize, n: usize, h: usize, w: usize) {
     );
 }
 
-/// One output row of every output channel into `dst` (`[C_out, W_out]`).
-fn conv_row(
-    x: &RowMaps,
-    cw: &ConvWeights<'_>,
-    taps: &[f32],
-    b: usize,
-    oy: usize,
-    dst: &mut [f32],
-    tmp: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if super::scan::has_avx2() {
-        // SAFETY: the CPU has AVX2 and FMA.
-        unsafe { conv_row_avx2(x, cw, taps, b, oy, dst, tmp) };
-        return;
+/// The row kernel of one convolution: each output row of every output channel accumulated
+/// from gathered input rows, vectorised over the columns, four channels per pass.
+struct RowPlan<'a> {
+    x: &'a RowMaps,
+    cw: &'a ConvWeights<'a>,
+    /// Tap-major weights: for each (ci, ky, kx) the C_out weights one input row multiplies.
+    taps: Vec<f32>,
+}
+
+impl<'a> RowPlan<'a> {
+    fn new(x: &'a RowMaps, cw: &'a ConvWeights<'a>) -> Self {
+        let k = cw.cin * cw.shape.kernel[0] * cw.shape.kernel[1];
+        let mut taps = vec![0.0f32; cw.weight.len()];
+        for co in 0..cw.cout {
+            for t in 0..k {
+                taps[t * cw.cout + co] = cw.weight[co * k + t];
+            }
+        }
+        Self { x, cw, taps }
     }
-    conv_row_body(x, cw, taps, b, oy, dst, tmp);
-}
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn conv_row_avx2(
-    x: &RowMaps,
-    cw: &ConvWeights<'_>,
-    taps: &[f32],
-    b: usize,
-    oy: usize,
-    dst: &mut [f32],
-    tmp: &mut [f32],
-) {
-    conv_row_body(x, cw, taps, b, oy, dst, tmp);
-}
+    /// Output row `oy` of image b, every channel, into `dst` (`[C_out, W_out]`).
+    fn row(&self, b: usize, oy: usize, dst: &mut [f32], tmp: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if super::scan::has_avx2() {
+            // SAFETY: the CPU has AVX2 and FMA.
+            unsafe { self.row_avx2(b, oy, dst, tmp) };
+            return;
+        }
+        self.row_body(b, oy, dst, tmp);
+    }
 
-#[inline(always)]
-fn conv_row_body(
-    x: &RowMaps,
-    cw: &ConvWeights<'_>,
-    taps: &[f32],
-    b: usize,
-    oy: usize,
-    dst: &mut [f32],
-    tmp: &mut [f32],
-) {
-    let s = &cw.shape;
-    let ([kh, kw], [sy, sx], [dy, dx]) = (s.kernel, s.stride, s.dilation);
-    let (pt, pl) = (s.padding[0], s.padding[1]);
-    let (cout, wo) = (cw.cout, tmp.len());
-    dst.fill(0.0);
-    for ci in 0..cw.cin {
-        for ky in 0..kh {
-            // Rows in the padding contribute nothing.
-            let Some(iy) = (oy * sy + ky * dy).checked_sub(pt).filter(|&y| y < x.h) else {
-                continue;
-            };
-            let row = x.row(b, iy, ci);
-            for kx in 0..kw {
-                gather(row, sx, (kx * dx) as isize - pl as isize, tmp);
-                let ws = &taps[((ci * kh + ky) * kw + kx) * cout..][..cout];
-                // Four output channels per pass over the gathered row: a quarter of the loads.
-                let mut quads = dst.chunks_exact_mut(4 * wo);
-                let mut wq = ws.chunks_exact(4);
-                for (d, w) in (&mut quads).zip(&mut wq) {
-                    let (d0, rest) = d.split_at_mut(wo);
-                    let (d1, rest) = rest.split_at_mut(wo);
-                    let (d2, d3) = rest.split_at_mut(wo);
-                    let (w0, w1, w2, w3) = (w[0], w[1], w[2], w[3]);
-                    for i in 0..wo {
-                        let t = tmp[i];
-                        d0[i] += w0 * t;
-                        d1[i] += w1 * t;
-                        d2[i] += w2 * t;
-                        d3[i] += w3 * t;
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn row_avx2(&self, b: usize, oy: usize, dst: &mut [f32], tmp: &mut [f32]) {
+        self.row_body(b, oy, dst, tmp);
+    }
+
+    #[inline(always)]
+    fn row_body(&self, b: usize, oy: usize, dst: &mut [f32], tmp: &mut [f32]) {
+        let (x, cw, taps) = (self.x, self.cw, &self.taps);
+        let s = &cw.shape;
+        let ([kh, kw], [sy, sx], [dy, dx]) = (s.kernel, s.stride, s.dilation);
+        let (pt, pl) = (s.padding[0], s.padding[1]);
+        let (cout, wo) = (cw.cout, tmp.len());
+        dst.fill(0.0);
+        for ci in 0..cw.cin {
+            for ky in 0..kh {
+                // Rows in the padding contribute nothing.
+                let Some(iy) = (oy * sy + ky * dy).checked_sub(pt).filter(|&y| y < x.h) else {
+                    continue;
+                };
+                let row = x.row(b, iy, ci);
+                for kx in 0..kw {
+                    gather(row, sx, (kx * dx) as isize - pl as isize, tmp);
+                    let ws = &taps[((ci * kh + ky) * kw + kx) * cout..][..cout];
+                    // Four output channels per pass over the gathered row: a quarter of the loads.
+                    let mut quads = dst.chunks_exact_mut(4 * wo);
+                    let mut wq = ws.chunks_exact(4);
+                    for (d, w) in (&mut quads).zip(&mut wq) {
+                        let (d0, rest) = d.split_at_mut(wo);
+                        let (d1, rest) = rest.split_at_mut(wo);
+                        let (d2, d3) = rest.split_at_mut(wo);
+                        let (w0, w1, w2, w3) = (w[0], w[1], w[2], w[3]);
+                        for i in 0..wo {
+                            let t = tmp[i];
+                            d0[i] += w0 * t;
+                            d1[i] += w1 * t;
+                            d2[i] += w2 * t;
+                            d3[i] += w3 * t;
+                        }
                     }
-                }
-                for (d, &w) in quads
-                    .into_remainder()
-                    .chunks_exact_mut(wo)
-                    .zip(wq.remainder())
-                {
-                    for (d, &t) in d.iter_mut().zip(tmp.iter()) {
-                        *d += w * t;
+                    for (d, &w) in quads
+                        .into_remainder()
+                        .chunks_exact_mut(wo)
+                        .zip(wq.remainder())
+                    {
+                        for (d, &t) in d.iter_mut().zip(tmp.iter()) {
+                            *d += w * t;
+                        }
                     }
                 }
             }
@@ -702,7 +695,7 @@ fn read_vec<const D: usize>(t: Tensor<D>, name: &str) -> Result<Vec<f32>, ModelE
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -883,6 +876,20 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Moves a BatchNorm's parameters and statistics away from their initial values, as in
+    /// trained weights, so that tests of the host paths see every term of the norm.
+    pub(crate) fn trained_like(bn: &mut BatchNorm) {
+        let [c] = bn.gamma.dims();
+        let device = bn.gamma.device();
+        let r = |lo: f64, hi: f64| {
+            Tensor::<1>::random([c], burn::tensor::Distribution::Uniform(lo, hi), &device)
+        };
+        bn.gamma = burn::module::Param::from_tensor(r(0.5, 1.5));
+        bn.beta = burn::module::Param::from_tensor(r(-0.5, 0.5));
+        bn.running_mean = burn::module::RunningState::new(r(-0.3, 0.3));
+        bn.running_var = burn::module::RunningState::new(r(0.2, 2.0));
     }
 
     #[test]

@@ -491,13 +491,7 @@ mod tests {
             norms.push(&mut blk.bn2);
         }
         for bn in norms {
-            let [c] = bn.gamma.dims();
-            let r =
-                |lo: f64, hi: f64| Tensor::<1>::random([c], Distribution::Uniform(lo, hi), &device);
-            bn.gamma = burn::module::Param::from_tensor(r(0.5, 1.5));
-            bn.beta = burn::module::Param::from_tensor(r(-0.5, 0.5));
-            bn.running_mean = burn::module::RunningState::new(r(-0.3, 0.3));
-            bn.running_var = burn::module::RunningState::new(r(0.2, 2.0));
+            crate::model::conv::tests::trained_like(bn);
         }
         let x = Tensor::<5>::random([2, 3, 3, 16, 40], Distribution::Default, &device);
         let want = branch.encode_ops(x.clone());

@@ -163,13 +163,7 @@ mod tests {
             .init(&device);
         // Norms away from their initial statistics, as in trained weights.
         for bn in [&mut branch.d8_norm, &mut branch.d4_norm] {
-            let [c] = bn.gamma.dims();
-            let r =
-                |lo: f64, hi: f64| Tensor::<1>::random([c], Distribution::Uniform(lo, hi), &device);
-            bn.gamma = burn::module::Param::from_tensor(r(0.5, 1.5));
-            bn.beta = burn::module::Param::from_tensor(r(-0.5, 0.5));
-            bn.running_mean = burn::module::RunningState::new(r(-0.3, 0.3));
-            bn.running_var = burn::module::RunningState::new(r(0.2, 2.0));
+            crate::model::conv::tests::trained_like(bn);
         }
         let osm = Tensor::<4>::random([2, 1, 50, 90], Distribution::Bernoulli(0.2), &device);
         let padded = osm

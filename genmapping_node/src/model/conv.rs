@@ -336,19 +336,26 @@ impl<'a> PixelPlan<'a> {
         let ([kh, kw], [sy, sx], [dy, dx]) = (s.kernel, s.stride, s.dilation);
         let (pt, pl) = (s.padding[0], s.padding[1]);
         let k = self.taps_len();
-        patch.fill(0.0);
-        let mut tmp = vec![0.0f32; self.wo];
-        for ci in 0..self.cw.cin {
-            for ky in 0..kh {
-                let Some(iy) = (oy * sy + ky * dy).checked_sub(pt).filter(|&y| y < x.h) else {
-                    continue;
-                };
-                let row = x.row(b, iy, ci);
-                for kx in 0..kw {
-                    let t = (ci * kh + ky) * kw + kx;
-                    gather(row, sx, (kx * dx) as isize - pl as isize, &mut tmp);
-                    for (o, &v) in tmp.iter().enumerate() {
-                        patch[((o / PX_BLOCK) * k + t) * PX_BLOCK + o % PX_BLOCK] = v;
+        // Block by block of PX_BLOCK columns, tap by tap: the writes are sequential and every
+        // value is written (zeros in the padding and past the last column).
+        for (pb, dst) in patch.chunks_exact_mut(k * PX_BLOCK).enumerate() {
+            let mut taps = dst.as_chunks_mut::<PX_BLOCK>().0.iter_mut();
+            for ci in 0..self.cw.cin {
+                for ky in 0..kh {
+                    let row = (oy * sy + ky * dy)
+                        .checked_sub(pt)
+                        .filter(|&y| y < x.h)
+                        .map(|iy| x.row(b, iy, ci));
+                    for kx in 0..kw {
+                        let Some(lanes) = taps.next() else { return };
+                        for (j, v) in lanes.iter_mut().enumerate() {
+                            let o = pb * PX_BLOCK + j;
+                            let ix = (o * sx + kx * dx).checked_sub(pl);
+                            *v = match (row, ix) {
+                                (Some(r), Some(ix)) if o < self.wo && ix < r.len() => r[ix],
+                                _ => 0.0,
+                            };
+                        }
                     }
                 }
             }

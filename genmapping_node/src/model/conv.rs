@@ -311,15 +311,13 @@ struct PixelPlan<'a> {
 
 impl<'a> PixelPlan<'a> {
     fn new(cw: &'a ConvWeights<'a>, wo: usize) -> Self {
-        let k = cw.cin * cw.shape.kernel[0] * cw.shape.kernel[1];
         let cpad = cw.cout.next_multiple_of(CH_BLOCK);
-        let mut taps = vec![0.0f32; k * cpad];
-        for co in 0..cw.cout {
-            for t in 0..k {
-                taps[t * cpad + co] = cw.weight[co * k + t];
-            }
+        Self {
+            cw,
+            taps: tap_major(cw, cpad),
+            cpad,
+            wo,
         }
-        Self { cw, taps, cpad, wo }
     }
 
     fn taps_len(&self) -> usize {
@@ -417,6 +415,19 @@ fn check_epilogue(epi: &Epilogue<'_>, c: usize, n: usize, h: usize, w: usize) {
     );
 }
 
+/// The weights `[K][width]`, K = C_in·kh·kw taps: for each tap the C_out weights it
+/// multiplies, then zeros up to `width` (≥ C_out).
+fn tap_major(cw: &ConvWeights<'_>, width: usize) -> Vec<f32> {
+    let k = cw.cin * cw.shape.kernel[0] * cw.shape.kernel[1];
+    let mut taps = vec![0.0f32; k * width];
+    for co in 0..cw.cout {
+        for t in 0..k {
+            taps[t * width + co] = cw.weight[co * k + t];
+        }
+    }
+    taps
+}
+
 /// The row kernel of one convolution: each output row of every output channel accumulated
 /// from gathered input rows, vectorised over the columns, four channels per pass.
 struct RowPlan<'a> {
@@ -428,14 +439,11 @@ struct RowPlan<'a> {
 
 impl<'a> RowPlan<'a> {
     fn new(x: &'a RowMaps, cw: &'a ConvWeights<'a>) -> Self {
-        let k = cw.cin * cw.shape.kernel[0] * cw.shape.kernel[1];
-        let mut taps = vec![0.0f32; cw.weight.len()];
-        for co in 0..cw.cout {
-            for t in 0..k {
-                taps[t * cw.cout + co] = cw.weight[co * k + t];
-            }
+        Self {
+            x,
+            cw,
+            taps: tap_major(cw, cw.cout),
         }
-        Self { x, cw, taps }
     }
 
     /// Output row `oy` of image b, every channel, into `dst` (`[C_out, W_out]`).
@@ -515,7 +523,7 @@ fn gather(row: &[f32], stride: usize, offset: isize, tmp: &mut [f32]) {
     } else {
         ((-offset + st - 1) / st) as usize
     };
-    let hi = (((w - offset).max(0) + st - 1) / st).max(0) as usize;
+    let hi = (((w - offset).max(0) + st - 1) / st) as usize;
     let (lo, hi) = (lo.min(tmp.len()), hi.min(tmp.len()));
     if lo >= hi {
         // A tap that lies in the padding for every output (a dilation wider than the row).
@@ -656,6 +664,31 @@ impl HostConv {
         })
     }
 
+    /// Pads an `input` of rows × columns with zeros below and to the right up to `padded`, as
+    /// part of this convolution's own padding (no padded copy of the input).
+    ///
+    /// # Errors
+    /// An input larger than `padded` (`name` says which).
+    pub fn pad_input_to(
+        &mut self,
+        input: [usize; 2],
+        padded: [usize; 2],
+        name: &str,
+    ) -> Result<(), ModelError> {
+        let (Some(rows), Some(cols)) = (
+            padded[0].checked_sub(input[0]),
+            padded[1].checked_sub(input[1]),
+        ) else {
+            return Err(ModelError::Input(format!(
+                "{name} {}×{} is larger than its padded size {padded:?}",
+                input[0], input[1]
+            )));
+        };
+        self.shape.padding[2] += rows;
+        self.shape.padding[3] += cols;
+        Ok(())
+    }
+
     /// The weights as [`conv2d`] takes them.
     pub fn weights(&self) -> ConvWeights<'_> {
         ConvWeights {
@@ -696,7 +729,11 @@ pub fn maps_tensor(m: &RowMaps, device: &Device) -> Tensor<4> {
     Tensor::from_data(TensorData::new(m.to_nchw(), [m.n, m.c, m.h, m.w]), device)
 }
 
-fn read_vec<const D: usize>(t: Tensor<D>, name: &str) -> Result<Vec<f32>, ModelError> {
+/// A tensor's values read back to the host (`name` says which in the error).
+///
+/// # Errors
+/// A failed read-back.
+pub fn read_vec<const D: usize>(t: Tensor<D>, name: &str) -> Result<Vec<f32>, ModelError> {
     t.into_data()
         .try_into_vec::<f32>()
         .map_err(|e| ModelError::Readback(format!("{name}: {e:?}")))

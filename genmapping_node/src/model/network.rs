@@ -12,7 +12,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelError;
 use super::config::{DEEPEST_STRIDE, FEATURE_STRIDE, NetworkConfig};
-use super::conv::{Epilogue, HostConv, conv2d, read_maps};
+use super::conv::{Epilogue, HostConv, conv2d, read_maps, read_vec};
 use super::gather::BevGather;
 use super::head::{HeadWeights, head_forward};
 use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
@@ -403,11 +403,7 @@ impl GenMapping {
         let fe = &self.final_expand;
         let [b, h, w, c] = x.dims();
         let device = x.device();
-        let read = |name: &str, t: Tensor<1>| {
-            t.into_data()
-                .try_into_vec::<f32>()
-                .map_err(|e| ModelError::Readback(format!("{name}: {e:?}")))
-        };
+        let read = |name: &str, t: Tensor<1>| read_vec(t, name);
         let flat = |t: Tensor<2>| t.flatten::<1>(0, 1);
         let expand = read("final expand", flat(fe.expand.weight.val()))?;
         let gamma = read("final norm scale", fe.norm.gamma.val())?;
@@ -420,10 +416,7 @@ impl GenMapping {
             Some(p) => read("head bias", p.val())?,
             None => vec![0.0; CLASSES],
         };
-        let xs = x
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Readback(format!("head input: {e:?}")))?;
+        let xs = read_vec(x, "head input")?;
         let weights = HeadWeights {
             channels: c,
             factor: fe.factor,
@@ -450,8 +443,7 @@ fn embed_host(embed: &Conv2d, ipm: Tensor<4>, padded: [usize; 2]) -> Result<Tens
     let device = ipm.device();
     let [_, _, h, w] = ipm.dims();
     let mut hc = HostConv::read(embed, "patch embedding")?;
-    hc.shape.padding[2] += padded[0].saturating_sub(h);
-    hc.shape.padding[3] += padded[1].saturating_sub(w);
+    hc.pad_input_to([h, w], padded, "IPM image")?;
     let x = read_maps(ipm, "IPM image")?;
     if hc.shape.output(x.h, x.w).is_none() {
         return Err(ModelError::Input(format!(

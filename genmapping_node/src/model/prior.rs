@@ -100,13 +100,6 @@ impl PriorBranch {
     ) -> Result<Tensor<4>, ModelError> {
         let device = osm.device();
         let [_, _, h, w] = osm.dims();
-        let (Some(extra_rows), Some(extra_cols)) =
-            (padded[0].checked_sub(h), padded[1].checked_sub(w))
-        else {
-            return Err(ModelError::Input(format!(
-                "OSM raster {h}×{w} is larger than its padded size {padded:?}"
-            )));
-        };
         let mut x = read_maps(osm, "OSM raster")?;
         let norm8 = read_batch_norm(&self.d8_norm, "prior L_d8 norm")?;
         let norm4 = read_batch_norm(&self.d4_norm, "prior L_d4 norm")?;
@@ -115,8 +108,7 @@ impl PriorBranch {
         for (i, conv) in self.d8_convs.iter().chain(&self.d4_convs).enumerate() {
             let mut hc = HostConv::read(conv, "prior conv")?;
             if i == 0 {
-                hc.shape.padding[2] += extra_rows;
-                hc.shape.padding[3] += extra_cols;
+                hc.pad_input_to([h, w], padded, "OSM raster")?;
             }
             // Each unit's BatchNorm follows its last conv's ReLU.
             let affine = if i == last8 {

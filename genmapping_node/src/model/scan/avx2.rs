@@ -50,11 +50,11 @@ fn hsum(v: __m256) -> f32 {
 #[derive(Default)]
 pub(super) struct Scratch {
     /// u, `[L, 8]`.
-    pub(super) u: Vec<f32>,
+    u: Vec<f32>,
     /// Δ, `[L, 8]`.
-    pub(super) delta: Vec<f32>,
+    delta: Vec<f32>,
     /// y, `[L, 8]`.
-    pub(super) out: Vec<f32>,
+    out: Vec<f32>,
     out2: Vec<f32>,
     states: Vec<f32>,
 }
@@ -138,41 +138,72 @@ unsafe fn gather_and_forward<'a>(
     sc: &mut Scratch,
     keep: bool,
 ) -> (Block<'a>, Vec<__m256>) {
+    let (l, n) = (s.len, s.state);
     let blk = block(s, inp, bg, j0);
-    let av = a_lanes(&blk, s.state);
-    interleave(inp.u, &blk.seq, s.len, &mut sc.u);
-    interleave(inp.delta, &blk.seq, s.len, &mut sc.delta);
+    let av = a_lanes(&blk, n);
+    interleave(inp.u, &blk.seq, l, &mut sc.u);
+    interleave(inp.delta, &blk.seq, l, &mut sc.delta);
+    sc.out.resize(l * BLOCK, 0.0);
+    let states = if keep {
+        sc.states.resize(l * n * BLOCK, 0.0);
+        Some(&mut sc.states[..])
+    } else {
+        None
+    };
+    let io = Lanes {
+        u: &sc.u,
+        delta: &sc.delta,
+        out: &mut sc.out,
+    };
     // SAFETY: the caller has checked the CPU features this function is compiled for.
-    unsafe { run_forward(s.state, s.len, &blk, &av, sc, keep) };
+    unsafe { run_forward(n, l, &blk, &av, io, states) };
     (blk, av)
 }
 
-/// Runs the forward recurrence over the interleaved inputs in `sc`, writing y into `sc.out`
-/// and, if `keep`, every h_t into `sc.states` (`[L, N, 8]`).
+/// The recurrence's per-step vectors of eight channels, `[L, 8]` in scan order: u and Δ in,
+/// y out.
+struct Lanes<'a> {
+    u: &'a [f32],
+    delta: &'a [f32],
+    out: &'a mut [f32],
+}
+
+/// Runs the forward recurrence over `io`, writing y into `io.out` and every h_t into `states`
+/// (`[L, N, 8]`) if given.
+///
+/// # Panics
+/// If a buffer is shorter than L steps need.
 #[target_feature(enable = "avx2,fma")]
 unsafe fn run_forward(
     n: usize,
     l: usize,
     blk: &Block<'_>,
     av: &[__m256],
-    sc: &mut Scratch,
-    keep: bool,
+    io: Lanes<'_>,
+    mut states: Option<&mut [f32]>,
 ) {
-    sc.out.resize(l * BLOCK, 0.0);
-    if keep {
-        sc.states.resize(l * n * BLOCK, 0.0);
+    if l == 0 {
+        return;
     }
+    assert!(
+        io.u.len() >= l * BLOCK
+            && io.delta.len() >= l * BLOCK
+            && io.out.len() >= l * BLOCK
+            && blk.b.len() >= l * n
+            && blk.c.len() >= l * n
+            && av.len() >= n
+            && states.as_ref().is_none_or(|h| h.len() >= l * n * BLOCK),
+        "run_forward: buffers do not fit L = {l}, N = {n}"
+    );
+    let keep = states.is_some();
     let mut h = vec![_mm256_setzero_ps(); n];
-    // SAFETY (all loads and stores below): every buffer was sized above or by `interleave`
-    // to l·8 (states l·n·8), b and c hold l·n, and t < l, i < n.
+    // SAFETY (all loads and stores below): the lengths were checked above, and t < l, i < n.
     unsafe {
         let dv = _mm256_loadu_ps(blk.d.as_ptr());
-        let (up, dp, yp, sp) = (
-            sc.u.as_ptr(),
-            sc.delta.as_ptr(),
-            sc.out.as_mut_ptr(),
-            sc.states.as_mut_ptr(),
-        );
+        let (up, dp, yp) = (io.u.as_ptr(), io.delta.as_ptr(), io.out.as_mut_ptr());
+        let sp = states
+            .as_mut()
+            .map_or(std::ptr::null_mut(), |h| h.as_mut_ptr());
         for t in 0..l {
             let dt = _mm256_loadu_ps(dp.add(t * BLOCK));
             let u = _mm256_loadu_ps(up.add(t * BLOCK));
@@ -194,26 +225,32 @@ unsafe fn run_forward(
     }
 }
 
-/// Forward scan of eight channels whose inputs the caller has already put in `sc.u` and
-/// `sc.delta` (`[L, 8]`, scan order): A rows `a` (`[8, N]`), skips `d`, and their group's
-/// time-major B and C (`[L, N]`). Writes y into `sc.out` (`[L, 8]`).
+/// Forward scan of eight channels: u and Δ `[L, 8]` in scan order, A rows `a` (`[8, N]`),
+/// skips `d`, and their group's time-major B and C (`[L, N]`). Writes y into `out` (`[L, 8]`).
+///
+/// # Panics
+/// If a buffer does not fit L = `u.len() / 8` and N = `n`.
+#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn forward_interleaved(
+pub(super) unsafe fn forward_lanes(
     n: usize,
     a: &[f32],
     d: &[f32],
-    b: &[f32],
-    c: &[f32],
-    sc: &mut Scratch,
+    b: &'_ [f32],
+    c: &'_ [f32],
+    u: &[f32],
+    delta: &[f32],
+    out: &mut [f32],
 ) {
-    let l = sc.u.len() / BLOCK;
+    let l = u.len() / BLOCK;
     assert!(
         a.len() == BLOCK * n
             && d.len() == BLOCK
             && b.len() == l * n
             && c.len() == l * n
-            && sc.delta.len() == l * BLOCK,
-        "forward_interleaved: buffers do not fit L = {l}, N = {n}"
+            && delta.len() == l * BLOCK
+            && out.len() == l * BLOCK,
+        "forward_lanes: buffers do not fit L = {l}, N = {n}"
     );
     let blk = Block {
         seq: [0; BLOCK],
@@ -223,8 +260,9 @@ pub(super) unsafe fn forward_interleaved(
         c,
     };
     let av = a_lanes(&blk, n);
-    // SAFETY: the caller has checked the CPU features; the buffers were checked above.
-    unsafe { run_forward(n, l, &blk, &av, sc, false) };
+    let io = Lanes { u, delta, out };
+    // SAFETY: the caller has checked the CPU features; run_forward checks the lengths.
+    unsafe { run_forward(n, l, &blk, &av, io, None) };
 }
 
 /// Forward scan of the eight channels from `j0` of (batch, group) `bg` into the group's y.

@@ -18,6 +18,8 @@
 
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+use super::avx2::BLOCK;
 use super::softplus::{softplus_grad_in_place, softplus_in_place};
 use super::{
     Channel, ScanBuffers, ScanError, ScanShape, channel_forward, has_avx2, selective_scan_backward,
@@ -306,60 +308,167 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
         return Ok(y);
     }
     let ord = Ordered::new(inp, orders);
-    let (b_seq, c_seq) = gather_bc(&ord);
-    let fast = has_avx2();
-    // Tasks: eight channels at a time on AVX2, the rest one by one.
-    let mut tasks = Vec::new();
-    for b in 0..s.batch {
-        let mut j = 0;
-        #[cfg(target_arch = "x86_64")]
-        if fast {
-            while j + super::avx2::BLOCK <= e {
-                tasks.push((b, j, super::avx2::BLOCK));
-                j += super::avx2::BLOCK;
-            }
-        }
-        tasks.extend((j..e).map(|j| (b, j, 1)));
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = fast;
-    let ctx = TaskInputs {
-        ord: &ord,
-        b_seq: &b_seq,
-        c_seq: &c_seq,
+    // AVX2 takes the channels in blocks of eight, the portable kernel the rest one by one.
+    let blocks = if has_avx2() { e / BLOCK } else { 0 };
+    let width = blocks * BLOCK;
+    // One staging task per (batch, direction) reads each position's u and projections once,
+    // for all its blocks, in scan order. Staged per block, those reads were a cache miss per
+    // step on the column-major directions, ~60 % of the staging's time (`perf annotate`).
+    // The scans then run a task per block, which keeps both cores busy to the end.
+    let outs: Vec<Vec<f32>> = if blocks > 0 {
+        let staged: Vec<Staged> = (0..s.batch * DIRECTIONS)
+            .into_par_iter()
+            .map(|bk| Staged::new(&ord, bk / DIRECTIONS, bk % DIRECTIONS, blocks))
+            .collect();
+        (0..staged.len() * blocks)
+            .into_par_iter()
+            .map(|i| staged[i / blocks].scan(inp, i % blocks))
+            .collect()
+    } else {
+        Vec::new()
     };
-    let outs: Vec<Vec<f32>> = tasks
-        .par_iter()
-        .map(|&(b, j, width)| ctx.run(b, j, width))
-        .collect();
-    for (&(b, j, width), out) in tasks.iter().zip(&outs) {
-        for (p, vals) in out.chunks_exact(width).enumerate() {
-            y[(b * l + p) * e + j..][..width].copy_from_slice(vals);
-        }
-    }
+    let singles: Vec<Vec<f32>> = if width < e {
+        let (b_seq, c_seq) = gather_bc(&ord);
+        let ctx = Singles {
+            ord: &ord,
+            b_seq: &b_seq,
+            c_seq: &c_seq,
+        };
+        (0..s.batch)
+            .flat_map(|b| (width..e).map(move |j| (b, j)))
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|(b, j)| ctx.channel(b, j))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // Positions are independent; a few dozen per task keeps rayon's overhead off the sums.
+    y.par_chunks_mut(e)
+        .with_min_len(64)
+        .enumerate()
+        .for_each(|(bp, row)| {
+            let (b, p) = (bp / l, bp % l);
+            for k in 0..DIRECTIONS {
+                let t = orders.steps(k)[p] as usize;
+                let first = (b * DIRECTIONS + k) * blocks;
+                for (o, out) in row[..width]
+                    .chunks_exact_mut(BLOCK)
+                    .zip(&outs[first..first + blocks])
+                {
+                    for (o, v) in o.iter_mut().zip(&out[t * BLOCK..(t + 1) * BLOCK]) {
+                        *o += v;
+                    }
+                }
+            }
+            for (j, o) in row[width..].iter_mut().enumerate() {
+                *o = singles[b * (e - width) + j][p];
+            }
+        });
     Ok(y)
 }
 
-/// What every forward task reads.
-struct TaskInputs<'a> {
+/// Blocks are an AVX2 notion; elsewhere there are none.
+#[cfg(not(target_arch = "x86_64"))]
+const BLOCK: usize = 8;
+
+/// One direction of one batch element, staged for the AVX2 kernel's blocks of eight channels.
+struct Staged {
+    /// The direction.
+    k: usize,
+    /// u per block in scan order, `[blocks, L, 8]`.
+    u: Vec<[f32; BLOCK]>,
+    /// Δ (after softplus) likewise.
+    delta: Vec<[f32; BLOCK]>,
+    /// B_t and C_t in scan order, `[L, N]` each.
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl Staged {
+    /// Direction `k` of batch element `b` over channels `0..blocks·8`.
+    fn new(ord: &Ordered<'_>, b: usize, k: usize, blocks: usize) -> Self {
+        let (inp, s) = (ord.inp, ord.inp.shape);
+        let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
+        let ke = k * e;
+        // W_Δ transposed to [blocks, R, 8] and b_Δ to [blocks, 8], so that Δ's eight lanes of
+        // a block are one vector each.
+        let w: Vec<[f32; BLOCK]> = (0..blocks * r)
+            .map(|i| {
+                let (blk, q) = (i / r, i % r);
+                std::array::from_fn(|c| inp.dt_weight[(ke + blk * BLOCK + c) * r + q])
+            })
+            .collect();
+        let bias: Vec<[f32; BLOCK]> = (0..blocks)
+            .map(|blk| std::array::from_fn(|c| inp.dt_bias[ke + blk * BLOCK + c]))
+            .collect();
+        let mut st = Self {
+            k,
+            u: vec![[0.0; BLOCK]; blocks * l],
+            delta: vec![[0.0; BLOCK]; blocks * l],
+            b: vec![0.0; l * n],
+            c: vec![0.0; l * n],
+        };
+        for t in 0..l {
+            let (row, pr) = ord.step(b, k, t);
+            st.b[t * n..][..n].copy_from_slice(&pr[r..r + n]);
+            st.c[t * n..][..n].copy_from_slice(&pr[r + n..r + 2 * n]);
+            // Fixed-size arrays: the copies are single vector moves and Δ's lanes one vector
+            // (as slices of run-time length they stayed scalar).
+            let (lanes, _) = row[..blocks * BLOCK].as_chunks::<BLOCK>();
+            for (blk, lane) in lanes.iter().enumerate() {
+                st.u[blk * l + t] = *lane;
+                let mut d = bias[blk];
+                for (wq, &x) in w[blk * r..(blk + 1) * r].iter().zip(&pr[..r]) {
+                    for (d, wc) in d.iter_mut().zip(wq) {
+                        *d += wc * x;
+                    }
+                }
+                st.delta[blk * l + t] = d;
+            }
+        }
+        softplus_in_place(st.delta.as_flattened_mut());
+        st
+    }
+
+    /// y of block `blk` in scan order, `[L, 8]`.
+    #[cfg(target_arch = "x86_64")]
+    fn scan(&self, inp: &MapInputs<'_>, blk: usize) -> Vec<f32> {
+        let (l, e, n) = (inp.shape.len(), inp.shape.channels, inp.shape.state);
+        let j = self.k * e + blk * BLOCK;
+        let mut y = vec![0.0f32; l * BLOCK];
+        // SAFETY: blocks are only staged when the CPU has AVX2 and FMA; the kernel checks the
+        // buffers' sizes.
+        unsafe {
+            super::avx2::forward_lanes(
+                n,
+                &inp.a[j * n..(j + BLOCK) * n],
+                &inp.d[j..j + BLOCK],
+                &self.b,
+                &self.c,
+                self.u[blk * l..(blk + 1) * l].as_flattened(),
+                self.delta[blk * l..(blk + 1) * l].as_flattened(),
+                &mut y,
+            )
+        };
+        y
+    }
+
+    #[cfg(not(target_arch = "x86_64"))]
+    fn scan(&self, _: &MapInputs<'_>, _: usize) -> Vec<f32> {
+        unreachable!("AVX2 blocks staged off x86_64")
+    }
+}
+
+/// What the portable kernel's channels read.
+struct Singles<'a> {
     ord: &'a Ordered<'a>,
     b_seq: &'a [f32],
     c_seq: &'a [f32],
 }
 
-impl TaskInputs<'_> {
-    /// Channels `j..j + width` of batch element `b`, summed over the directions: [L, width].
-    fn run(&self, b: usize, j: usize, width: usize) -> Vec<f32> {
-        #[cfg(target_arch = "x86_64")]
-        if width == super::avx2::BLOCK {
-            // SAFETY: blocks of eight are only scheduled when the CPU has AVX2 and FMA.
-            return unsafe { self.block(b, j) };
-        }
-        debug_assert_eq!(width, 1);
-        self.channel(b, j)
-    }
-
-    /// One channel on the portable kernel.
+impl Singles<'_> {
+    /// Channel `j` of batch element `b`, summed over the directions: [L].
     fn channel(&self, b: usize, j: usize) -> Vec<f32> {
         let (inp, s) = (self.ord.inp, self.ord.inp.shape);
         let (l, e, n) = (s.len(), s.channels, s.state);
@@ -387,69 +496,6 @@ impl TaskInputs<'_> {
             channel_forward(&ch, &mut y, &mut h, None);
             for (&p, v) in pos.iter().zip(&y) {
                 out[p as usize] += v;
-            }
-        }
-        out
-    }
-
-    /// Eight channels on the AVX2 kernel.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2 and FMA.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn block(&self, b: usize, j: usize) -> Vec<f32> {
-        use super::avx2::{BLOCK, Scratch, forward_interleaved};
-        let (inp, s) = (self.ord.inp, self.ord.inp.shape);
-        let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
-        let mut out = vec![0.0f32; l * BLOCK];
-        let mut sc = Scratch::default();
-        sc.u.resize(l * BLOCK, 0.0);
-        sc.delta.resize(l * BLOCK, 0.0);
-        for k in 0..DIRECTIONS {
-            let ke = k * e + j;
-            // W_Δ transposed to [R, 8] and b_Δ, so that Δ's eight lanes are one vector each.
-            let mut w = vec![[0.0f32; BLOCK]; r];
-            for c in 0..BLOCK {
-                for (q, wq) in w.iter_mut().enumerate() {
-                    wq[c] = inp.dt_weight[(ke + c) * r + q];
-                }
-            }
-            let bias: [f32; BLOCK] = std::array::from_fn(|c| inp.dt_bias[ke + c]);
-            let pos = self.ord.orders.direction(k);
-            // Fixed-size arrays: the copies become single vector moves, not memcpy calls, and
-            // Δ's eight lanes one vector (as slices of run-time length they stayed scalar).
-            let (us, _) = sc.u.as_chunks_mut::<BLOCK>();
-            let (ds, _) = sc.delta.as_chunks_mut::<BLOCK>();
-            for (t, (us, ds)) in us.iter_mut().zip(ds.iter_mut()).enumerate() {
-                let (row, pr) = self.ord.step(b, k, t);
-                us.copy_from_slice(&row[j..j + BLOCK]);
-                let mut d = bias;
-                for (wq, &x) in w.iter().zip(&pr[..r]) {
-                    for (d, wc) in d.iter_mut().zip(wq) {
-                        *d += wc * x;
-                    }
-                }
-                *ds = d;
-            }
-            softplus_in_place(&mut sc.delta);
-            let group = (b * DIRECTIONS + k) * l * n;
-            // SAFETY: the caller guarantees AVX2 and FMA; the buffers hold L·8 and L·N values.
-            unsafe {
-                forward_interleaved(
-                    n,
-                    &inp.a[ke * n..(ke + BLOCK) * n],
-                    &inp.d[ke..ke + BLOCK],
-                    &self.b_seq[group..group + l * n],
-                    &self.c_seq[group..group + l * n],
-                    &mut sc,
-                )
-            };
-            let (acc, _) = out.as_chunks_mut::<BLOCK>();
-            for (&p, ys) in pos.iter().zip(sc.out.as_chunks::<BLOCK>().0) {
-                for (a, v) in acc[p as usize].iter_mut().zip(ys) {
-                    *a += v;
-                }
             }
         }
         out

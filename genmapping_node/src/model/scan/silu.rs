@@ -2,6 +2,8 @@
 //! convolution: Burn's `silu` took 3.1 ms on a stride-4 map of 280 k values here (libm `exp`
 //! and several passes over the tensor, session 5), one vectorised pass takes a fraction.
 
+use rayon::prelude::*;
+
 use super::softplus::exp_nonpositive;
 
 /// σ(x) from `z = e^{−|x|}`, which never overflows: `1/(1+z)` for x ≥ 0, `z/(1+z)` below.
@@ -40,8 +42,16 @@ fn grad_avx2(grad: &mut [f32], x: &[f32]) {
     grad_body(grad, x);
 }
 
+/// Values per task when a buffer is split across the thread pool: a stride-4 map is hundreds
+/// of thousands, and as one pass on the calling thread the other cores waited (`perf`).
+const CHUNK: usize = 1 << 14;
+
 /// Replaces every value in `v` by its SiLU.
 pub fn silu_in_place(v: &mut [f32]) {
+    v.par_chunks_mut(CHUNK).for_each(silu_chunk);
+}
+
+fn silu_chunk(v: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if super::has_avx2() {
         // SAFETY: the CPU has AVX2 and FMA.
@@ -54,6 +64,12 @@ pub fn silu_in_place(v: &mut [f32]) {
 /// Turns `∂L/∂y` in `grad` into `∂L/∂x` for `y = SiLU(x)`, given x.
 pub fn silu_grad_in_place(grad: &mut [f32], x: &[f32]) {
     assert_eq!(grad.len(), x.len(), "one input per gradient");
+    grad.par_chunks_mut(CHUNK)
+        .zip(x.par_chunks(CHUNK))
+        .for_each(|(g, x)| grad_chunk(g, x));
+}
+
+fn grad_chunk(grad: &mut [f32], x: &[f32]) {
     #[cfg(target_arch = "x86_64")]
     if super::has_avx2() {
         // SAFETY: the CPU has AVX2 and FMA.
@@ -95,11 +111,21 @@ mod tests {
 
     #[test]
     fn the_portable_body_equals_the_dispatched_one() {
-        let xs: Vec<f32> = (0..1003).map(|i| (i as f32 - 500.0) * 0.037).collect();
+        // Three chunks and a remainder, so the split across the pool is covered too.
+        let n = 3 * CHUNK + 1003;
+        let xs: Vec<f32> = (0..n)
+            .map(|i| ((i % 1003) as f32 - 500.0) * 0.037)
+            .collect();
         let (mut a, mut b) = (xs.clone(), xs.clone());
         silu_in_place(&mut a);
         silu_body(&mut b);
         for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-6), "{x} vs {y}");
+        }
+        let (mut ga, mut gb) = (vec![1.0f32; n], vec![1.0f32; n]);
+        silu_grad_in_place(&mut ga, &xs);
+        grad_body(&mut gb, &xs);
+        for (x, y) in ga.iter().zip(&gb) {
             assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-6), "{x} vs {y}");
         }
     }

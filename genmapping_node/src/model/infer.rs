@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::store::ModuleRecord;
-use burn::tensor::activation::softmax;
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use rayon::prelude::*;
 
 use super::ModelError;
 use super::config::NetworkConfig;
@@ -177,11 +177,39 @@ impl MapModel {
         let logits = self
             .net
             .forward_bev(to_network_input(&[inputs], &self.device))?;
-        softmax(logits, 1)
+        let [_, classes, rows, cols] = logits.dims();
+        let mut v = logits
             .into_data()
             .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Readback(format!("{e:?}")))
+            .map_err(|e| ModelError::Readback(format!("{e:?}")))?;
+        softmax_classes(&mut v, classes, rows * cols);
+        Ok(v)
     }
+}
+
+/// Softmax over the class planes of `[classes, cells]` logits, in place. On the host because
+/// Burn's softmax over a non-last axis walked the tensor strided on one thread (`perf`).
+fn softmax_classes(v: &mut [f32], classes: usize, cells: usize) {
+    if classes == 0 || cells == 0 {
+        return;
+    }
+    let plane: &[f32] = v;
+    // Per cell, the largest logit (subtracted so that exp cannot overflow) and the sum.
+    let norm: Vec<(f32, f32)> = (0..cells)
+        .into_par_iter()
+        .map(|i| {
+            let m = (0..classes)
+                .map(|k| plane[k * cells + i])
+                .fold(f32::NEG_INFINITY, f32::max);
+            let sum = (0..classes).map(|k| (plane[k * cells + i] - m).exp()).sum();
+            (m, sum)
+        })
+        .collect();
+    v.par_chunks_mut(cells).for_each(|p| {
+        for (x, &(m, sum)) in p.iter_mut().zip(&norm) {
+            *x = (*x - m).exp() / sum;
+        }
+    });
 }
 
 /// Uploads prepared frames as one batch (all from the same rig and config).
@@ -274,4 +302,38 @@ pub fn save_weights(net: &GenMapping, path: &Path) -> Result<(), ModelError> {
         .into_bytes()
         .map_err(|e| err(format!("{e:?}")))?;
     crate::atomic::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::softmax_classes;
+
+    #[test]
+    fn class_softmax_matches_its_definition_per_cell_even_for_huge_logits() {
+        let (classes, cells) = (4, 37);
+        let mut v: Vec<f32> = (0..classes * cells)
+            .map(|i| ((i * 7919) % 101) as f32 * 0.13 - 6.0)
+            .collect();
+        // A cell whose logits would overflow exp unshifted.
+        for k in 0..classes {
+            v[k * cells + 5] = 1000.0 + k as f32;
+        }
+        let logits = v.clone();
+        softmax_classes(&mut v, classes, cells);
+        for i in 0..cells {
+            let z: Vec<f64> = (0..classes)
+                .map(|k| f64::from(logits[k * cells + i]))
+                .collect();
+            let m = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let sum: f64 = z.iter().map(|x| (x - m).exp()).sum();
+            for k in 0..classes {
+                let want = (z[k] - m).exp() / sum;
+                let got = f64::from(v[k * cells + i]);
+                assert!(
+                    (got - want).abs() < 1e-6,
+                    "cell {i} class {k}: {got} vs {want}"
+                );
+            }
+        }
+    }
 }

@@ -3,6 +3,7 @@
 //! Training and inference both come through here, so they see exactly the same inputs.
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
 
 use super::ModelError;
 use super::config::{FEATURE_STRIDE, NetworkConfig};
@@ -154,11 +155,14 @@ pub fn prepare(
     let (w, h) = (cfg.camera_width, cfg.camera_height);
     let mut cams = vec![0.0f32; n * 3 * h * w];
     let present: Vec<bool> = images.iter().map(Option::is_some).collect();
-    for (k, img) in images.iter().enumerate() {
-        if let Some(img) = img {
-            resize_area(img, w, h, &mut cams[k * 3 * h * w..(k + 1) * 3 * h * w]);
-        }
-    }
+    // Cameras are independent: one task each.
+    cams.par_chunks_mut(3 * h * w)
+        .zip(images.par_iter())
+        .for_each(|(out, img)| {
+            if let Some(img) = img {
+                resize_area(img, w, h, out);
+            }
+        });
     let small = rig
         .resized(&vec![(w as u32, h as u32); n])
         .map_err(|e| ModelError::Input(e.to_string()))?;
@@ -216,16 +220,24 @@ pub fn resize_area(img: &RgbView<'_>, w: usize, h: usize, out: &mut [f32]) {
     let xs = spans(img.width, w);
     let ys = spans(img.height, h);
     let plane = w * h;
+    let stride = img.width * 3;
+    // Sums over each output row's source rows first, a contiguous loop the compiler
+    // vectorises, then over each output pixel's columns of that sum: the scalar per-pixel
+    // loop over every source pixel was most of the input preparation at 1600×900.
+    let mut sums = vec![0u32; stride];
     for (oy, &(y0, y1)) in ys.iter().enumerate() {
+        sums.fill(0);
+        for row in img.data[y0 * stride..y1 * stride].chunks_exact(stride) {
+            for (s, &v) in sums.iter_mut().zip(row) {
+                *s += u32::from(v);
+            }
+        }
         for (ox, &(x0, x1)) in xs.iter().enumerate() {
             let mut acc = [0u32; 3];
-            for y in y0..y1 {
-                let row = &img.data[(y * img.width + x0) * 3..(y * img.width + x1) * 3];
-                for px in row.chunks_exact(3) {
-                    acc[0] += u32::from(px[0]);
-                    acc[1] += u32::from(px[1]);
-                    acc[2] += u32::from(px[2]);
-                }
+            for px in sums[x0 * 3..x1 * 3].chunks_exact(3) {
+                acc[0] += px[0];
+                acc[1] += px[1];
+                acc[2] += px[2];
             }
             let inv = 1.0 / (255.0 * ((y1 - y0) * (x1 - x0)) as f32);
             for ch in 0..3 {
@@ -243,6 +255,44 @@ mod tests {
     fn rig() -> Rig {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml");
         Rig::load(&path).unwrap()
+    }
+
+    #[test]
+    fn area_resize_is_the_mean_over_each_output_pixels_source_block() {
+        // Sizes that divide neither way, so the spans overlap and differ in length.
+        let (sw, sh, w, h) = (37, 23, 5, 4);
+        let data: Vec<u8> = (0..sw * sh * 3).map(|i| (i * 97 % 256) as u8).collect();
+        let view = RgbView {
+            width: sw,
+            height: sh,
+            data: &data,
+        };
+        let mut out = vec![0.0; 3 * w * h];
+        resize_area(&view, w, h, &mut out);
+        let span = |j: usize, src: usize, dst: usize| {
+            let a = j * src / dst;
+            (a, ((j + 1) * src).div_ceil(dst).max(a + 1).min(src))
+        };
+        for oy in 0..h {
+            for ox in 0..w {
+                let ((y0, y1), (x0, x1)) = (span(oy, sh, h), span(ox, sw, w));
+                for ch in 0..3 {
+                    let mut sum = 0.0f64;
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            sum += f64::from(data[(y * sw + x) * 3 + ch]);
+                        }
+                    }
+                    let mean = sum / (255.0 * ((y1 - y0) * (x1 - x0)) as f64);
+                    let want = (mean as f32 - PIXEL_MEAN) / PIXEL_STD;
+                    let got = out[ch * w * h + oy * w + ox];
+                    assert!(
+                        (got - want).abs() < 1e-5,
+                        "({ox}, {oy}, {ch}): {got} vs {want}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -315,7 +315,7 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
     // for all its blocks, in scan order. Staged per block, those reads were a cache miss per
     // step on the column-major directions, ~60 % of the staging's time (`perf annotate`).
     // The scans then run a task per block, which keeps both cores busy to the end.
-    let outs: Vec<Vec<f32>> = if blocks > 0 {
+    let outs: Vec<Vec<[f32; BLOCK]>> = if blocks > 0 {
         let staged: Vec<Staged> = (0..s.batch * DIRECTIONS)
             .into_par_iter()
             .map(|bk| Staged::new(&ord, bk / DIRECTIONS, bk % DIRECTIONS, blocks))
@@ -349,15 +349,16 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
         .enumerate()
         .for_each(|(bp, row)| {
             let (b, p) = (bp / l, bp % l);
+            // Fixed-size lanes: vector adds (over slices of run-time length the sum was
+            // scalar and bounds-checked, ~5 % of a frame in perf).
+            let (lanes, _) = row[..width].as_chunks_mut::<BLOCK>();
             for k in 0..DIRECTIONS {
                 let t = orders.steps(k)[p] as usize;
                 let first = (b * DIRECTIONS + k) * blocks;
-                for (o, out) in row[..width]
-                    .chunks_exact_mut(BLOCK)
-                    .zip(&outs[first..first + blocks])
-                {
-                    for (o, v) in o.iter_mut().zip(&out[t * BLOCK..(t + 1) * BLOCK]) {
-                        *o += v;
+                for (o, out) in lanes.iter_mut().zip(&outs[first..first + blocks]) {
+                    let v = &out[t];
+                    for c in 0..BLOCK {
+                        o[c] += v[c];
                     }
                 }
             }
@@ -433,10 +434,10 @@ impl Staged {
 
     /// y of block `blk` in scan order, `[L, 8]`.
     #[cfg(target_arch = "x86_64")]
-    fn scan(&self, inp: &MapInputs<'_>, blk: usize) -> Vec<f32> {
+    fn scan(&self, inp: &MapInputs<'_>, blk: usize) -> Vec<[f32; BLOCK]> {
         let (l, e, n) = (inp.shape.len(), inp.shape.channels, inp.shape.state);
         let j = self.k * e + blk * BLOCK;
-        let mut y = vec![0.0f32; l * BLOCK];
+        let mut y = vec![[0.0f32; BLOCK]; l];
         // SAFETY: blocks are only staged when the CPU has AVX2 and FMA; the kernel checks the
         // buffers' sizes.
         unsafe {
@@ -448,14 +449,14 @@ impl Staged {
                 &self.c,
                 self.u[blk * l..(blk + 1) * l].as_flattened(),
                 self.delta[blk * l..(blk + 1) * l].as_flattened(),
-                &mut y,
+                y.as_flattened_mut(),
             )
         };
         y
     }
 
     #[cfg(not(target_arch = "x86_64"))]
-    fn scan(&self, _: &MapInputs<'_>, _: usize) -> Vec<f32> {
+    fn scan(&self, _: &MapInputs<'_>, _: usize) -> Vec<[f32; BLOCK]> {
         unreachable!("AVX2 blocks staged off x86_64")
     }
 }

@@ -40,6 +40,8 @@ fn dataset(dir: &Path) {
 }
 
 fn model(c: &mut Criterion) {
+    // As the binaries do, so that these figures are the node's.
+    genmapping::allocator::keep_freed_memory();
     let tmp = tempfile::tempdir().expect("temporary folder");
     let data = tmp.path().join("sim");
     dataset(&data);

@@ -4,6 +4,7 @@
 //! Plain Rust over plain data; only `ros/` (the node) knows ROS 2 exists and only `model/` and
 //! `train/` know Burn exists.
 
+pub mod allocator;
 pub mod atomic;
 pub mod bag;
 pub mod eval;

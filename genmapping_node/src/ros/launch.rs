@@ -182,6 +182,9 @@ pub fn main_with(argv: impl IntoIterator<Item = String>) -> ExitCode {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .init();
+    if !crate::allocator::keep_freed_memory() {
+        tracing::debug!("allocator thresholds not set: freed memory goes back to the kernel");
+    }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

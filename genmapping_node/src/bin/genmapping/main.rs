@@ -131,6 +131,9 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
+    if !genmapping::allocator::keep_freed_memory() {
+        tracing::debug!("allocator thresholds not set: freed memory goes back to the kernel");
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd_demo::run(args),

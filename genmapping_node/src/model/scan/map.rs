@@ -314,15 +314,31 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
     // One staging task per (batch, direction) reads each position's u and projections once,
     // for all its blocks, in scan order. Staged per block, those reads were a cache miss per
     // step on the column-major directions, ~60 % of the staging's time (`perf annotate`).
-    // The scans then run a task per block, which keeps both cores busy to the end.
-    let outs: Vec<Vec<[f32; BLOCK]>> = if blocks > 0 {
+    // Then a task per (batch, block) scans the four directions and sums them at row-major
+    // positions in its own accumulator, which stays in cache: summing all directions' blocks
+    // per position afterwards read 4 · blocks scattered streams (~4 % of a frame in perf).
+    let sums: Vec<Vec<[f32; BLOCK]>> = if blocks > 0 {
         let staged: Vec<Staged> = (0..s.batch * DIRECTIONS)
             .into_par_iter()
             .map(|bk| Staged::new(&ord, bk / DIRECTIONS, bk % DIRECTIONS, blocks))
             .collect();
-        (0..staged.len() * blocks)
+        (0..s.batch * blocks)
             .into_par_iter()
-            .map(|i| staged[i / blocks].scan(inp, i % blocks))
+            .map(|i| {
+                let (b, blk) = (i / blocks, i % blocks);
+                let mut acc = vec![[0.0f32; BLOCK]; l];
+                let mut ys = vec![[0.0f32; BLOCK]; l];
+                for k in 0..DIRECTIONS {
+                    staged[b * DIRECTIONS + k].scan(inp, blk, &mut ys);
+                    for (&p, v) in orders.direction(k).iter().zip(&ys) {
+                        let a = &mut acc[p as usize];
+                        for c in 0..BLOCK {
+                            a[c] += v[c];
+                        }
+                    }
+                }
+                acc
+            })
             .collect()
     } else {
         Vec::new()
@@ -343,24 +359,16 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
     } else {
         Vec::new()
     };
-    // Positions are independent; a few dozen per task keeps rayon's overhead off the sums.
+    // Interleave the blocks and the single channels back into [B, L, E]; a few dozen
+    // positions per task keep rayon's overhead off the copies.
     y.par_chunks_mut(e)
         .with_min_len(64)
         .enumerate()
         .for_each(|(bp, row)| {
             let (b, p) = (bp / l, bp % l);
-            // Fixed-size lanes: vector adds (over slices of run-time length the sum was
-            // scalar and bounds-checked, ~5 % of a frame in perf).
             let (lanes, _) = row[..width].as_chunks_mut::<BLOCK>();
-            for k in 0..DIRECTIONS {
-                let t = orders.steps(k)[p] as usize;
-                let first = (b * DIRECTIONS + k) * blocks;
-                for (o, out) in lanes.iter_mut().zip(&outs[first..first + blocks]) {
-                    let v = &out[t];
-                    for c in 0..BLOCK {
-                        o[c] += v[c];
-                    }
-                }
+            for (o, acc) in lanes.iter_mut().zip(&sums[b * blocks..(b + 1) * blocks]) {
+                *o = acc[p];
             }
             for (j, o) in row[width..].iter_mut().enumerate() {
                 *o = singles[b * (e - width) + j][p];
@@ -432,12 +440,11 @@ impl Staged {
         st
     }
 
-    /// y of block `blk` in scan order, `[L, 8]`.
+    /// y of block `blk` in scan order into `y` (`[L, 8]`).
     #[cfg(target_arch = "x86_64")]
-    fn scan(&self, inp: &MapInputs<'_>, blk: usize) -> Vec<[f32; BLOCK]> {
+    fn scan(&self, inp: &MapInputs<'_>, blk: usize, y: &mut [[f32; BLOCK]]) {
         let (l, e, n) = (inp.shape.len(), inp.shape.channels, inp.shape.state);
         let j = self.k * e + blk * BLOCK;
-        let mut y = vec![[0.0f32; BLOCK]; l];
         // SAFETY: blocks are only staged when the CPU has AVX2 and FMA; the kernel checks the
         // buffers' sizes.
         unsafe {
@@ -452,11 +459,10 @@ impl Staged {
                 y.as_flattened_mut(),
             )
         };
-        y
     }
 
     #[cfg(not(target_arch = "x86_64"))]
-    fn scan(&self, _: &MapInputs<'_>, _: usize) -> Vec<[f32; BLOCK]> {
+    fn scan(&self, _: &MapInputs<'_>, _: usize, _: &mut [[f32; BLOCK]]) {
         unreachable!("AVX2 blocks staged off x86_64")
     }
 }

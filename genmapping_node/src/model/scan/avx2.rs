@@ -162,10 +162,13 @@ unsafe fn gather_and_forward<'a>(
 
 /// The recurrence's per-step vectors of eight channels, `[L, 8]` in scan order: u and Δ in,
 /// y out.
-struct Lanes<'a> {
-    u: &'a [f32],
-    delta: &'a [f32],
-    out: &'a mut [f32],
+pub(super) struct Lanes<'a> {
+    /// u.
+    pub(super) u: &'a [f32],
+    /// Δ, after softplus.
+    pub(super) delta: &'a [f32],
+    /// y.
+    pub(super) out: &'a mut [f32],
 }
 
 /// Runs the forward recurrence over `io`, writing y into `io.out` and every h_t into `states`
@@ -225,31 +228,29 @@ unsafe fn run_forward(
     }
 }
 
-/// Forward scan of eight channels: u and Δ `[L, 8]` in scan order, A rows `a` (`[8, N]`),
-/// skips `d`, and their group's time-major B and C (`[L, N]`). Writes y into `out` (`[L, 8]`).
+/// Forward scan of eight channels over `io`: A rows `a` (`[8, N]`), skips `d`, and their
+/// group's time-major B and C (`[L, N]`).
 ///
 /// # Panics
-/// If a buffer does not fit L = `u.len() / 8` and N = `n`.
-#[allow(clippy::too_many_arguments)]
+/// If a buffer does not fit L = `io.u.len() / 8` and N = `n`.
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn forward_lanes(
     n: usize,
     a: &[f32],
     d: &[f32],
-    b: &'_ [f32],
-    c: &'_ [f32],
-    u: &[f32],
-    delta: &[f32],
-    out: &mut [f32],
+    b: &[f32],
+    c: &[f32],
+    io: Lanes<'_>,
 ) {
-    let l = u.len() / BLOCK;
+    let l = io.u.len() / BLOCK;
     assert!(
         a.len() == BLOCK * n
             && d.len() == BLOCK
             && b.len() == l * n
             && c.len() == l * n
-            && delta.len() == l * BLOCK
-            && out.len() == l * BLOCK,
+            && io.u.len() == l * BLOCK
+            && io.delta.len() == l * BLOCK
+            && io.out.len() == l * BLOCK,
         "forward_lanes: buffers do not fit L = {l}, N = {n}"
     );
     let blk = Block {
@@ -260,7 +261,6 @@ pub(super) unsafe fn forward_lanes(
         c,
     };
     let av = a_lanes(&blk, n);
-    let io = Lanes { u, delta, out };
     // SAFETY: the caller has checked the CPU features; run_forward checks the lengths.
     unsafe { run_forward(n, l, &blk, &av, io, None) };
 }

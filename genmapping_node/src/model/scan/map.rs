@@ -454,9 +454,11 @@ impl Staged {
                 &inp.d[j..j + BLOCK],
                 &self.b,
                 &self.c,
-                self.u[blk * l..(blk + 1) * l].as_flattened(),
-                self.delta[blk * l..(blk + 1) * l].as_flattened(),
-                y.as_flattened_mut(),
+                super::avx2::Lanes {
+                    u: self.u[blk * l..(blk + 1) * l].as_flattened(),
+                    delta: self.delta[blk * l..(blk + 1) * l].as_flattened(),
+                    out: y.as_flattened_mut(),
+                },
             )
         };
     }

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 
 use super::ModelError;
 use super::config::NetworkConfig;
+use super::conv::read_vec;
 use super::gather::BevGather;
 use super::input::{FrameInputs, InputTables, prepare};
 use super::network::{GenMapping, NetworkInput};
@@ -178,10 +179,7 @@ impl MapModel {
             .net
             .forward_bev(to_network_input(&[inputs], &self.device))?;
         let [_, classes, rows, cols] = logits.dims();
-        let mut v = logits
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Readback(format!("{e:?}")))?;
+        let mut v = read_vec(logits, "logits")?;
         softmax_classes(&mut v, classes, rows * cols);
         Ok(v)
     }

@@ -403,17 +403,16 @@ impl GenMapping {
         let fe = &self.final_expand;
         let [b, h, w, c] = x.dims();
         let device = x.device();
-        let read = |name: &str, t: Tensor<1>| read_vec(t, name);
         let flat = |t: Tensor<2>| t.flatten::<1>(0, 1);
-        let expand = read("final expand", flat(fe.expand.weight.val()))?;
-        let gamma = read("final norm scale", fe.norm.gamma.val())?;
+        let expand = read_vec(flat(fe.expand.weight.val()), "final expand")?;
+        let gamma = read_vec(fe.norm.gamma.val(), "final norm scale")?;
         let beta = match &fe.norm.beta {
-            Some(p) => read("final norm shift", p.val())?,
+            Some(p) => read_vec(p.val(), "final norm shift")?,
             None => vec![0.0; fe.out],
         };
-        let head = read("head", flat(self.head.weight.val()))?;
+        let head = read_vec(flat(self.head.weight.val()), "head")?;
         let bias = match &self.head.bias {
-            Some(p) => read("head bias", p.val())?,
+            Some(p) => read_vec(p.val(), "head bias")?,
             None => vec![0.0; CLASSES],
         };
         let xs = read_vec(x, "head input")?;

@@ -278,18 +278,25 @@ impl MapInputs<'_> {
 fn gather_bc(ord: &Ordered<'_>) -> (Vec<f32>, Vec<f32>) {
     let s = ord.inp.shape;
     let (l, n, r) = (s.len(), s.state, s.rank);
-    let mut b_seq = vec![0.0; s.batch * DIRECTIONS * l * n];
+    let group = l * n;
+    let mut b_seq = vec![0.0; s.batch * DIRECTIONS * group];
     let mut c_seq = vec![0.0; b_seq.len()];
-    for b in 0..s.batch {
-        for k in 0..DIRECTIONS {
-            let base = (b * DIRECTIONS + k) * l * n;
+    if group == 0 {
+        return (b_seq, c_seq);
+    }
+    // One task per (batch, direction): each writes its own [L, N] of both.
+    b_seq
+        .par_chunks_mut(group)
+        .zip(c_seq.par_chunks_mut(group))
+        .enumerate()
+        .for_each(|(bk, (bs, cs))| {
+            let (b, k) = (bk / DIRECTIONS, bk % DIRECTIONS);
             for t in 0..l {
                 let (_, pr) = ord.step(b, k, t);
-                b_seq[base + t * n..][..n].copy_from_slice(&pr[r..r + n]);
-                c_seq[base + t * n..][..n].copy_from_slice(&pr[r + n..r + 2 * n]);
+                bs[t * n..][..n].copy_from_slice(&pr[r..r + n]);
+                cs[t * n..][..n].copy_from_slice(&pr[r + n..r + 2 * n]);
             }
-        }
-    }
+        });
     (b_seq, c_seq)
 }
 
@@ -308,10 +315,12 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
         return Ok(y);
     }
     let ord = Ordered::new(inp, orders);
+    let (b_seq, c_seq) = gather_bc(&ord);
+    let group = l * s.state;
     // AVX2 takes the channels in blocks of eight, the portable kernel the rest one by one.
     let blocks = if has_avx2() { e / BLOCK } else { 0 };
     let width = blocks * BLOCK;
-    // One staging task per (batch, direction) reads each position's u and projections once,
+    // One staging task per (batch, direction) reads each position's u and dt once,
     // for all its blocks, in scan order. Staged per block, those reads were a cache miss per
     // step on the column-major directions, ~60 % of the staging's time (`perf annotate`).
     // Then a task per (batch, block) scans the four directions and sums them at row-major
@@ -329,7 +338,9 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
                 let mut acc = vec![[0.0f32; BLOCK]; l];
                 let mut ys = vec![[0.0f32; BLOCK]; l];
                 for k in 0..DIRECTIONS {
-                    staged[b * DIRECTIONS + k].scan(inp, blk, &mut ys);
+                    let at = (b * DIRECTIONS + k) * group;
+                    let bc = (&b_seq[at..at + group], &c_seq[at..at + group]);
+                    staged[b * DIRECTIONS + k].scan(inp, bc, blk, &mut ys);
                     for (&p, v) in orders.direction(k).iter().zip(&ys) {
                         let a = &mut acc[p as usize];
                         for c in 0..BLOCK {
@@ -344,7 +355,6 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
         Vec::new()
     };
     let singles: Vec<Vec<f32>> = if width < e {
-        let (b_seq, c_seq) = gather_bc(&ord);
         let ctx = Singles {
             ord: &ord,
             b_seq: &b_seq,
@@ -389,16 +399,13 @@ struct Staged {
     u: Vec<[f32; BLOCK]>,
     /// Δ (after softplus) likewise.
     delta: Vec<[f32; BLOCK]>,
-    /// B_t and C_t in scan order, `[L, N]` each.
-    b: Vec<f32>,
-    c: Vec<f32>,
 }
 
 impl Staged {
     /// Direction `k` of batch element `b` over channels `0..blocks·8`.
     fn new(ord: &Ordered<'_>, b: usize, k: usize, blocks: usize) -> Self {
         let (inp, s) = (ord.inp, ord.inp.shape);
-        let (l, e, n, r) = (s.len(), s.channels, s.state, s.rank);
+        let (l, e, r) = (s.len(), s.channels, s.rank);
         let ke = k * e;
         // W_Δ transposed to [blocks, R, 8] and b_Δ to [blocks, 8], so that Δ's eight lanes of
         // a block are one vector each.
@@ -415,13 +422,9 @@ impl Staged {
             k,
             u: vec![[0.0; BLOCK]; blocks * l],
             delta: vec![[0.0; BLOCK]; blocks * l],
-            b: vec![0.0; l * n],
-            c: vec![0.0; l * n],
         };
         for t in 0..l {
             let (row, pr) = ord.step(b, k, t);
-            st.b[t * n..][..n].copy_from_slice(&pr[r..r + n]);
-            st.c[t * n..][..n].copy_from_slice(&pr[r + n..r + 2 * n]);
             // Fixed-size arrays: the copies are single vector moves and Δ's lanes one vector
             // (as slices of run-time length they stayed scalar).
             let (lanes, _) = row[..blocks * BLOCK].as_chunks::<BLOCK>();
@@ -440,9 +443,16 @@ impl Staged {
         st
     }
 
-    /// y of block `blk` in scan order into `y` (`[L, 8]`).
+    /// y of block `blk` in scan order into `y` (`[L, 8]`), given this direction's B and C in
+    /// scan order (`[L, N]` each, from [`gather_bc`]).
     #[cfg(target_arch = "x86_64")]
-    fn scan(&self, inp: &MapInputs<'_>, blk: usize, y: &mut [[f32; BLOCK]]) {
+    fn scan(
+        &self,
+        inp: &MapInputs<'_>,
+        (b, c): (&[f32], &[f32]),
+        blk: usize,
+        y: &mut [[f32; BLOCK]],
+    ) {
         let (l, e, n) = (inp.shape.len(), inp.shape.channels, inp.shape.state);
         let j = self.k * e + blk * BLOCK;
         // SAFETY: blocks are only staged when the CPU has AVX2 and FMA; the kernel checks the
@@ -452,8 +462,8 @@ impl Staged {
                 n,
                 &inp.a[j * n..(j + BLOCK) * n],
                 &inp.d[j..j + BLOCK],
-                &self.b,
-                &self.c,
+                b,
+                c,
                 super::avx2::Lanes {
                     u: self.u[blk * l..(blk + 1) * l].as_flattened(),
                     delta: self.delta[blk * l..(blk + 1) * l].as_flattened(),
@@ -464,7 +474,7 @@ impl Staged {
     }
 
     #[cfg(not(target_arch = "x86_64"))]
-    fn scan(&self, _: &MapInputs<'_>, _: usize, _: &mut [[f32; BLOCK]]) {
+    fn scan(&self, _: &MapInputs<'_>, _: (&[f32], &[f32]), _: usize, _: &mut [[f32; BLOCK]]) {
         unreachable!("AVX2 blocks staged off x86_64")
     }
 }

@@ -10,7 +10,8 @@ use genmapping::ros::peer::Peer;
 use tests::netns;
 use tests::node::{ChildProcess, node_args, weights_param};
 
-const T: Duration = Duration::from_secs(20);
+// Only a failing call waits this long.
+const T: Duration = Duration::from_secs(60);
 
 #[test]
 fn parameters_list_get_and_set_over_dds() {
@@ -45,9 +46,12 @@ fn parameters_list_get_and_set_over_dds() {
             "{key} not declared: {names:?}"
         );
     }
+    let failed = |what: &str, e: genmapping::ros::peer::PeerError| -> ! {
+        panic!("{what}: {e}\nnode:\n{}", node.log())
+    };
     let got = peer
         .get_parameters(&fqn, &["sync.slop", "model.config"], T)
-        .expect("get_parameters");
+        .unwrap_or_else(|e| failed("get_parameters", e));
     assert_eq!(
         got,
         vec![
@@ -59,22 +63,26 @@ fn parameters_list_get_and_set_over_dds() {
     // A live parameter: taken and read back.
     let r = peer
         .set_parameter(&fqn, "sync.slop", &ParamValue::Double(0.2), T)
-        .expect("set_parameters");
+        .unwrap_or_else(|e| failed("set_parameters", e));
     assert_eq!(r, Ok(()));
-    let got = peer.get_parameters(&fqn, &["sync.slop"], T).unwrap();
+    let got = peer
+        .get_parameters(&fqn, &["sync.slop"], T)
+        .unwrap_or_else(|e| failed("get_parameters", e));
     assert_eq!(got, vec![Some(ParamValue::Double(0.2))]);
 
     // Refused by the same rules as the params file, naming the key; nothing changes.
     let r = peer
         .set_parameter(&fqn, "sync.slop", &ParamValue::Double(-1.0), T)
-        .expect("set_parameters");
+        .unwrap_or_else(|e| failed("set_parameters", e));
     let reason = r.expect_err("a negative slop is refused");
     assert!(reason.contains("sync.slop"), "{reason}");
     let r = peer
         .set_parameter(&fqn, "sync.slop", &ParamValue::String("fast".into()), T)
-        .expect("set_parameters");
+        .unwrap_or_else(|e| failed("set_parameters", e));
     assert!(r.is_err(), "a string for a double is refused");
-    let got = peer.get_parameters(&fqn, &["sync.slop"], T).unwrap();
+    let got = peer
+        .get_parameters(&fqn, &["sync.slop"], T)
+        .unwrap_or_else(|e| failed("get_parameters", e));
     assert_eq!(got, vec![Some(ParamValue::Double(0.2))]);
 
     node.assert_running();

@@ -193,7 +193,15 @@ where
     peer.rt
         .block_on(async {
             tokio::time::timeout(timeout, async {
-                client.wait_for_service(node).await;
+                // ros2-client's wait re-reads the match state only when a match event
+                // reaches it (its event channel is 8 deep and drops when full). Under load it
+                // sometimes never woke: node_params hung in it in 3 of 65 runs beside 8 busy
+                // loops. A fresh wait reads the state at once, so start one every 250 ms.
+                let poll = Duration::from_millis(250);
+                while tokio::time::timeout(poll, client.wait_for_service(node))
+                    .await
+                    .is_err()
+                {}
                 // The server's reply writer can match this client's reply reader only after
                 // the request went out, and a reply sent to nobody is lost (seen under load):
                 // ask again, with growing patience, until an answer comes. The calls are

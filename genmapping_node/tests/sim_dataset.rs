@@ -125,6 +125,9 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
     assert_eq!(back.pose, frames[1].pose);
     assert_eq!(ds.rig().cameras.len(), 6);
     assert_eq!(ds.rig().cameras[0].model.width, 160);
+    // The calibration file keeps the rig's attribution and licence.
+    assert_eq!(ds.rig().source, rig.source);
+    assert!(ds.rig().source.contains("nuScenes"), "{}", ds.rig().source);
     // A second writer into the same folder is refused.
     assert!(DatasetWriter::create(&out, manifest(&rig, &sim), &rig, &xml).is_err());
 }

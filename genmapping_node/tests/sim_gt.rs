@@ -29,6 +29,7 @@ fn dashed_divider_is_continuous_in_ground_truth() {
         world,
         &genmapping::geometry::Rig {
             name: "none".into(),
+            source: String::new(),
             cameras: vec![],
         },
         g,

@@ -34,6 +34,7 @@ fn karlsruhe_world_has_every_class_and_the_ego_stays_on_the_road() {
     );
     let rig = Rig {
         name: "none".into(),
+        source: String::new(),
         cameras: vec![],
     };
     let sim = Simulator::new(world, &rig, BevGrid::default(), 0.5, 1, None);

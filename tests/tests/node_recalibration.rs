@@ -23,6 +23,7 @@ const T0: i64 = 1_800_000_000_000_000_000;
 fn footprint(rig: &Rig, cam: usize) -> Vec<bool> {
     let one = Rig {
         name: "one".into(),
+        source: rig.source.clone(),
         cameras: vec![rig.cameras[cam].clone()],
     };
     IpmLut::build(&one, &BevGrid::default(), 0.0)

@@ -44,6 +44,9 @@ impl RigCamera {
 pub struct Rig {
     /// Rig name (e.g. `nuscenes`).
     pub name: String,
+    /// Where the calibration comes from, with its licence (a rig file's `source:`; empty when
+    /// unknown, e.g. a rig assembled from live `camera_info`).
+    pub source: String,
     /// Cameras in a fixed order (the order of the file or of the `cameras` parameter).
     pub cameras: Vec<RigCamera>,
 }
@@ -76,7 +79,7 @@ struct CameraFile {
 #[serde(deny_unknown_fields)]
 struct RigFile {
     rig: String,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     source: String,
     cameras: Vec<CameraFile>,
 }
@@ -132,15 +135,16 @@ impl Rig {
         }
         Ok(Self {
             name: file.rig,
+            source: file.source,
             cameras,
         })
     }
 
-    /// Writes the rig back as YAML in the same format.
+    /// Writes the rig back as YAML in the same format, its `source:` (attribution) included.
     pub fn to_yaml(&self) -> String {
         let file = RigFile {
             rig: self.name.clone(),
-            source: String::new(),
+            source: self.source.clone(),
             cameras: self
                 .cameras
                 .iter()
@@ -271,6 +275,9 @@ mod tests {
     fn yaml_round_trip() {
         let nu = Rig::load(&rig_path("argoverse2")).unwrap();
         let again = Rig::from_yaml(&nu.to_yaml()).unwrap();
+        // The attribution and licence of the calibration travel with it.
+        assert!(nu.source.contains("CC BY-NC-SA 4.0"), "{}", nu.source);
+        assert_eq!(again.source, nu.source);
         assert_eq!(again.cameras.len(), nu.cameras.len());
         for (a, b) in again.cameras.iter().zip(&nu.cameras) {
             assert_eq!(a.model, b.model);

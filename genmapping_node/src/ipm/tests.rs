@@ -41,6 +41,7 @@ fn uv_ipm(cam: &RigCamera, grid: &BevGrid) -> MapIpm {
     }
     let rig = Rig {
         name: "one".into(),
+        source: String::new(),
         cameras: vec![cam.clone()],
     };
     let view = MapView {
@@ -445,6 +446,7 @@ fn plane_height_moves_the_footprint() {
     let cam = forward_camera(Distortion::None);
     let rig = Rig {
         name: "one".into(),
+        source: String::new(),
         cameras: vec![cam],
     };
     let grid = BevGrid::default();

@@ -612,6 +612,7 @@ impl Ingest {
             stamp_ns: stamp,
             rig: Rig {
                 name: "live".into(),
+                source: String::new(),
                 cameras,
             },
             images,

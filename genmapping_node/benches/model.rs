@@ -85,7 +85,8 @@ fn model(c: &mut Criterion) {
 
     // The whole frame as the node maps it.
     let ds = Dataset::open(&data).expect("the simulated dataset");
-    let osm = OsmPrior::load(ds.osm_path(), &OsmPriorConfig::default()).expect("osm.osm");
+    let osm = OsmPrior::load(ds.osm_path().expect("osm.osm"), &OsmPriorConfig::default())
+        .expect("osm.osm");
     let mut model = MapModel::load("lite", None).expect("the embedded lite weights");
     model.set_grid(ds.grid().expect("grid"), 0.0);
     let mut pipeline = Pipeline::with_model(

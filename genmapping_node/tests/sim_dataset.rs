@@ -44,6 +44,12 @@ fn manifest(rig: &Rig, sim: &Simulator) -> Manifest {
         corruption: None,
         gt_thickness_cells: GT_THICKNESS_CELLS,
         frames: vec![],
+        labelled_classes: None,
+        osm_file: Some(genmapping::sim::dataset::OSM_FILE.into()),
+        image_format: Default::default(),
+        pv_gt: true,
+        per_frame_calibration: false,
+        provenance: None,
     }
 }
 
@@ -91,7 +97,7 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");
     let xml = write_osm_xml(sim.world(), 4, &OsmErrorModel::default());
-    let mut w = DatasetWriter::create(&out, manifest(&rig, &sim), &rig, &xml).unwrap();
+    let mut w = DatasetWriter::create(&out, manifest(&rig, &sim), &rig, Some(&xml)).unwrap();
     let frames: Vec<_> = (0..2).map(|k| sim.frame(k)).collect();
     for f in &frames {
         w.write_frame(f).unwrap();
@@ -129,7 +135,7 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
     assert_eq!(ds.rig().source, rig.source);
     assert!(ds.rig().source.contains("nuScenes"), "{}", ds.rig().source);
     // A second writer into the same folder is refused.
-    assert!(DatasetWriter::create(&out, manifest(&rig, &sim), &rig, &xml).is_err());
+    assert!(DatasetWriter::create(&out, manifest(&rig, &sim), &rig, Some(&xml)).is_err());
 }
 
 fn mad(a: &[u8], b: &[u8]) -> f64 {

@@ -25,6 +25,16 @@ pub struct OsmRaster {
 }
 
 impl OsmRaster {
+    /// A raster with no road on `grid` (no map at hand).
+    pub fn empty(grid: BevGrid) -> Self {
+        Self {
+            grid,
+            data: vec![0; grid.len()],
+            ways_near: 0,
+            segments_drawn: 0,
+        }
+    }
+
     /// The value of cell (`row`, `col`); panics outside the grid like slice indexing.
     pub fn get(&self, row: usize, col: usize) -> u8 {
         self.data[row * self.grid.cols + col]

@@ -10,13 +10,17 @@ use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::world::MapElement;
+use super::world::{ElementClass, MapElement};
 use super::{CameraImage, GpsFix, Pose2, SimError, SimFrame};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 
-/// Version of the on-disk format written by this code.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the on-disk format written by this code (readers take every version up to it).
+pub const FORMAT_VERSION: u32 = 2;
+/// Ground-truth cell value of a cell that is not labelled at all (version 2; never scored).
+pub const GT_UNLABELLED: u8 = 255;
+/// File name of a frame's own calibration (version 2, `per_frame_calibration`).
+pub const FRAME_CALIBRATION_FILE: &str = "calibration.yaml";
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "genmapping-sim";
 /// File name of the calibration (the rig YAML as rendered).
@@ -102,6 +106,68 @@ pub struct Manifest {
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
     pub frames: Vec<FrameEntry>,
+    /// Classes the ground truth labels (version 2; absent: all three). A class left out is
+    /// never scored nor trained on: its cells may hold anything.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labelled_classes: Option<Vec<ElementClass>>,
+    /// The OSM extract of the dataset, relative to its folder (version 2; absent in version 1,
+    /// which always has [`OSM_FILE`]; `null`: no extract, the prior stays empty).
+    #[serde(default = "default_osm_file")]
+    pub osm_file: Option<String>,
+    /// How camera images are stored: `png` (RGB8, version 1) or `jpeg` (the source's own bytes).
+    #[serde(default)]
+    pub image_format: ImageFileFormat,
+    /// Whether `pv_gt/` is stored; without it, readers leave [`SimFrame::perspective_gt`]
+    /// empty and training projects the BEV ground truth into the cameras itself.
+    #[serde(default = "yes")]
+    pub pv_gt: bool,
+    /// Whether each frame carries its own `calibration.yaml` (cameras captured at different
+    /// instants while the car moves, or a rig re-calibrated between logs).
+    #[serde(default)]
+    pub per_frame_calibration: bool,
+    /// Where the data comes from and under which licence (version 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
+}
+
+fn default_osm_file() -> Option<String> {
+    Some(OSM_FILE.to_string())
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// How a dataset stores its camera images.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageFileFormat {
+    /// `images/<CAM>.png`, RGB8.
+    #[default]
+    Png,
+    /// `images/<CAM>.jpg`, the JPEG bytes as recorded (real data is never re-encoded).
+    Jpeg,
+}
+
+impl ImageFileFormat {
+    /// File extension of the images.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Png => "png",
+            Self::Jpeg => "jpg",
+        }
+    }
+}
+
+/// The origin of a dataset: what it was converted from, and its licence line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// Source dataset (`nuScenes v1.0-trainval`, `Argoverse 2 sensor`, …).
+    pub dataset: String,
+    /// Scene or log name within it.
+    pub scene: String,
+    /// Attribution and licence of the data.
+    pub licence: String,
 }
 
 /// `frames/NNNNNN/frame.json`.
@@ -117,6 +183,12 @@ pub struct FrameMeta {
     pub gps: GpsFix,
     /// Per camera (rig order): whether a corruption blacked it out.
     pub dropped: Vec<bool>,
+    /// Absolute stamp of the frame (the newest camera stamp), nanoseconds (version 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamp_ns: Option<i64>,
+    /// Capture stamp of each camera (rig order), nanoseconds (version 2, real data).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_stamps_ns: Option<Vec<i64>>,
 }
 
 /// `frames/NNNNNN/gt.json`.
@@ -182,10 +254,55 @@ pub fn write_png(
 }
 
 fn read_png(path: &Path) -> Result<image::DynamicImage, SimError> {
-    image::open(path).map_err(|e| SimError::Image {
+    read_image(path, image::ImageFormat::Png)
+}
+
+fn read_image(path: &Path, format: image::ImageFormat) -> Result<image::DynamicImage, SimError> {
+    let bytes = fs::read(path).map_err(io(path))?;
+    image::load_from_memory_with_format(&bytes, format).map_err(|e| SimError::Image {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })
+}
+
+/// One camera image of a frame to be written.
+#[derive(Debug, Clone, Copy)]
+pub enum ImageData<'a> {
+    /// RGB8 pixels, stored as PNG.
+    Rgb {
+        /// Camera name (file stem).
+        name: &'a str,
+        /// Width, pixels.
+        width: usize,
+        /// Height, pixels.
+        height: usize,
+        /// Row-major RGB8.
+        rgb: &'a [u8],
+    },
+    /// JPEG bytes, stored as they are.
+    Jpeg {
+        /// Camera name (file stem).
+        name: &'a str,
+        /// The JPEG file.
+        bytes: &'a [u8],
+    },
+}
+
+/// Everything a frame folder holds, borrowed from the caller.
+#[derive(Debug, Clone)]
+pub struct FrameFiles<'a> {
+    /// `frame.json`.
+    pub meta: FrameMeta,
+    /// One image per camera, manifest order.
+    pub images: Vec<ImageData<'a>>,
+    /// Perspective ground truth per camera (image size), when the dataset stores it.
+    pub perspective_gt: Option<&'a [Vec<u8>]>,
+    /// BEV ground truth in the manifest grid ([`GT_UNLABELLED`] where nothing is labelled).
+    pub gt: &'a [u8],
+    /// Ground-truth polylines in `base_link`.
+    pub elements: &'a [MapElement],
+    /// The frame's own calibration, when the dataset has one per frame.
+    pub rig: Option<&'a Rig>,
 }
 
 /// Writes a dataset frame by frame; an interrupted run leaves only complete frames.
@@ -196,13 +313,13 @@ pub struct DatasetWriter {
 }
 
 impl DatasetWriter {
-    /// Starts a dataset in `dir` (created; must be empty or absent) with its calibration and
-    /// OSM extract; `manifest.frames` is ignored.
+    /// Starts a dataset in `dir` (created; must be empty or absent) with its calibration and,
+    /// when `manifest.osm_file` names one, its OSM extract; `manifest.frames` is ignored.
     pub fn create(
         dir: &Path,
         mut manifest: Manifest,
         rig: &Rig,
-        osm_xml: &str,
+        osm_xml: Option<&str>,
     ) -> Result<Self, SimError> {
         if dir.exists() {
             let mut entries = fs::read_dir(dir).map_err(io(dir))?;
@@ -213,9 +330,20 @@ impl DatasetWriter {
                 )));
             }
         }
+        match (&manifest.osm_file, osm_xml) {
+            (Some(name), Some(_)) if name.contains(['/', '\\']) || name.starts_with('.') => {
+                return Err(SimError::BadArgument(format!(
+                    "OSM file name {name:?} must be a plain file name"
+                )));
+            }
+            (Some(_), None) => manifest.osm_file = None,
+            _ => {}
+        }
         fs::create_dir_all(dir.join("frames")).map_err(io(dir))?;
         write_atomic(&dir.join(CALIBRATION_FILE), rig.to_yaml().as_bytes())?;
-        write_atomic(&dir.join(OSM_FILE), osm_xml.as_bytes())?;
+        if let (Some(name), Some(xml)) = (&manifest.osm_file, osm_xml) {
+            write_atomic(&dir.join(name), xml.as_bytes())?;
+        }
         manifest.frames.clear();
         let w = Self {
             dir: dir.to_path_buf(),
@@ -239,66 +367,146 @@ impl DatasetWriter {
         &self.manifest
     }
 
-    /// Writes one frame into a temporary folder, renames it into place, then rewrites the
-    /// manifest (atomically) to list it.
+    /// The dataset folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Writes one simulated frame (PNG images, perspective ground truth).
     pub fn write_frame(&mut self, frame: &SimFrame) -> Result<(), SimError> {
-        let frames = self.dir.join("frames");
-        let name = format!("{:06}", frame.index);
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".tmp-{name}-"))
-            .tempdir_in(&frames)
-            .map_err(io(&frames))?;
-        let t = tmp.path();
-        fs::create_dir(t.join("images")).map_err(io(t))?;
-        fs::create_dir(t.join("pv_gt")).map_err(io(t))?;
-        let jobs: Vec<(PathBuf, usize, usize, image::ExtendedColorType, &[u8])> = frame
-            .images
-            .iter()
-            .zip(&frame.perspective_gt)
-            .flat_map(|(im, pv)| {
-                [
-                    (
-                        t.join("images").join(format!("{}.png", im.name)),
-                        im.width,
-                        im.height,
-                        image::ExtendedColorType::Rgb8,
-                        im.rgb.as_slice(),
-                    ),
-                    (
-                        t.join("pv_gt").join(format!("{}.png", im.name)),
-                        im.width,
-                        im.height,
-                        image::ExtendedColorType::L8,
-                        pv.as_slice(),
-                    ),
-                ]
-            })
-            .chain([(
-                t.join("gt.png"),
-                frame.grid.cols,
-                frame.grid.rows,
-                image::ExtendedColorType::L8,
-                frame.gt.as_slice(),
-            )])
-            .collect();
-        jobs.par_iter()
-            .map(|(p, w, h, c, d)| write_png(p, *w, *h, *c, d))
-            .collect::<Result<Vec<()>, SimError>>()?;
         let meta = FrameMeta {
             index: frame.index,
             stamp_s: frame.stamp_s,
             pose: frame.pose,
             gps: frame.gps,
             dropped: frame.images.iter().map(|i| i.dropped).collect(),
+            stamp_ns: None,
+            camera_stamps_ns: None,
         };
+        let files = FrameFiles {
+            meta,
+            images: frame
+                .images
+                .iter()
+                .map(|im| ImageData::Rgb {
+                    name: &im.name,
+                    width: im.width,
+                    height: im.height,
+                    rgb: &im.rgb,
+                })
+                .collect(),
+            perspective_gt: self
+                .manifest
+                .pv_gt
+                .then_some(frame.perspective_gt.as_slice()),
+            gt: &frame.gt,
+            elements: &frame.elements,
+            rig: None,
+        };
+        self.write_files(&files)
+    }
+
+    /// Writes one frame into a temporary folder, renames it into place, then rewrites the
+    /// manifest (atomically) to list it.
+    pub fn write_files(&mut self, frame: &FrameFiles<'_>) -> Result<(), SimError> {
+        let index = frame.meta.index;
+        let cams = &self.manifest.cameras;
+        if frame.images.len() != cams.len() {
+            return Err(SimError::BadArgument(format!(
+                "frame {index} has {} images for the dataset's {} cameras",
+                frame.images.len(),
+                cams.len()
+            )));
+        }
+        let g = self.manifest.grid;
+        if frame.gt.len() != g.cols * g.rows {
+            return Err(SimError::BadArgument(format!(
+                "frame {index}: ground truth of {} cells for a {}×{} grid",
+                frame.gt.len(),
+                g.cols,
+                g.rows
+            )));
+        }
+        if frame.rig.is_some() != self.manifest.per_frame_calibration {
+            return Err(SimError::BadArgument(format!(
+                "frame {index}: a frame calibration must be given exactly when the dataset \
+                 has per-frame calibration"
+            )));
+        }
+        let frames = self.dir.join("frames");
+        let name = format!("{index:06}");
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".tmp-{name}-"))
+            .tempdir_in(&frames)
+            .map_err(io(&frames))?;
+        let t = tmp.path();
+        fs::create_dir(t.join("images")).map_err(io(t))?;
+        let mut pngs: Vec<(PathBuf, usize, usize, image::ExtendedColorType, &[u8])> = Vec::new();
+        for (im, cam) in frame.images.iter().zip(cams) {
+            let ext = self.manifest.image_format.extension();
+            let path = t.join("images").join(format!("{}.{ext}", cam.name));
+            match (*im, self.manifest.image_format) {
+                (
+                    ImageData::Rgb {
+                        width, height, rgb, ..
+                    },
+                    ImageFileFormat::Png,
+                ) => {
+                    pngs.push((path, width, height, image::ExtendedColorType::Rgb8, rgb));
+                }
+                (ImageData::Jpeg { bytes, .. }, ImageFileFormat::Jpeg) => {
+                    fs::write(&path, bytes).map_err(io(&path))?;
+                }
+                _ => {
+                    return Err(SimError::BadArgument(format!(
+                        "frame {index}: camera {} is not stored as {:?}",
+                        cam.name, self.manifest.image_format
+                    )));
+                }
+            }
+        }
+        if let Some(pv) = frame.perspective_gt {
+            fs::create_dir(t.join("pv_gt")).map_err(io(t))?;
+            for (im, p) in frame.images.iter().zip(pv) {
+                if let ImageData::Rgb {
+                    name,
+                    width,
+                    height,
+                    ..
+                } = *im
+                {
+                    pngs.push((
+                        t.join("pv_gt").join(format!("{name}.png")),
+                        width,
+                        height,
+                        image::ExtendedColorType::L8,
+                        p.as_slice(),
+                    ));
+                }
+            }
+        }
+        pngs.push((
+            t.join("gt.png"),
+            g.cols,
+            g.rows,
+            image::ExtendedColorType::L8,
+            frame.gt,
+        ));
+        pngs.par_iter()
+            .map(|(p, w, h, c, d)| write_png(p, *w, *h, *c, d))
+            .collect::<Result<Vec<()>, SimError>>()?;
+        if let Some(rig) = frame.rig {
+            let p = t.join(FRAME_CALIBRATION_FILE);
+            fs::write(&p, rig.to_yaml()).map_err(io(&p))?;
+        }
         let polylines = GtPolylines {
             frame_id: "base_link".into(),
-            elements: frame.elements.clone(),
+            elements: frame.elements.to_vec(),
         };
         let json = |p: &Path, v: &dyn erased::Json| -> Result<(), SimError> {
             fs::write(p, v.to_json()).map_err(io(p))
         };
-        json(&t.join("frame.json"), &meta)?;
+        json(&t.join("frame.json"), &frame.meta)?;
         json(&t.join("gt.json"), &polylines)?;
         let dest = frames.join(&name);
         let kept = tmp.keep();
@@ -312,9 +520,9 @@ impl DatasetWriter {
             return Err(SimError::Io { path: dest, source });
         }
         self.manifest.frames.push(FrameEntry {
-            index: frame.index,
+            index,
             dir: format!("frames/{name}"),
-            stamp_s: frame.stamp_s,
+            stamp_s: frame.meta.stamp_s,
         });
         self.write_manifest()
     }
@@ -392,9 +600,27 @@ impl Dataset {
         })
     }
 
-    /// The OSM extract of the world.
-    pub fn osm_path(&self) -> PathBuf {
-        self.dir.join(OSM_FILE)
+    /// The OSM extract of the dataset, if it has one.
+    pub fn osm_path(&self) -> Option<PathBuf> {
+        self.manifest.osm_file.as_ref().map(|f| self.dir.join(f))
+    }
+
+    /// Which of divider, ped_crossing, boundary the ground truth labels.
+    pub fn labelled(&self) -> [bool; 3] {
+        match &self.manifest.labelled_classes {
+            None => [true; 3],
+            Some(list) => [
+                ElementClass::Divider,
+                ElementClass::PedCrossing,
+                ElementClass::Boundary,
+            ]
+            .map(|c| list.contains(&c)),
+        }
+    }
+
+    /// The dataset folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
 
     /// Number of complete frames.
@@ -409,6 +635,11 @@ impl Dataset {
 
     /// Reads the `k`-th frame of the manifest (images, ground truth, pose, GPS).
     pub fn frame(&self, k: usize) -> Result<SimFrame, SimError> {
+        Ok(self.load(k)?.frame)
+    }
+
+    /// Reads the `k`-th frame with its calibration and metadata.
+    pub fn load(&self, k: usize) -> Result<LoadedFrame, SimError> {
         let entry = self.manifest.frames.get(k).ok_or_else(|| {
             SimError::BadArgument(format!(
                 "frame {k} not in {} ({} frames)",
@@ -416,6 +647,12 @@ impl Dataset {
                 self.len()
             ))
         })?;
+        if entry.dir.split('/').any(|part| part == "..") || Path::new(&entry.dir).is_absolute() {
+            return Err(SimError::Format {
+                path: self.dir.join("manifest.json"),
+                reason: format!("frame folder {:?} is outside the dataset", entry.dir),
+            });
+        }
         let fdir = self.dir.join(&entry.dir);
         let read_json = |name: &str| -> Result<String, SimError> {
             let p = fdir.join(name);
@@ -444,32 +681,95 @@ impl Dataset {
                 ),
             });
         }
+        let gt = gt.into_raw();
+        if let Some(bad) = gt.iter().find(|&&v| v > 3 && v != GT_UNLABELLED) {
+            return Err(SimError::Format {
+                path: gt_path,
+                reason: format!("cell value {bad} is neither a class id 0–3 nor {GT_UNLABELLED}"),
+            });
+        }
+        let rig = if self.manifest.per_frame_calibration {
+            let p = fdir.join(FRAME_CALIBRATION_FILE);
+            let rig = Rig::load(&p)?;
+            let names: Vec<&str> = rig.cameras.iter().map(|c| c.model.name.as_str()).collect();
+            let want: Vec<&str> = self
+                .manifest
+                .cameras
+                .iter()
+                .map(|c| c.name.as_str())
+                .collect();
+            if names != want {
+                return Err(SimError::Format {
+                    path: p,
+                    reason: format!("cameras {names:?} are not the manifest's {want:?}"),
+                });
+            }
+            rig
+        } else {
+            self.rig.clone()
+        };
+        let (format, ext) = match self.manifest.image_format {
+            ImageFileFormat::Png => (image::ImageFormat::Png, "png"),
+            ImageFileFormat::Jpeg => (image::ImageFormat::Jpeg, "jpg"),
+        };
         let mut images = Vec::new();
         let mut pv = Vec::new();
         for (i, cam) in self.manifest.cameras.iter().enumerate() {
-            let ip = fdir.join("images").join(format!("{}.png", cam.name));
-            let im = read_png(&ip)?.into_rgb8();
-            let pp = fdir.join("pv_gt").join(format!("{}.png", cam.name));
-            let p = read_png(&pp)?.into_luma8();
+            let ip = fdir.join("images").join(format!("{}.{ext}", cam.name));
+            let im = read_image(&ip, format)?.into_rgb8();
+            let (w, h) = (im.width(), im.height());
+            if let Some(rc) = rig.cameras.get(i)
+                && (rc.model.width, rc.model.height) != (w, h)
+            {
+                return Err(SimError::Format {
+                    path: ip,
+                    reason: format!(
+                        "{w}×{h} is not the calibration's {}×{}",
+                        rc.model.width, rc.model.height
+                    ),
+                });
+            }
+            if self.manifest.pv_gt {
+                let pp = fdir.join("pv_gt").join(format!("{}.png", cam.name));
+                let p = read_png(&pp)?.into_luma8();
+                if (p.width(), p.height()) != (w, h) {
+                    return Err(SimError::Format {
+                        path: pp,
+                        reason: format!("{}×{} is not the image's {w}×{h}", p.width(), p.height()),
+                    });
+                }
+                pv.push(p.into_raw());
+            }
             images.push(CameraImage {
                 name: cam.name.clone(),
-                width: im.width() as usize,
-                height: im.height() as usize,
+                width: w as usize,
+                height: h as usize,
                 rgb: im.into_raw(),
                 dropped: meta.dropped.get(i).copied().unwrap_or(false),
             });
-            pv.push(p.into_raw());
         }
-        Ok(SimFrame {
+        let frame = SimFrame {
             index: meta.index,
             stamp_s: meta.stamp_s,
             pose: meta.pose,
             gps: meta.gps,
             images,
             grid,
-            gt: gt.into_raw(),
+            gt,
             elements: polys.elements,
             perspective_gt: pv,
-        })
+        };
+        Ok(LoadedFrame { frame, rig, meta })
     }
+}
+
+/// A frame as read back, with what version 2 adds to it.
+#[derive(Debug, Clone)]
+pub struct LoadedFrame {
+    /// Images, ground truth ([`GT_UNLABELLED`] cells kept), pose and fix.
+    pub frame: SimFrame,
+    /// The calibration of this frame (its own, or the dataset's).
+    pub rig: Rig,
+    /// `frame.json` as stored.
+    pub meta: FrameMeta,
 }

@@ -10,12 +10,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use genmapping::ipm::{IpmLut, RgbView};
-use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig};
+use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig, OsmRaster};
 use genmapping::sim::Dataset;
 use image::{Rgb, RgbImage, imageops};
 
 use crate::out::write_png;
-use crate::render::{CLASS_COLORS, bev_panel};
+use crate::render::{bev_panel, gt_color};
 
 /// Arguments of `genmapping render`.
 #[derive(Debug, Args)]
@@ -36,9 +36,9 @@ pub struct RenderArgs {
 /// Runs `genmapping render`.
 pub fn run(args: RenderArgs) -> Result<()> {
     let ds = Dataset::open(&args.dir).with_context(|| format!("opening {}", args.dir.display()))?;
-    let frame = ds.frame(args.frame)?;
+    let loaded = ds.load(args.frame)?;
+    let (frame, rig) = (&loaded.frame, &loaded.rig);
     let grid = ds.grid()?;
-    let rig = ds.rig();
     // Camera tiles, two rows.
     let n = frame.images.len().max(1);
     let per_row = n.div_ceil(2) as u32;
@@ -83,12 +83,17 @@ pub fn run(args: RenderArgs) -> Result<()> {
         [ipm.rgb[i], ipm.rgb[i + 1], ipm.rgb[i + 2]]
     };
     // OSM prior at the GPS fix and the true heading.
-    let prior =
-        OsmPrior::load(ds.osm_path(), &OsmPriorConfig::default()).context("loading osm.osm")?;
-    let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
-    let osm = prior
-        .rasterize(&pose, &grid)
-        .context("rasterizing the OSM prior")?;
+    let osm = match ds.osm_path() {
+        Some(path) => {
+            let prior = OsmPrior::load(&path, &OsmPriorConfig::default())
+                .with_context(|| format!("loading {}", path.display()))?;
+            let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
+            prior
+                .rasterize(&pose, &grid)
+                .context("rasterizing the OSM prior")?
+        }
+        None => OsmRaster::empty(grid),
+    };
     let gt = &frame.gt;
     let panels = [
         bev_panel(&grid, scale, ipm_px),
@@ -96,16 +101,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
             let v = osm.data[r * cols + c];
             [v / 2, v, v / 2]
         }),
+        bev_panel(&grid, scale, |r, c| gt_color(gt[r * cols + c])),
         bev_panel(&grid, scale, |r, c| {
-            CLASS_COLORS[gt[r * cols + c].min(3) as usize]
-        }),
-        bev_panel(&grid, scale, |r, c| {
-            let k = gt[r * cols + c].min(3) as usize;
+            let k = gt[r * cols + c];
             let p = ipm_px(r, c);
             if k == 0 {
                 p
             } else {
-                let q = CLASS_COLORS[k];
+                let q = gt_color(k);
                 [
                     ((p[0] as u16 + q[0] as u16) / 2) as u8,
                     ((p[1] as u16 + q[1] as u16) / 2) as u8,

@@ -174,9 +174,15 @@ pub fn run(args: SimArgs) -> Result<()> {
         corruption: corruption.map(|c| c.to_string()),
         gt_thickness_cells: GT_THICKNESS_CELLS,
         frames: Vec::new(),
+        labelled_classes: None,
+        osm_file: Some(genmapping::sim::dataset::OSM_FILE.into()),
+        image_format: Default::default(),
+        pv_gt: true,
+        per_frame_calibration: false,
+        provenance: None,
     };
     let osm = write_osm_xml(sim.world(), args.seed, &OsmErrorModel::default());
-    let mut writer = DatasetWriter::create(&args.out, manifest, &rig, &osm)?;
+    let mut writer = DatasetWriter::create(&args.out, manifest, &rig, Some(&osm))?;
     let mut bag = match &args.bag {
         Some(dir) => {
             let format = if args.compressed {

@@ -9,6 +9,17 @@ use image::{Rgb, RgbImage, imageops};
 /// Class colours: background, divider, ped_crossing, boundary.
 pub const CLASS_COLORS: [[u8; 3]; 4] = [[0, 0, 0], [255, 200, 0], [0, 160, 255], [255, 40, 40]];
 
+/// Colour of a ground-truth cell value: its class colour, grey where nothing is labelled.
+pub fn gt_color(v: u8) -> [u8; 3] {
+    CLASS_COLORS
+        .get(usize::from(v))
+        .copied()
+        .unwrap_or(UNLABELLED_COLOR)
+}
+
+/// Colour of ground-truth cells that are not labelled.
+pub const UNLABELLED_COLOR: [u8; 3] = [90, 90, 90];
+
 /// Gap between panels of a mosaic, pixels.
 const GAP: u32 = 10;
 
@@ -113,8 +124,15 @@ pub fn map_mosaic(
             None => [0, 0, 0],
         }
     };
+    // Classes over the darkened IPM image, so prediction and truth can be told from the road
+    // they were made of; unlabelled truth cells grey.
     let class_px = |cells: &[u8], r: usize, c: usize| {
-        CLASS_COLORS[usize::from(cells.get(r * cols + c).copied().unwrap_or(0).min(3))]
+        let v = cells.get(r * cols + c).copied().unwrap_or(0);
+        if v == 0 {
+            ipm(r, c).map(|x| x / 2)
+        } else {
+            gt_color(v)
+        }
     };
     let mut panels = vec![bev_panel(grid, scale, ipm)];
     if let Some(osm) = &out.prior_raster {

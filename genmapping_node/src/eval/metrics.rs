@@ -12,22 +12,48 @@ pub const AP_THRESHOLDS_M: [f64; 3] = [0.5, 1.0, 1.5];
 const RESAMPLE_POINTS: usize = 100;
 
 /// Sums of intersections and unions per class over many frames.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct IouAccumulator {
     intersection: [u64; 3],
     union: [u64; 3],
     frames: usize,
+    labelled: [bool; 3],
+}
+
+impl Default for IouAccumulator {
+    fn default() -> Self {
+        Self {
+            intersection: [0; 3],
+            union: [0; 3],
+            frames: 0,
+            labelled: [true; 3],
+        }
+    }
 }
 
 /// IoU per class and their mean, fractions in [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IouReport {
-    /// IoU of divider, ped_crossing, boundary (`NaN` for a class absent from both).
+    /// IoU of divider, ped_crossing, boundary (`NaN` for a class absent from both, or not
+    /// labelled by the ground truth).
     pub iou: [f64; 3],
-    /// Mean of the three (classes absent from both prediction and truth are left out).
+    /// Mean over the labelled classes (classes absent from both prediction and truth are left
+    /// out).
     pub miou: f64,
     /// Frames accumulated.
     pub frames: usize,
+    /// Which classes the ground truth labels (the others are `n/a`, never 0).
+    pub labelled: [bool; 3],
+}
+
+impl IouReport {
+    /// The IoU of class `k` (0: divider) as a table cell: three decimals, or `n/a`.
+    pub fn cell(&self, k: usize) -> String {
+        match self.iou.get(k) {
+            Some(v) if !v.is_nan() => format!("{v:.3}"),
+            _ => "n/a".into(),
+        }
+    }
 }
 
 impl IouAccumulator {
@@ -36,16 +62,29 @@ impl IouAccumulator {
         Self::default()
     }
 
+    /// An empty accumulator for ground truth that labels only the classes marked in
+    /// `labelled` (divider, ped_crossing, boundary): the others are never counted.
+    pub fn with_labelled(labelled: [bool; 3]) -> Self {
+        Self {
+            labelled,
+            ..Self::default()
+        }
+    }
+
     /// Adds one frame: predicted and true class maps (0–3 per cell), same layout and length.
-    /// `valid` (if given) restricts the count to cells some camera sees.
+    /// `valid` (if given) restricts the count to cells some camera sees; truth cells that are
+    /// no class id (the datasets' unlabelled 255) are left out.
     pub fn add(&mut self, pred: &[u8], truth: &[u8], valid: Option<&[bool]>) {
         for (i, (&p, &t)) in pred.iter().zip(truth).enumerate() {
-            if valid.is_some_and(|v| !v.get(i).copied().unwrap_or(false)) {
+            if t > 3 || valid.is_some_and(|v| !v.get(i).copied().unwrap_or(false)) {
                 continue;
             }
             for c in 1..=3u8 {
-                let (a, b) = (p == c, t == c);
                 let k = c as usize - 1;
+                if !self.labelled[k] {
+                    continue;
+                }
+                let (a, b) = (p == c, t == c);
                 self.intersection[k] += u64::from(a && b);
                 self.union[k] += u64::from(a || b);
             }
@@ -56,7 +95,7 @@ impl IouAccumulator {
     /// The IoU so far.
     pub fn report(&self) -> IouReport {
         let iou: [f64; 3] = std::array::from_fn(|k| {
-            if self.union[k] == 0 {
+            if self.union[k] == 0 || !self.labelled[k] {
                 f64::NAN
             } else {
                 self.intersection[k] as f64 / self.union[k] as f64
@@ -72,6 +111,7 @@ impl IouAccumulator {
             iou,
             miou,
             frames: self.frames,
+            labelled: self.labelled,
         }
     }
 }
@@ -133,11 +173,23 @@ struct Scored {
 }
 
 /// Collects predictions and ground truth of many frames for the Chamfer AP.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ApEvaluator {
     preds: [Vec<Scored>; 3],
     truth: [Vec<Vec<Vec<[f64; 2]>>>; 3],
     frames: usize,
+    labelled: [bool; 3],
+}
+
+impl Default for ApEvaluator {
+    fn default() -> Self {
+        Self {
+            preds: Default::default(),
+            truth: Default::default(),
+            frames: 0,
+            labelled: [true; 3],
+        }
+    }
 }
 
 /// AP per class and threshold, and their mean.
@@ -145,7 +197,7 @@ pub struct ApEvaluator {
 pub struct ApReport {
     /// `ap[class][threshold]`, classes as [`CLASS_NAMES`], thresholds as [`AP_THRESHOLDS_M`].
     pub ap: [[f64; 3]; 3],
-    /// AP per class, the mean over the thresholds.
+    /// AP per class, the mean over the thresholds (`NaN`: the class is not labelled).
     pub class_ap: [f64; 3],
     /// Mean over classes and thresholds.
     pub map: f64,
@@ -155,6 +207,15 @@ impl ApEvaluator {
     /// An empty evaluator.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty evaluator for ground truth that labels only the classes marked in `labelled`;
+    /// the others report `NaN` (n/a) and stay out of the mean.
+    pub fn with_labelled(labelled: [bool; 3]) -> Self {
+        Self {
+            labelled,
+            ..Self::default()
+        }
     }
 
     /// Adds one frame's predicted and true elements (metres, same frame).
@@ -210,9 +271,20 @@ impl ApEvaluator {
                 ap_c[ti] = average_precision(&tp, n_truth);
             }
         }
-        let class_ap: [f64; 3] = std::array::from_fn(|c| ap[c].iter().sum::<f64>() / 3.0);
+        let class_ap: [f64; 3] = std::array::from_fn(|c| {
+            if self.labelled[c] {
+                ap[c].iter().sum::<f64>() / 3.0
+            } else {
+                f64::NAN
+            }
+        });
+        let kept: Vec<f64> = class_ap.iter().copied().filter(|v| !v.is_nan()).collect();
         ApReport {
-            map: class_ap.iter().sum::<f64>() / 3.0,
+            map: if kept.is_empty() {
+                f64::NAN
+            } else {
+                kept.iter().sum::<f64>() / kept.len() as f64
+            },
             ap,
             class_ap,
         }

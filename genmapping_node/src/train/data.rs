@@ -15,7 +15,7 @@ use crate::model::config::NetworkConfig;
 use crate::model::input::{FrameInputs, InputTables, flip_plane_rows, prepare, rotate_rig};
 use crate::osm::{EgoPose, OsmPrior, OsmPriorConfig};
 use crate::sim::SimFrame;
-use crate::sim::dataset::Dataset;
+use crate::sim::dataset::{Dataset, GT_UNLABELLED};
 
 /// Largest rotation of BiDA's forward augmentation (paper: ±10°).
 pub const MAX_ROTATION_DEG: f64 = 10.0;
@@ -31,6 +31,9 @@ pub struct Sample {
     pub pv_gt: Vec<u8>,
     /// Which cameras delivered an image.
     pub present: Vec<bool>,
+    /// Which of divider, ped_crossing, boundary the ground truth labels; a background cell of
+    /// a dataset that leaves a class out may be that class, so the loss allows both there.
+    pub labelled: [bool; 3],
 }
 
 /// BiDA's forward augmentation of one sample.
@@ -82,15 +85,15 @@ impl Source {
             path: dir.to_path_buf(),
             reason: e.to_string(),
         })?;
-        let osm = if no_osm {
-            None
-        } else {
-            let cfg = OsmPriorConfig::default();
-            let path = dataset.osm_path();
-            Some(OsmPrior::load(&path, &cfg).map_err(|e| TrainError::Data {
-                path,
-                reason: e.to_string(),
-            })?)
+        let osm = match dataset.osm_path() {
+            Some(path) if !no_osm => {
+                let cfg = OsmPriorConfig::default();
+                Some(OsmPrior::load(&path, &cfg).map_err(|e| TrainError::Data {
+                    path,
+                    reason: e.to_string(),
+                })?)
+            }
+            _ => None,
         };
         Ok(Self {
             dataset,
@@ -112,9 +115,13 @@ pub fn make_sample(
         path: src.dir.clone(),
         reason: format!("frame {k}: {reason}"),
     };
-    let frame = src.dataset.frame(k).map_err(|e| err(e.to_string()))?;
+    let loaded = src.dataset.load(k).map_err(|e| err(e.to_string()))?;
+    let mut frame = loaded.frame;
     let grid = frame.grid;
-    let rig = rotate_rig(src.dataset.rig(), aug.rotation);
+    if frame.perspective_gt.is_empty() {
+        frame.perspective_gt = project_ground_truth(&loaded.rig, &grid, &frame.gt);
+    }
+    let rig = rotate_rig(&loaded.rig, aug.rotation);
     // A camera blacked out by CameraCrash/FrameLost still delivers an (all-black) image, and
     // the network sees it as the live node would: every camera is present.
     let views = frame.views();
@@ -144,7 +151,40 @@ pub fn make_sample(
         gt,
         pv_gt,
         present: vec![true; frame.images.len()],
+        labelled: src.dataset.labelled(),
     })
+}
+
+/// The BEV ground truth as each camera sees it through IPM: for every pixel whose ray meets
+/// the ground plane z = 0 inside the grid, that cell's value (what `genmapping sim` stores as
+/// `pv_gt/`, for datasets that store none); 0 elsewhere.
+pub fn project_ground_truth(rig: &crate::geometry::Rig, grid: &BevGrid, gt: &[u8]) -> Vec<Vec<u8>> {
+    rig.cameras
+        .iter()
+        .map(|cam| {
+            let m = &cam.model;
+            let (w, h) = (m.width as usize, m.height as usize);
+            let origin = cam.base_link_from_camera.translation.vector;
+            let mut out = vec![0u8; w * h];
+            for v in 0..h {
+                for u in 0..w {
+                    let Some(ray) = m.unproject(u as f64, v as f64) else {
+                        continue;
+                    };
+                    let d = cam.base_link_from_camera.rotation * ray;
+                    if d.z >= -1e-6 {
+                        continue;
+                    }
+                    let t = -origin.z / d.z;
+                    let (x, y) = (origin.x + t * d.x, origin.y + t * d.y);
+                    if let Some((r, c)) = grid.cell_of(x, y) {
+                        out[v * w + u] = gt.get(r * grid.cols + c).copied().unwrap_or(0);
+                    }
+                }
+            }
+            out
+        })
+        .collect()
 }
 
 /// The label grid turned by `theta` about the ego origin, nearest neighbour:
@@ -167,8 +207,9 @@ pub fn rotate_labels(gt: &[u8], grid: &BevGrid, theta: f64) -> Vec<u8> {
     out
 }
 
-/// Perspective targets at the config size: a pixel is marking when any class id > 0 lies in
-/// the source block under it (thin far-away lines survive the shrink).
+/// Perspective targets at the config size: a pixel is marking (1) when any class id 1–3 lies in
+/// the source block under it (thin far-away lines survive the shrink), unknown
+/// ([`GT_UNLABELLED`]) when it has none but an unlabelled cell, else background (0).
 fn perspective_targets(cfg: &NetworkConfig, frame: &SimFrame) -> Vec<u8> {
     let (w, h) = (cfg.camera_width, cfg.camera_height);
     let mut out = vec![0u8; frame.images.len() * w * h];
@@ -182,11 +223,20 @@ fn perspective_targets(cfg: &NetworkConfig, frame: &SimFrame) -> Vec<u8> {
             for (ox, v) in row.iter_mut().enumerate() {
                 let x0 = ox * img.width / w;
                 let x1 = ((ox + 1) * img.width).div_ceil(w).clamp(x0 + 1, img.width);
-                *v = u8::from((y0..y1).any(|y| {
-                    pv[y * img.width + x0..y * img.width + x1]
-                        .iter()
-                        .any(|&c| c > 0)
-                }));
+                let mut unknown = false;
+                let marking = (y0..y1).any(|y| {
+                    pv[y * img.width + x0..y * img.width + x1].iter().any(|&c| {
+                        unknown |= c == GT_UNLABELLED;
+                        (1..=3).contains(&c)
+                    })
+                });
+                *v = if marking {
+                    1
+                } else if unknown {
+                    GT_UNLABELLED
+                } else {
+                    0
+                };
             }
         }
     }

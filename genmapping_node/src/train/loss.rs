@@ -34,6 +34,9 @@ impl Default for LossWeights {
 #[derive(Debug, Clone)]
 pub struct Targets {
     gt: Tensor<2, Int>,
+    /// Per cell, the classes its label allows ([N, C] of 0/1), when some sample's dataset
+    /// leaves a class unlabelled; `None`: every label names exactly one class.
+    allowed: Option<Tensor<2>>,
     cell_weight: Tensor<2>,
     valid: Tensor<4>,
     pv_gt: Tensor<2, Int>,
@@ -51,20 +54,43 @@ impl Targets {
         let mut valid = Vec::with_capacity(batch.len() * n);
         let mut pv_gt = Vec::new();
         let mut pv_weight = Vec::new();
+        let partial = batch.iter().any(|s| s.labelled.contains(&false));
+        let mut allowed = Vec::new();
         for s in batch {
             for (&g, &c) in s.gt.iter().zip(&s.inputs.count) {
-                let v = f32::from(u8::from(c > 0));
-                gt.push(i64::from(g.min(CLASSES as u8 - 1)));
-                cell_weight.push(v * w.bev_class[usize::from(g.min(CLASSES as u8 - 1))]);
-                valid.push(v);
+                // Unlabelled cells (and anything that is not a class id) weigh nothing.
+                let known = usize::from(g) < CLASSES;
+                let v = f32::from(u8::from(c > 0 && known));
+                let class = if known { usize::from(g) } else { 0 };
+                gt.push(class as i64);
+                cell_weight.push(v * w.bev_class[class]);
+                valid.push(f32::from(u8::from(c > 0)));
+                if partial {
+                    // Background of a dataset that leaves classes out: background or any of them.
+                    allowed.push(1.0);
+                    for k in 1..CLASSES {
+                        let open = class == 0 && !s.labelled[k - 1];
+                        allowed.push(f32::from(u8::from(class == k || open)));
+                    }
+                    if class != 0 {
+                        let at = allowed.len() - CLASSES;
+                        allowed[at] = 0.0;
+                    }
+                }
             }
             let (iw, ih) = s.inputs.image_size;
+            // A background pixel of such a dataset may be marking of an unlabelled class.
+            let bg_known = !s.labelled.contains(&false);
             for (k, px) in s.pv_gt.chunks(iw * ih).enumerate() {
                 let on = f32::from(u8::from(s.present.get(k).copied().unwrap_or(false)));
                 for &p in px {
-                    let p = p.min(1);
-                    pv_gt.push(i64::from(p));
-                    pv_weight.push(on * w.pv_class[usize::from(p)]);
+                    let (target, weight) = match p {
+                        0 if bg_known => (0, w.pv_class[0]),
+                        1..=3 => (1, w.pv_class[1]),
+                        _ => (0, 0.0),
+                    };
+                    pv_gt.push(target);
+                    pv_weight.push(on * weight);
                 }
             }
         }
@@ -80,6 +106,8 @@ impl Targets {
             })
             .collect();
         Self {
+            allowed: partial
+                .then(|| Tensor::from_data(TensorData::new(allowed, [b * n, CLASSES]), device)),
             gt: Tensor::from_data(TensorData::new(gt, [b * n, 1]), device),
             cell_weight: Tensor::from_data(TensorData::new(cell_weight, [b * n, 1]), device),
             valid: Tensor::from_data(TensorData::new(valid, [b, 1, grid.rows, grid.cols]), device),
@@ -110,6 +138,18 @@ fn weighted_ce(logits: Tensor<2>, target: Tensor<2, Int>, weight: Tensor<2>) -> 
     (nll * weight).sum() / denom
 }
 
+/// Weighted mean of −log Σ_{allowed} p over cells whose label allows a set of classes
+/// (`allowed` [N, C] of 0/1): the cross-entropy of a label known only up to that set. With one
+/// allowed class per cell it is [`weighted_ce`].
+fn weighted_set_ce(logits: Tensor<2>, allowed: Tensor<2>, weight: Tensor<2>) -> Tensor<1> {
+    // Disallowed classes pushed far below the rest: exp(−1e4) vanishes in f32.
+    let masked = log_softmax(logits, 1) + (allowed - 1.0) * 1e4;
+    let m = masked.clone().max_dim(1);
+    let lse = (masked - m.clone()).exp().sum_dim(1).log() + m;
+    let denom = weight.clone().sum().clamp_min(1e-6);
+    (lse.neg() * weight).sum() / denom
+}
+
 /// The losses of `out` against `t`.
 pub fn losses(out: &NetworkOutput, t: &Targets, w: &LossWeights) -> Losses {
     let [b, c, rows, cols] = out.logits.dims();
@@ -118,7 +158,10 @@ pub fn losses(out: &NetworkOutput, t: &Targets, w: &LossWeights) -> Losses {
         .clone()
         .permute([0, 2, 3, 1])
         .reshape([b * rows * cols, c]);
-    let bev = weighted_ce(flat, t.gt.clone(), t.cell_weight.clone());
+    let bev = match &t.allowed {
+        Some(allowed) => weighted_set_ce(flat, allowed.clone(), t.cell_weight.clone()),
+        None => weighted_ce(flat, t.gt.clone(), t.cell_weight.clone()),
+    };
     let device = out.logits.device();
     let (pv, cvml) = match &out.pv_logits {
         Some(pv_logits) => {

@@ -496,7 +496,13 @@ pub fn validate(
     while let Some(sample) = loader.next_sample() {
         let sample = sample?;
         let logits = net.forward_bev(to_network_input(&[&sample.inputs], device))?;
-        let pred = argmax_classes(logits)?;
+        let mut pred = argmax_classes(logits)?;
+        // Scored as the pipeline maps: a cell no camera sees is background.
+        for (p, &c) in pred.iter_mut().zip(&sample.inputs.count) {
+            if c == 0 {
+                *p = 0;
+            }
+        }
         acc.add(&pred, &sample.gt, None);
     }
     Ok(acc.report())

@@ -74,6 +74,8 @@ pub struct Prediction {
 pub trait MapPredictor: Send {
     /// The grid the predictions cover.
     fn grid(&self) -> BevGrid;
+    /// Predicts on `grid` from now on, with the ground plane at `plane_height` in `base_link`.
+    fn set_grid(&mut self, grid: BevGrid, plane_height: f64);
     /// Predicts one frame; `images` holds one entry per rig camera (`None`: missing).
     fn predict(
         &mut self,
@@ -230,6 +232,10 @@ impl MapPredictor for MapModel {
         *MapModel::grid(self)
     }
 
+    fn set_grid(&mut self, grid: BevGrid, plane_height: f64) {
+        MapModel::set_grid(self, grid, plane_height);
+    }
+
     fn predict(
         &mut self,
         rig: &Rig,
@@ -296,6 +302,16 @@ impl Pipeline {
     /// The grid of the maps.
     pub fn grid(&self) -> BevGrid {
         self.model.grid()
+    }
+
+    /// Maps on `grid` from now on (evaluation follows each dataset's grid).
+    pub fn set_grid(&mut self, grid: BevGrid, plane_height: f64) {
+        self.model.set_grid(grid, plane_height);
+    }
+
+    /// Replaces the OSM prior's map (`None`: no prior).
+    pub fn set_osm(&mut self, osm: Option<OsmPrior>) {
+        self.config.osm = osm;
     }
 
     /// Whether an OSM map is loaded.

@@ -2,17 +2,17 @@
 //! per second, optionally under a corruption applied on the fly, and the generalization ratio.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use serde::Serialize;
 
 use super::{ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport};
 use crate::geometry::{Rig, RigCamera};
-use crate::model::{MapModel, ModelError};
-use crate::osm::{EgoPose, OsmPrior, OsmPriorConfig};
-use crate::sim::dataset::Dataset;
-use crate::sim::{Corruption, CorruptionContext, ElementClass};
-use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
+use crate::model::ModelError;
+use crate::osm::{LatLon, OsmPrior, OsmPriorConfig};
+use crate::pipeline::{Frame, Pipeline};
+use crate::sim::dataset::{Dataset, LoadedFrame};
+use crate::sim::{Corruption, CorruptionContext};
+use crate::vectorize::VectorElement;
 
 /// What can stop an evaluation.
 #[derive(Debug, thiserror::Error)]
@@ -25,7 +25,7 @@ pub enum EvalError {
         /// Why.
         reason: String,
     },
-    /// The model refused the frame.
+    /// The model could not be loaded.
     #[error(transparent)]
     Model(#[from] ModelError),
 }
@@ -54,17 +54,20 @@ pub struct EvalReport {
     pub fps: f64,
 }
 
-/// The `--json` form of a report: fractions in [0, 1].
+/// The `--json` form of a report: fractions in [0, 1], `null` for a class the ground truth
+/// does not label (or that neither truth nor prediction has).
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalJson {
-    /// Mean IoU over the three classes.
+    /// Mean IoU over the labelled classes.
     pub miou: f64,
     /// IoU per class name.
-    pub iou: std::collections::BTreeMap<String, f64>,
-    /// Mean AP over classes and thresholds.
-    pub map: f64,
+    pub iou: std::collections::BTreeMap<String, Option<f64>>,
+    /// Mean AP over the labelled classes and the thresholds.
+    pub map: Option<f64>,
     /// AP per class name.
-    pub ap: std::collections::BTreeMap<String, f64>,
+    pub ap: std::collections::BTreeMap<String, Option<f64>>,
+    /// Names of the classes the ground truth labels.
+    pub labelled: Vec<String>,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames per second.
@@ -78,14 +81,20 @@ impl EvalReport {
             CLASS_NAMES
                 .iter()
                 .zip(v)
-                .map(|(n, &x)| ((*n).to_owned(), if x.is_nan() { 0.0 } else { x }))
+                .map(|(n, &x)| ((*n).to_owned(), (!x.is_nan()).then_some(x)))
                 .collect()
         };
         EvalJson {
             miou: self.iou.miou,
             iou: map(&self.iou.iou),
-            map: self.ap.map,
+            map: (!self.ap.map.is_nan()).then_some(self.ap.map),
             ap: map(&self.ap.class_ap),
+            labelled: CLASS_NAMES
+                .iter()
+                .zip(self.iou.labelled)
+                .filter(|(_, l)| *l)
+                .map(|(n, _)| (*n).to_owned())
+                .collect(),
             frames: self.frames,
             fps: self.fps,
         }
@@ -121,84 +130,83 @@ fn data_err(path: &Path) -> impl Fn(String) -> EvalError + '_ {
     }
 }
 
-/// Evaluates `model` on every frame of the dataset in `dir`.
+/// Evaluates `pipeline` (the node's own frame → map path) on every frame of the dataset in
+/// `dir`: every labelled cell is scored, a cell no camera sees counts as predicted background,
+/// and classes the dataset does not label are `n/a`.
 pub fn evaluate(
-    model: &mut MapModel,
+    pipeline: &mut Pipeline,
     dir: &Path,
     opts: &EvalOptions,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
     let err = data_err(dir);
     let ds = Dataset::open(dir).map_err(|e| err(e.to_string()))?;
-    let rig: Rig = ds.rig().clone();
     let grid = ds.grid().map_err(|e| err(e.to_string()))?;
     // The network is grid-agnostic (inputs are padded); it predicts on the dataset's grid.
-    model.set_grid(grid, 0.0);
-    let prior = if opts.no_osm {
-        None
-    } else {
-        let path = ds.osm_path();
-        Some(OsmPrior::load(&path, &OsmPriorConfig::default()).map_err(|e| err(e.to_string()))?)
+    pipeline.set_grid(grid, 0.0);
+    let prior = match ds.osm_path() {
+        Some(path) if !opts.no_osm => Some(
+            OsmPrior::load(&path, &OsmPriorConfig::default()).map_err(|e| err(e.to_string()))?,
+        ),
+        _ => None,
     };
-    let depths: Option<Vec<Vec<f32>>> = opts
+    pipeline.set_osm(prior);
+    let fog = opts
         .corruption
-        .filter(|c| c.kind == crate::sim::CorruptionKind::Fog)
-        .map(|_| rig.cameras.iter().map(ground_depth).collect());
+        .is_some_and(|c| c.kind == crate::sim::CorruptionKind::Fog);
+    let mut depths: Option<(Rig, Vec<Vec<f32>>)> = None;
     let n = opts.max_frames.map_or(ds.len(), |m| m.min(ds.len()));
-    let vcfg = VectorizeConfig::default();
-    let mut iou = IouAccumulator::new();
-    let mut ap = ApEvaluator::new();
+    let labelled = ds.labelled();
+    let mut iou = IouAccumulator::with_labelled(labelled);
+    let mut ap = ApEvaluator::with_labelled(labelled);
     let mut model_s = 0.0;
     for k in 0..n {
-        let mut frame = ds.frame(k).map_err(|e| err(e.to_string()))?;
+        let LoadedFrame {
+            frame: mut f,
+            rig,
+            meta,
+        } = ds.load(k).map_err(|e| err(e.to_string()))?;
         if let Some(c) = &opts.corruption {
-            let cams = frame.images.len();
-            for (ci, img) in frame.images.iter_mut().enumerate() {
+            if fog && depths.as_ref().is_none_or(|(r, _)| *r != rig) {
+                depths = Some((rig.clone(), rig.cameras.iter().map(ground_depth).collect()));
+            }
+            let cams = f.images.len();
+            for (ci, img) in f.images.iter_mut().enumerate() {
                 let ctx = CorruptionContext {
                     seed: ds.manifest().seed,
                     frame: k,
                     camera: ci,
                     cameras: cams,
                 };
-                let depth = depths.as_ref().map(|d| d[ci].as_slice());
+                let depth = depths.as_ref().map(|(_, d)| d[ci].as_slice());
                 c.apply(&mut img.rgb, img.width, img.height, depth, &ctx);
             }
         }
-        let t0 = Instant::now();
-        let raster = match &prior {
-            Some(p) => {
-                let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
-                Some(
-                    p.rasterize(&pose, &grid)
-                        .map_err(|e| err(format!("frame {k}: {e}")))?,
-                )
-            }
-            None => None,
+        let frame = Frame {
+            stamp_ns: meta
+                .stamp_ns
+                .unwrap_or_else(|| (meta.stamp_s * 1e9).round() as i64),
+            rig: &rig,
+            images: f.views(),
+            fix: Some(LatLon::new(f.gps.lat, f.gps.lon)),
+            yaw: Some(f.pose.yaw),
         };
-        let views = frame.views();
-        let pred = model.predict(&rig, &views, raster.as_ref())?;
-        model_s += t0.elapsed().as_secs_f64();
-        let classes = argmax(&pred.probs, 4, grid.len());
-        iou.add(&classes, &frame.gt, None);
-        let planes: [Vec<f32>; 3] = std::array::from_fn(|c| {
-            pred.probs[(c + 1) * grid.len()..(c + 2) * grid.len()].to_vec()
-        });
-        let predicted = vectorize(&classes, Some(&planes), &grid, &vcfg);
-        let truth: Vec<VectorElement> = frame
+        let out = pipeline
+            .run(&frame)
+            .map_err(|e| err(format!("frame {k}: {e}")))?;
+        model_s += out.times.total_ms * 1e-3;
+        iou.add(&out.classes, &f.gt, None);
+        let truth: Vec<VectorElement> = f
             .elements
             .iter()
             .map(|e| VectorElement {
-                class: match e.class {
-                    ElementClass::Divider => 1,
-                    ElementClass::PedCrossing => 2,
-                    ElementClass::Boundary => 3,
-                },
+                class: e.class.id(),
                 points: e.points.clone(),
                 closed: e.closed,
                 confidence: 1.0,
             })
             .collect();
-        ap.add(&predicted, &truth);
+        ap.add(&out.elements, &truth);
         progress(k + 1, n);
     }
     Ok(EvalReport {
@@ -231,7 +239,7 @@ pub fn argmax(probs: &[f32], classes: usize, n: usize) -> Vec<u8> {
 
 /// The paper's generalization ratio `M_A→B / M_A` of one model (mIoU), and both values.
 pub fn generalization_ratio(
-    model: &mut MapModel,
+    model: &mut Pipeline,
     train_data: &Path,
     data: &Path,
     opts: &EvalOptions,

@@ -24,6 +24,10 @@ impl MapPredictor for BrightnessModel {
         self.grid
     }
 
+    fn set_grid(&mut self, grid: BevGrid, _plane_height: f64) {
+        self.grid = grid;
+    }
+
     fn predict(
         &mut self,
         rig: &Rig,

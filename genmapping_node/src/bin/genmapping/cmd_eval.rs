@@ -7,13 +7,14 @@ use anyhow::{Context, Result};
 use clap::Args;
 use genmapping::eval::{EvalOptions, EvalReport, evaluate};
 use genmapping::model::MapModel;
+use genmapping::pipeline::{Pipeline, PipelineConfig};
 use genmapping::sim::Corruption;
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `genmapping eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Dataset written by `genmapping sim`.
+    /// Dataset folder (`genmapping sim`, `genmapping nuscenes`, `genmapping argoverse2`).
     #[arg(long)]
     data: PathBuf,
     /// Weights file; default: the weights built into this binary.
@@ -42,18 +43,31 @@ pub struct EvalArgs {
     max_frames: Option<usize>,
 }
 
+/// A fraction with four decimals, or `n/a` (a class the ground truth does not label).
+fn cell(v: f64) -> String {
+    if v.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{v:.4}")
+    }
+}
+
 fn print(name: &str, r: &EvalReport) {
-    let iou = r.iou.iou;
-    let ap = r.ap.class_ap;
+    let [i0, i1, i2] = r.iou.iou.map(cell);
+    let [a0, a1, a2] = r.ap.class_ap.map(cell);
     println!(
-        "{name}: mIoU {:.4} (divider {:.4}, ped_crossing {:.4}, boundary {:.4}); mAP {:.4} (divider {:.4}, ped_crossing {:.4}, boundary {:.4}); {} frames, {:.2} fps",
-        r.iou.miou, iou[0], iou[1], iou[2], r.ap.map, ap[0], ap[1], ap[2], r.frames, r.fps
+        "{name}: mIoU {} (divider {i0}, ped_crossing {i1}, boundary {i2}); mAP {} (divider {a0}, ped_crossing {a1}, boundary {a2}); {} frames, {:.2} fps",
+        cell(r.iou.miou),
+        cell(r.ap.map),
+        r.frames,
+        r.fps
     );
 }
 
 /// Runs `genmapping eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    let mut model = MapModel::load(&args.config, args.weights.as_deref())?;
+    let model = MapModel::load(&args.config, args.weights.as_deref())?;
+    let mut model = Pipeline::with_model(Box::new(model), PipelineConfig::default());
     let corruption = args
         .corruption
         .as_deref()
@@ -65,7 +79,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         corruption,
         max_frames: args.max_frames,
     };
-    let run_one = |model: &mut MapModel, data: &PathBuf| -> Result<EvalReport> {
+    let run_one = |model: &mut Pipeline, data: &PathBuf| -> Result<EvalReport> {
         let bar = ProgressBar::new(0);
         bar.set_style(
             ProgressStyle::with_template(

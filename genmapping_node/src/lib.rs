@@ -15,6 +15,7 @@ pub mod model;
 pub mod osm;
 pub mod params;
 pub mod pipeline;
+pub mod real;
 pub mod ros;
 pub mod sim;
 pub mod train;

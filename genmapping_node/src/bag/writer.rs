@@ -107,6 +107,7 @@ pub struct BagWriter {
     topics: Vec<WriterTopic>,
     schemas: HashMap<String, u16>,
     time_range: Option<(u64, u64)>,
+    custom_data: std::collections::BTreeMap<String, String>,
 }
 
 impl BagWriter {
@@ -167,7 +168,13 @@ impl BagWriter {
             topics: Vec::new(),
             schemas: HashMap::new(),
             time_range: None,
+            custom_data: std::collections::BTreeMap::new(),
         })
+    }
+
+    /// Records `key: value` in `metadata.yaml`'s `custom_data` (rosbag2's free-form map).
+    pub fn set_custom_data(&mut self, key: &str, value: &str) {
+        self.custom_data.insert(key.to_owned(), value.to_owned());
     }
 
     /// The final bag directory (which exists once [`BagWriter::finish`] returned).
@@ -361,7 +368,7 @@ impl BagWriter {
                 },
                 message_count: count,
             }],
-            custom_data: None,
+            custom_data: (!self.custom_data.is_empty()).then(|| self.custom_data.clone()),
             ros_distro: "jazzy".to_owned(),
         }
     }

@@ -1,10 +1,13 @@
 //! `genmapping`: the project's tools (IPM, OSM prior, sim, train, model, …).
 
+mod cmd_argoverse2;
 mod cmd_bag_info;
 mod cmd_demo;
 mod cmd_eval;
 mod cmd_ipm;
 mod cmd_model;
+mod cmd_nuscenes;
+mod cmd_openlane;
 mod cmd_osm;
 mod cmd_osm_tiles;
 mod cmd_render;
@@ -84,6 +87,26 @@ enum Command {
         after_help = "Example:\n  genmapping replay drive_bag --out map_bag --osm drive/osm.osm --png renders"
     )]
     Replay(cmd_replay::ReplayArgs),
+    /// Convert nuScenes scenes (devkit tables, six cameras, map ground truth) into datasets and rosbag2 bags.
+    #[command(
+        after_help = "Example:\n  genmapping nuscenes --dataroot NUSCENES_DIR --version v1.0-trainval \\\n    \
+        --scene scene-0523 --out data/scene-0523 --bag bags/scene-0523\n  \
+        genmapping replay bags/scene-0523 --out map_bag"
+    )]
+    Nuscenes(cmd_nuscenes::NuscenesArgs),
+    /// Convert one OpenLane segment (Waymo front camera, 3D lane annotations) into a dataset and a rosbag2 bag.
+    #[command(
+        after_help = "Example:\n  genmapping openlane --images OPENLANE/images/validation/SEGMENT \\\n    \
+        --lane3d OPENLANE/lane3d_1000/validation/SEGMENT --out data/SEGMENT --bag bags/SEGMENT\n  \
+        genmapping replay bags/SEGMENT --out map_bag"
+    )]
+    Openlane(cmd_openlane::OpenlaneArgs),
+    /// Convert one Argoverse 2 sensor log (7 ring cameras, vector-map ground truth) into a dataset and a rosbag2 bag.
+    #[command(
+        after_help = "Example:\n  genmapping argoverse2 --log AV2/sensor/val/LOG_ID --out data/LOG_ID --bag bags/LOG_ID\n  \
+        genmapping replay bags/LOG_ID --out map_bag"
+    )]
+    Argoverse2(cmd_argoverse2::Argoverse2Args),
     /// Print a network configuration, its parameter counts per branch and a timed forward pass.
     #[command(after_help = "Example:\n  genmapping model --config lite")]
     Model(cmd_model::ModelArgs),
@@ -147,6 +170,9 @@ fn main() {
         Command::Train(args) => cmd_train::run(args),
         Command::Model(args) => cmd_model::run(args),
         Command::Eval(args) => cmd_eval::run(args),
+        Command::Argoverse2(args) => cmd_argoverse2::run(args),
+        Command::Nuscenes(args) => cmd_nuscenes::run(args),
+        Command::Openlane(args) => cmd_openlane::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -239,6 +239,37 @@ fn replay_refuses_bad_input_by_name() {
 }
 
 #[test]
+fn ground_truth_on_another_grid_than_the_nodes_is_a_named_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, bag) = drive(tmp.path());
+    let weights = untrained_weights(tmp.path());
+    // The node on 0.3 m cells (200 × 100) against ground truth on 0.15 m cells (400 × 200).
+    let params = tmp.path().join("coarse.yaml");
+    std::fs::write(
+        &params,
+        "genmapping_node:\n  ros__parameters:\n    grid:\n      resolution: 0.3\n",
+    )
+    .unwrap();
+    let out_bag = tmp.path().join("map_bag");
+    let out = genmapping(&[
+        os("replay"),
+        bag.as_os_str(),
+        os("--out"),
+        out_bag.as_os_str(),
+        os("--params"),
+        params.as_os_str(),
+        os("--weights"),
+        weights.as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "a grid mismatch must not score silently"
+    );
+    assert!(err.contains("400×200") && err.contains("200×100"), "{err}");
+}
+
+#[test]
 fn the_demo_runs_on_nothing_but_the_repository() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("demo");

@@ -28,9 +28,11 @@ use super::tracker::ElementTracker;
 use super::worker::{OutputConfig, frame_messages, run_job};
 use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
 pub use crate::eval::metrics::Latency;
-use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
+use crate::eval::metrics::{ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport};
 use crate::params::{ImageTransport, NODE_NAME, NodeIdentity, NodeParams, expand_name};
 use crate::pipeline::{MapOutput, Pipeline};
+use crate::real::bag_out::LABELLED_CLASSES_KEY;
+use crate::sim::dataset::GT_UNLABELLED;
 use crate::vectorize::VectorElement;
 
 /// Ground-truth class grid written by `genmapping sim --bag`.
@@ -60,6 +62,33 @@ pub enum ReplayError {
     /// A configured name is not a valid ROS name.
     #[error("topic name: {0}")]
     Name(String),
+    /// The bag's ground truth is on another grid than the node maps on.
+    #[error(
+        "{bag}: ground truth at {stamp_ns} ns is a {cols}×{rows} grid, the node maps on \
+         {want_cols}×{want_rows}: set grid.* to the ground truth's grid"
+    )]
+    TruthGrid {
+        /// The input bag.
+        bag: PathBuf,
+        /// Stamp of the ground-truth message.
+        stamp_ns: i64,
+        /// Its columns.
+        cols: usize,
+        /// Its rows.
+        rows: usize,
+        /// The node's columns.
+        want_cols: usize,
+        /// The node's rows.
+        want_rows: usize,
+    },
+    /// The bag's ground-truth metadata cannot be used.
+    #[error("{bag}: {reason}")]
+    TruthMetadata {
+        /// The input bag.
+        bag: PathBuf,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// How to replay.
@@ -158,21 +187,52 @@ fn resolve(name: &str) -> Result<String, ReplayError> {
     expand_name(name, &node).map_err(|e| ReplayError::Name(e.to_string()))
 }
 
-/// Ground truth of a sim bag by stamp.
+/// One ground-truth grid of a bag: class ids, [`GT_UNLABELLED`] where the bag says −1.
+struct TruthGrid {
+    cols: usize,
+    rows: usize,
+    cells: Vec<u8>,
+}
+
+/// Ground truth of a bag by stamp (`genmapping sim --bag`, `genmapping nuscenes --bag`, …).
 #[derive(Default)]
 struct Truth {
-    semantic: HashMap<i64, Vec<u8>>,
+    semantic: std::collections::BTreeMap<i64, TruthGrid>,
     elements: HashMap<i64, Vec<VectorElement>>,
+    /// Which of divider, ped_crossing, boundary the ground truth labels.
+    labelled: [bool; 3],
 }
 
 impl Truth {
-    fn read(bag: &Bag) -> Result<Self, BagError> {
-        let mut t = Truth::default();
+    fn read(bag: &Bag) -> Result<Self, ReplayError> {
+        let mut t = Truth {
+            labelled: labelled_classes(bag)?,
+            ..Truth::default()
+        };
         if bag.topic(GT_SEMANTIC_TOPIC).is_some() {
             for m in bag.typed::<OccupancyGrid>(GT_SEMANTIC_TOPIC)? {
                 let g = m?.message;
-                let cells = g.data.iter().map(|&v| v.clamp(0, 3) as u8).collect();
-                t.semantic.insert(g.header.stamp.as_nanos(), cells);
+                // −1 (unknown, as OccupancyGrid has it) and anything that is no class id are
+                // cells the ground truth does not label: never scored.
+                let cells = g
+                    .data
+                    .iter()
+                    .map(|&v| {
+                        if (0..=3).contains(&v) {
+                            v as u8
+                        } else {
+                            GT_UNLABELLED
+                        }
+                    })
+                    .collect();
+                t.semantic.insert(
+                    g.header.stamp.as_nanos(),
+                    TruthGrid {
+                        cols: g.info.width as usize,
+                        rows: g.info.height as usize,
+                        cells,
+                    },
+                );
             }
         }
         if bag.topic(GT_ELEMENTS_TOPIC).is_some() {
@@ -193,6 +253,41 @@ impl Truth {
         }
         Ok(t)
     }
+
+    /// The ground truth nearest `stamp` within `slop_ns`, with its stamp.
+    fn nearest(&self, stamp: i64, slop_ns: i64) -> Option<(i64, &TruthGrid)> {
+        let lo = stamp.saturating_sub(slop_ns);
+        let hi = stamp.saturating_add(slop_ns);
+        self.semantic
+            .range(lo..=hi)
+            .min_by_key(|(s, _)| s.abs_diff(stamp))
+            .map(|(s, g)| (*s, g))
+    }
+}
+
+/// The classes a bag's ground truth labels, from its `metadata.yaml` (all three when it does
+/// not say).
+fn labelled_classes(bag: &Bag) -> Result<[bool; 3], ReplayError> {
+    let Some(list) = bag
+        .metadata()
+        .and_then(|m| m.custom_data.as_ref())
+        .and_then(|c| c.get(LABELLED_CLASSES_KEY))
+    else {
+        return Ok([true; 3]);
+    };
+    let mut labelled = [false; 3];
+    for name in list.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        let k = CLASS_NAMES.iter().position(|c| *c == name).ok_or_else(|| {
+            ReplayError::TruthMetadata {
+                bag: bag.path().to_path_buf(),
+                reason: format!(
+                    "custom_data {LABELLED_CLASSES_KEY} names {name:?}, not one of {CLASS_NAMES:?}"
+                ),
+            }
+        })?;
+        labelled[k] = true;
+    }
+    Ok(labelled)
 }
 
 /// Picks the image transport the bag was recorded with when the configured one is absent.
@@ -258,6 +353,22 @@ pub fn replay(
     let bag = Bag::open(in_bag)?;
     let params = transport_for(&bag, params)?;
     let truth = Truth::read(&bag)?;
+    // Before anything is written: ground truth on another grid could never be scored.
+    let node_grid = pipeline.grid();
+    if let Some((&stamp_ns, g)) = truth
+        .semantic
+        .iter()
+        .find(|(_, g)| (g.cols, g.rows) != (node_grid.cols, node_grid.rows))
+    {
+        return Err(ReplayError::TruthGrid {
+            bag: in_bag.to_path_buf(),
+            stamp_ns,
+            cols: g.cols,
+            rows: g.rows,
+            want_cols: node_grid.cols,
+            want_rows: node_grid.rows,
+        });
+    }
 
     // Inputs by topic name.
     let mut inputs: HashMap<String, Input> = HashMap::new();
@@ -337,8 +448,9 @@ pub fn replay(
     };
     let mut totals = Vec::new();
     let mut forwards = Vec::new();
-    let mut iou = IouAccumulator::new();
-    let mut ap = ApEvaluator::new();
+    let mut iou = IouAccumulator::with_labelled(truth.labelled);
+    let mut ap = ApEvaluator::with_labelled(truth.labelled);
+    let slop_ns = (params.sync.slop * 1e9).round() as i64;
     let mut scored = 0u64;
     let total = bag.message_count();
     let mut done = 0u64;
@@ -487,9 +599,24 @@ pub fn replay(
         let diag = ingest.diagnostics(&node, timing.header.stamp, now, &status);
         w.write(&outputs.diagnostics, log_ns, &diag)?;
 
-        let gt = truth.semantic.get(&stamp).map(Vec::as_slice);
-        let gt_elements = truth.elements.get(&stamp).map(Vec::as_slice);
-        if let Some(gt) = gt.filter(|g| g.len() == out.classes.len()) {
+        let near = truth.nearest(stamp, slop_ns);
+        if let Some((gt_stamp, g)) = near
+            && (g.cols, g.rows) != (out.grid.cols, out.grid.rows)
+        {
+            return Err(ReplayError::TruthGrid {
+                bag: in_bag.to_path_buf(),
+                stamp_ns: gt_stamp,
+                cols: g.cols,
+                rows: g.rows,
+                want_cols: out.grid.cols,
+                want_rows: out.grid.rows,
+            });
+        }
+        let gt = near.map(|(_, g)| g.cells.as_slice());
+        let gt_elements = near
+            .and_then(|(s, _)| truth.elements.get(&s))
+            .map(Vec::as_slice);
+        if let Some(gt) = gt {
             iou.add(&out.classes, gt, None);
             ap.add(&out.elements, gt_elements.unwrap_or_default());
             scored += 1;
@@ -517,6 +644,74 @@ pub fn replay(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use genmapping_msgs::builtin_interfaces::Time;
+    use genmapping_msgs::nav_msgs::MapMetaData;
+    use genmapping_msgs::std_msgs::Header;
+
+    fn truth_grid(stamp_ns: i64, data: Vec<i8>) -> OccupancyGrid {
+        OccupancyGrid {
+            header: Header {
+                stamp: Time::from_nanos(stamp_ns),
+                frame_id: "base_link".into(),
+            },
+            info: MapMetaData {
+                width: 2,
+                height: 2,
+                resolution: 0.15,
+                ..MapMetaData::default()
+            },
+            data,
+        }
+    }
+
+    #[test]
+    fn ground_truth_is_matched_within_the_slop_and_unknown_cells_are_unlabelled() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("gt_bag");
+        let mut w = BagWriter::create(&dir).unwrap();
+        let t: Topic<OccupancyGrid> = w.add_topic(GT_SEMANTIC_TOPIC, Qos::LATCHED).unwrap();
+        w.set_custom_data(LABELLED_CLASSES_KEY, "boundary,divider");
+        w.write(
+            &t,
+            1_000_000_000,
+            &truth_grid(1_000_000_000, vec![0, 3, -1, 1]),
+        )
+        .unwrap();
+        w.write(
+            &t,
+            1_300_000_000,
+            &truth_grid(1_300_000_000, vec![7, 3, 3, 3]),
+        )
+        .unwrap();
+        w.finish().unwrap();
+        let truth = Truth::read(&Bag::open(&dir).unwrap()).unwrap();
+        assert_eq!(truth.labelled, [true, false, true]);
+        let slop = 100_000_000;
+        let (s, g) = truth.nearest(1_040_000_000, slop).unwrap();
+        assert_eq!(s, 1_000_000_000);
+        assert_eq!(g.cells, vec![0, 3, GT_UNLABELLED, 1]);
+        assert_eq!(truth.nearest(1_260_000_000, slop).unwrap().0, 1_300_000_000);
+        assert!(
+            truth.nearest(1_150_000_000, slop).is_none(),
+            "nothing within the slop"
+        );
+        // A value that is no class id is not scored either.
+        assert_eq!(
+            truth.nearest(1_300_000_000, 0).unwrap().1.cells[0],
+            GT_UNLABELLED
+        );
+    }
+
+    #[test]
+    fn an_unknown_labelled_class_in_the_metadata_is_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("gt_bag");
+        let mut w = BagWriter::create(&dir).unwrap();
+        w.set_custom_data(LABELLED_CLASSES_KEY, "boundary,kerb");
+        w.finish().unwrap();
+        let err = Truth::read(&Bag::open(&dir).unwrap()).err().unwrap();
+        assert!(err.to_string().contains("kerb"), "{err}");
+    }
 
     #[test]
     fn private_names_resolve_under_the_node() {

@@ -166,14 +166,18 @@ pub fn print_report(bag: &Path, r: &ReplayReport) {
     match &r.scores {
         Some(s) => {
             let per: Vec<String> = (0..3)
-                .map(|c| format!("{} {:.3}", CLASS_NAMES[c + 1], s.iou.iou[c]))
+                .map(|c| format!("{} {}", CLASS_NAMES[c + 1], s.iou.cell(c)))
                 .collect();
+            let map = if s.ap.map.is_nan() {
+                "n/a".to_string()
+            } else {
+                format!("{:.3}", s.ap.map)
+            };
             println!(
-                "ground truth ({} frames): mIoU {:.3} ({}), vector mAP {:.3}",
+                "ground truth ({} frames): mIoU {:.3} ({}), vector mAP {map}",
                 s.frames,
                 s.iou.miou,
                 per.join(", "),
-                s.ap.map
             );
         }
         None => println!("no ground truth in the bag: no scores"),

@@ -226,3 +226,60 @@ fn the_cli_trains_and_refuses_bad_input() {
     assert!(err.contains(&*dir.path().to_string_lossy()), "{err}");
     assert!(!dir.path().join("x.bpk").exists());
 }
+
+/// A converted dataset (format version 2: JPEG images, a rig per frame, no `pv_gt`, no OSM
+/// extract) that labels only the boundary: training reads it, leaves the unlabelled classes
+/// out of its targets, and learns (the loss falls over a few epochs on the same frames).
+#[test]
+fn trains_on_a_converted_dataset_that_labels_one_class() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("av2");
+    // The synthetic Argoverse 2 layout fixture (not Argoverse data).
+    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/argoverse2/5a1e1e55-0000-4000-8000-00000000a2f0");
+    genmapping::real::argoverse2::convert(&log, &data, None, 0.5, |_, _| {}).unwrap();
+    let manifest = data.join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    m["labelled_classes"] = serde_json::json!(["boundary"]);
+    std::fs::write(&manifest, m.to_string()).unwrap();
+    let ds = genmapping::sim::Dataset::open(&data).unwrap();
+    assert_eq!(ds.labelled(), [false, false, true]);
+    let cfg = tiny_config(dir.path());
+    let out = dir.path().join("w.bpk");
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args([
+            "train", "--config", &cfg, "--epochs", "4", "--batch", "1", "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let csv = std::fs::read_to_string(sidecar(&out, ".csv")).unwrap();
+    let mut rows = csv.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "loss").unwrap();
+    let losses: Vec<f64> = rows
+        .map(|r| r.split(',').nth(col).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(losses.len(), 4);
+    assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
+    assert!(losses[3] < losses[0], "the loss falls: {losses:?}");
+    // Its evaluation scores the boundary only.
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .args(["eval", "--config", &cfg, "--data"])
+        .arg(&data)
+        .arg("--weights")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("divider n/a"), "{text}");
+}

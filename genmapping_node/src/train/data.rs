@@ -339,6 +339,45 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_ground_truth_projects_into_a_camera_where_its_rays_meet_the_ground() {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../params/rigs/nuscenes.yaml");
+        let rig = crate::geometry::Rig::load(&path)
+            .unwrap()
+            .resized(&[(160, 90); 6])
+            .unwrap();
+        let grid = BevGrid::default();
+        // Divider everywhere ahead of x = 5 m, unlabelled 3 m and more behind the car.
+        let gt: Vec<u8> = (0..grid.len())
+            .map(|i| {
+                let (x, _) = grid.cell_center(i / grid.cols, i % grid.cols);
+                if x > 5.0 {
+                    1
+                } else if x < -3.0 {
+                    GT_UNLABELLED
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let pv = project_ground_truth(&rig, &grid, &gt);
+        let front = rig
+            .cameras
+            .iter()
+            .position(|c| c.model.name == "CAM_FRONT")
+            .unwrap();
+        let back = rig
+            .cameras
+            .iter()
+            .position(|c| c.model.name == "CAM_BACK")
+            .unwrap();
+        // The lower half of the front image looks at the road ahead; the sky sees nothing.
+        assert_eq!(pv[front][80 * 160 + 80], 1);
+        assert_eq!(pv[front][5 * 160 + 80], 0);
+        assert_eq!(pv[back][60 * 160 + 80], GT_UNLABELLED);
+    }
+
+    #[test]
     fn labels_rotate_about_the_ego_origin() {
         let grid = BevGrid::default();
         let mut gt = vec![0u8; grid.len()];

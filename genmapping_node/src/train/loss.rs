@@ -190,3 +190,47 @@ pub fn losses(out: &NetworkOutput, t: &Targets, w: &LossWeights) -> Losses {
         cvml,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn logits(device: &Device) -> Tensor<2> {
+        Tensor::from_data(
+            TensorData::new(vec![2.0f32, 0.5, -1.0, 0.0, 0.1, 1.5, 0.3, -0.4], [2, 4]),
+            device,
+        )
+    }
+
+    fn probs(row: &[f32]) -> Vec<f32> {
+        let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let e: Vec<f32> = row.iter().map(|v| (v - m).exp()).collect();
+        let s: f32 = e.iter().sum();
+        e.iter().map(|v| v / s).collect()
+    }
+
+    #[test]
+    fn set_cross_entropy_is_the_cross_entropy_of_one_class_and_of_a_set_its_sum() {
+        let device = Device::flex();
+        let weight = Tensor::from_data(TensorData::new(vec![1.0f32, 3.0], [2, 1]), &device);
+        // One allowed class per row: the plain weighted cross-entropy.
+        let target = Tensor::from_data(TensorData::new(vec![0i64, 2], [2, 1]), &device);
+        let one = Tensor::from_data(
+            TensorData::new(vec![1.0f32, 0., 0., 0., 0., 0., 1., 0.], [2, 4]),
+            &device,
+        );
+        let a: f32 = weighted_ce(logits(&device), target, weight.clone()).into_scalar();
+        let b: f32 = weighted_set_ce(logits(&device), one, weight.clone()).into_scalar();
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        // Row 0 allows background or ped_crossing (an unlabelled class), row 1 boundary.
+        let set = Tensor::from_data(
+            TensorData::new(vec![1.0f32, 0., 1., 0., 0., 0., 0., 1.], [2, 4]),
+            &device,
+        );
+        let got: f32 = weighted_set_ce(logits(&device), set, weight).into_scalar();
+        let p0 = probs(&[2.0, 0.5, -1.0, 0.0]);
+        let p1 = probs(&[0.1, 1.5, 0.3, -0.4]);
+        let want = (-(p0[0] + p0[2]).ln() * 1.0 - p1[3].ln() * 3.0) / 4.0;
+        assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+    }
+}

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use genmapping::grid::BevGrid;
-use genmapping::ipm::{IpmLut, RgbView};
+use genmapping::ipm::IpmLut;
 use genmapping::real::nuscenes;
 use genmapping::real::{GT_UNLABELLED, RealError};
 use genmapping::sim::{Dataset, ElementClass};
@@ -216,18 +216,7 @@ fn the_converted_boundary_lies_on_strong_edges_of_the_real_ipm_image() {
     let (mut on, mut off) = (0.0, 0.0);
     for k in 0..ds.len() {
         let f = ds.load(k).unwrap();
-        let views: Vec<Option<RgbView<'_>>> = f
-            .frame
-            .images
-            .iter()
-            .map(|im| {
-                Some(RgbView {
-                    width: im.width,
-                    height: im.height,
-                    data: &im.rgb,
-                })
-            })
-            .collect();
+        let views = f.frame.views();
         let ipm = IpmLut::build(&f.rig, &grid, 0.0).apply_rgb(&views).unwrap();
         let grey: Vec<f32> = ipm
             .rgb

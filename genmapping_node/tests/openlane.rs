@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use genmapping::grid::BevGrid;
-use genmapping::ipm::{IpmImage, IpmLut, RgbView};
+use genmapping::ipm::{IpmImage, IpmLut};
 use genmapping::real::openlane;
 use genmapping::real::{GT_UNLABELLED, RealError};
 use genmapping::sim::dataset::LoadedFrame;
@@ -177,18 +177,7 @@ fn ds_dir(ds: &Dataset, base: &Path, k: usize) -> PathBuf {
 }
 
 fn ipm_of(f: &LoadedFrame, grid: &BevGrid) -> IpmImage {
-    let views: Vec<Option<RgbView<'_>>> = f
-        .frame
-        .images
-        .iter()
-        .map(|im| {
-            Some(RgbView {
-                width: im.width,
-                height: im.height,
-                data: &im.rgb,
-            })
-        })
-        .collect();
+    let views = f.frame.views();
     IpmLut::build(&f.rig, grid, 0.0).apply_rgb(&views).unwrap()
 }
 

@@ -12,9 +12,9 @@
 use std::path::{Path, PathBuf};
 
 use genmapping_msgs::builtin_interfaces::Time;
-use genmapping_msgs::genmapping::{MapElement as MapElementMsg, MapElementArray};
-use genmapping_msgs::geometry_msgs::{Point, Pose, Quaternion, TransformStamped};
-use genmapping_msgs::nav_msgs::{MapMetaData, OccupancyGrid};
+use genmapping_msgs::genmapping::MapElementArray;
+use genmapping_msgs::geometry_msgs::TransformStamped;
+use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, NavSatFix, NavSatStatus};
 use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
@@ -24,6 +24,7 @@ use crate::bag::{BagWriter, Qos, Topic};
 use crate::geometry::{Rig, transform_from_isometry};
 use crate::grid::BevGrid;
 use crate::sim::ElementClass;
+use crate::sim::bag_out::{truth_elements_msg, truth_grid_msg};
 
 /// `metadata.yaml` `custom_data` key naming the classes the ground truth labels
 /// (comma-separated class names); absent: all three.
@@ -213,57 +214,14 @@ impl RealBagWriter {
             position_covariance_type: NavSatFix::COVARIANCE_TYPE_UNKNOWN,
         };
         self.writer.write(&self.gps, t, &fix)?;
-        let g = &self.grid;
-        let grid = OccupancyGrid {
-            header: header(stamp, BASE_LINK),
-            info: MapMetaData {
-                map_load_time: Time::from_nanos(stamp),
-                resolution: g.resolution as f32,
-                width: g.cols as u32,
-                height: g.rows as u32,
-                origin: Pose {
-                    position: Point {
-                        x: g.x_min,
-                        y: g.y_min,
-                        z: 0.0,
-                    },
-                    orientation: Quaternion {
-                        x: 0.0,
-                        y: 0.0,
-                        z: 0.0,
-                        w: 1.0,
-                    },
-                },
-            },
-            data: frame
-                .gt
-                .iter()
-                .map(|&c| if c == GT_UNLABELLED { -1 } else { c as i8 })
-                .collect(),
-        };
+        let cells = frame
+            .gt
+            .iter()
+            .map(|&c| if c == GT_UNLABELLED { -1 } else { c as i8 })
+            .collect();
+        let grid = truth_grid_msg(Time::from_nanos(stamp), &self.grid, cells);
         self.writer.write(&self.semantic, t, &grid)?;
-        let elements = MapElementArray {
-            header: header(stamp, BASE_LINK),
-            elements: frame
-                .elements
-                .iter()
-                .map(|e| MapElementMsg {
-                    class_id: e.class.id(),
-                    id: e.id,
-                    confidence: 1.0,
-                    closed: e.closed,
-                    points: e
-                        .points
-                        .iter()
-                        .map(|p| Point {
-                            x: p[0],
-                            y: p[1],
-                            z: 0.0,
-                        })
-                        .collect(),
-                })
-                .collect(),
-        };
+        let elements = truth_elements_msg(Time::from_nanos(stamp), &frame.elements);
         self.writer.write(&self.elements, t, &elements)?;
         Ok(())
     }

@@ -18,9 +18,10 @@ use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix
 use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
 
-use super::{SimError, SimFrame};
+use super::{MapElement, SimError, SimFrame};
 use crate::bag::{BagWriter, Qos, Topic};
 use crate::geometry::{Rig, transform_from_isometry};
+use crate::grid::BevGrid;
 
 /// Stamp of frame 0: a fixed instant, so the same seed gives the same bag.
 pub const SIM_EPOCH_NS: i64 = 1_700_000_000_000_000_000;
@@ -80,6 +81,59 @@ fn yaw_quaternion(yaw: f64) -> Quaternion {
         y: 0.0,
         z: (yaw / 2.0).sin(),
         w: (yaw / 2.0).cos(),
+    }
+}
+
+/// The `/ground_truth/semantic` message: one class id per cell of `grid` (−1 where nothing is
+/// labelled), in `base_link`.
+pub fn truth_grid_msg(stamp: Time, grid: &BevGrid, cells: Vec<i8>) -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(stamp, "base_link"),
+        info: MapMetaData {
+            map_load_time: stamp,
+            resolution: grid.resolution as f32,
+            width: grid.cols as u32,
+            height: grid.rows as u32,
+            origin: Pose {
+                position: Point {
+                    x: grid.x_min,
+                    y: grid.y_min,
+                    z: 0.0,
+                },
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+        },
+        data: cells,
+    }
+}
+
+/// The `/ground_truth/elements` message of elements in `base_link`.
+pub fn truth_elements_msg(stamp: Time, elements: &[MapElement]) -> MapElementArray {
+    MapElementArray {
+        header: header(stamp, "base_link"),
+        elements: elements
+            .iter()
+            .map(|e| MapElementMsg {
+                class_id: e.class.id(),
+                id: e.id,
+                confidence: 1.0,
+                closed: e.closed,
+                points: e
+                    .points
+                    .iter()
+                    .map(|p| Point {
+                        x: p[0],
+                        y: p[1],
+                        z: 0.0,
+                    })
+                    .collect(),
+            })
+            .collect(),
     }
 }
 
@@ -220,53 +274,10 @@ impl SimBagWriter {
             position_covariance_type: NavSatFix::COVARIANCE_TYPE_DIAGONAL_KNOWN,
         };
         self.writer.write(&self.gps, ns, &fix)?;
-        let g = &frame.grid;
-        let grid = OccupancyGrid {
-            header: header(stamp, "base_link"),
-            info: MapMetaData {
-                map_load_time: stamp,
-                resolution: g.resolution as f32,
-                width: g.cols as u32,
-                height: g.rows as u32,
-                origin: Pose {
-                    position: Point {
-                        x: g.x_min,
-                        y: g.y_min,
-                        z: 0.0,
-                    },
-                    orientation: Quaternion {
-                        x: 0.0,
-                        y: 0.0,
-                        z: 0.0,
-                        w: 1.0,
-                    },
-                },
-            },
-            data: frame.gt.iter().map(|&c| c as i8).collect(),
-        };
+        let cells = frame.gt.iter().map(|&c| c as i8).collect();
+        let grid = truth_grid_msg(stamp, &frame.grid, cells);
         self.writer.write(&self.semantic, ns, &grid)?;
-        let elements = MapElementArray {
-            header: header(stamp, "base_link"),
-            elements: frame
-                .elements
-                .iter()
-                .map(|e| MapElementMsg {
-                    class_id: e.class.id(),
-                    id: e.id,
-                    confidence: 1.0,
-                    closed: e.closed,
-                    points: e
-                        .points
-                        .iter()
-                        .map(|p| Point {
-                            x: p[0],
-                            y: p[1],
-                            z: 0.0,
-                        })
-                        .collect(),
-                })
-                .collect(),
-        };
+        let elements = truth_elements_msg(stamp, &frame.elements);
         self.writer.write(&self.elements, ns, &elements)?;
         Ok(())
     }

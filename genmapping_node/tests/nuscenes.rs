@@ -382,6 +382,48 @@ fn the_bag_replays_through_the_node_and_scores_only_the_labelled_class() {
     assert!(text.contains("4 frames"), "{text}");
 }
 
+#[test]
+fn several_scenes_go_to_one_folder_each() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = dataroot_copy(tmp.path(), false);
+    // Split the fixture's four samples into two scenes of two.
+    let dir = root.join(VERSION);
+    let read = |n: &str| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(dir.join(format!("{n}.json"))).unwrap()).unwrap()
+    };
+    let mut samples = read("sample");
+    let mut scenes = read("scene");
+    let mut second = scenes[0].clone();
+    second["token"] = "second-scene".into();
+    second["name"] = "scene-0523-late".into();
+    let rows = samples.as_array_mut().unwrap();
+    rows.sort_by_key(|r| r["timestamp"].as_i64().unwrap());
+    second["first_sample_token"] = rows[2]["token"].clone();
+    for r in &mut rows[2..] {
+        r["scene_token"] = "second-scene".into();
+    }
+    rows[1]["next"] = "".into();
+    rows[2]["prev"] = "".into();
+    scenes.as_array_mut().unwrap().push(second);
+    fs::write(dir.join("sample.json"), samples.to_string()).unwrap();
+    fs::write(dir.join("scene.json"), scenes.to_string()).unwrap();
+    let (out, bag) = (tmp.path().join("ds"), tmp.path().join("bags"));
+    let done = nuscenes::convert(&root, VERSION, &[], &out, Some(&bag), |_, _, _| {}).unwrap();
+    let names: Vec<&str> = done.iter().map(|d| d.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [SCENE, "scene-0523-late"],
+        "every scene of the tables by default"
+    );
+    for d in &done {
+        assert_eq!(d.frames, 2);
+        assert_eq!(d.dataset, out.join(&d.name));
+        assert_eq!(Dataset::open(&d.dataset).unwrap().len(), 2);
+        let b = genmapping::bag::Bag::open(bag.join(&d.name)).unwrap();
+        assert_eq!(b.topic("/gps/fix").unwrap().message_count, 2);
+    }
+}
+
 /// Runs the conversion on a broken copy of the fixture and returns the error text, checking
 /// that nothing was left at the output or beside it.
 fn broken(breakage: impl FnOnce(&Path), scene: &str, copy_samples: bool) -> String {

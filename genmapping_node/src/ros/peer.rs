@@ -411,19 +411,26 @@ pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayS
         }
     }
     // Calibration first: topics have no order between them on the wire, and images that
-    // arrive before their camera_info are mapped without that camera.
-    let mut primed = std::collections::HashSet::new();
-    for m in bag.messages() {
-        let m = m?;
-        let calibration = m.topic.ends_with("/camera_info") || &*m.topic == topics::TF_STATIC_TOPIC;
-        if calibration
-            && primed.insert(m.topic.to_string())
-            && let Some(p) = pubs.get(&*m.topic)
-        {
-            p.publish(&m)?;
+    // arrive before their camera_info are mapped without that camera. camera_info is best
+    // effort, and a sample sent while the subscriber's side of the match is still being
+    // discovered is dropped (a writer can see its reader before the reader sees the writer),
+    // so the first calibration goes out three times; the node keeps the latest one.
+    for _ in 0..3 {
+        let mut primed = std::collections::HashSet::new();
+        for m in bag.messages() {
+            let m = m?;
+            let calibration =
+                m.topic.ends_with("/camera_info") || &*m.topic == topics::TF_STATIC_TOPIC;
+            if calibration
+                && primed.insert(m.topic.to_string())
+                && let Some(p) = pubs.get(&*m.topic)
+            {
+                p.publish(&m)?;
+            }
         }
+        std::thread::sleep(Duration::from_millis(150));
     }
-    std::thread::sleep(Duration::from_millis(300));
+    std::thread::sleep(Duration::from_millis(150));
     let mut stats = PlayStats::default();
     let start = Instant::now();
     let mut first: Option<u64> = None;

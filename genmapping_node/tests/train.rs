@@ -272,6 +272,16 @@ fn trains_on_a_converted_dataset_that_labels_one_class() {
     assert_eq!(losses.len(), 4);
     assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
     assert!(losses[3] < losses[0], "the loss falls: {losses:?}");
+    // Validation scores the labelled class only: divider and ped_crossing are n/a, not 0.
+    let last = csv.lines().last().unwrap();
+    let cols: Vec<&str> = last.split(',').collect();
+    let at = |name: &str| cols[header.iter().position(|h| *h == name).unwrap()];
+    assert_eq!(
+        (at("val_iou_divider"), at("val_iou_ped_crossing")),
+        ("n/a", "n/a"),
+        "{last}"
+    );
+    assert!(at("val_iou_boundary").parse::<f64>().is_ok(), "{last}");
     // Its evaluation scores the boundary only.
     let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
         .args(["eval", "--config", &cfg, "--data"])

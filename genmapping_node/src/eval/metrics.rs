@@ -18,6 +18,8 @@ pub struct IouAccumulator {
     union: [u64; 3],
     frames: usize,
     labelled: [bool; 3],
+    /// With [`IouAccumulator::add_labelled`]: which classes some added frame labels.
+    seen: Option<[bool; 3]>,
 }
 
 impl Default for IouAccumulator {
@@ -27,6 +29,7 @@ impl Default for IouAccumulator {
             union: [0; 3],
             frames: 0,
             labelled: [true; 3],
+            seen: None,
         }
     }
 }
@@ -92,10 +95,26 @@ impl IouAccumulator {
         self.frames += 1;
     }
 
+    /// Adds one frame whose ground truth labels only the classes marked in `labelled`: the
+    /// others are not counted for it. A class no added frame labels reports `NaN`.
+    pub fn add_labelled(&mut self, pred: &[u8], truth: &[u8], labelled: [bool; 3]) {
+        let keep = self.labelled;
+        self.seen.get_or_insert([false; 3]);
+        self.labelled = [0, 1, 2].map(|k| keep[k] && labelled[k]);
+        self.add(pred, truth, None);
+        self.labelled = keep;
+        if let Some(seen) = self.seen.as_mut() {
+            for k in 0..3 {
+                seen[k] |= keep[k] && labelled[k];
+            }
+        }
+    }
+
     /// The IoU so far.
     pub fn report(&self) -> IouReport {
         let iou: [f64; 3] = std::array::from_fn(|k| {
-            if self.union[k] == 0 || !self.labelled[k] {
+            let labelled = self.labelled[k] && self.seen.is_none_or(|s| s[k]);
+            if self.union[k] == 0 || !labelled {
                 f64::NAN
             } else {
                 self.intersection[k] as f64 / self.union[k] as f64
@@ -111,7 +130,7 @@ impl IouAccumulator {
             iou,
             miou,
             frames: self.frames,
-            labelled: self.labelled,
+            labelled: [0, 1, 2].map(|k| self.labelled[k] && self.seen.is_none_or(|s| s[k])),
         }
     }
 }
@@ -346,6 +365,24 @@ impl Latency {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn classes_count_only_in_frames_that_label_them() {
+        let mut acc = IouAccumulator::new();
+        // Frame 1 labels boundary only: its predicted divider is not a false positive.
+        acc.add_labelled(&[1, 3, 0, 3], &[0, 3, 0, 0], [false, false, true]);
+        // Frame 2 labels divider and boundary; one unlabelled cell (255) is left out.
+        acc.add_labelled(&[1, 0, 3, 1], &[1, 0, 3, 255], [true, false, true]);
+        let r = acc.report();
+        assert_eq!(r.iou[0], 1.0, "divider counted in frame 2 only");
+        assert!(
+            r.iou[1].is_nan() && !r.labelled[1],
+            "no frame labels ped_crossing"
+        );
+        assert!((r.iou[2] - 2.0 / 3.0).abs() < 1e-12, "{:?}", r.iou);
+        assert!((r.miou - (1.0 + 2.0 / 3.0) / 2.0).abs() < 1e-12);
+        assert_eq!(r.cell(1), "n/a");
+    }
 
     fn line(class: u8, y: f64, score: f32) -> VectorElement {
         VectorElement {

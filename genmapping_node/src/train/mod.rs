@@ -163,10 +163,35 @@ pub struct EpochRow {
     pub lr: f64,
     /// Validation mIoU.
     pub val_miou: f64,
-    /// Validation IoU of divider, ped_crossing, boundary.
+    /// Validation IoU of divider, ped_crossing, boundary (`NaN`: not labelled, or absent from
+    /// both truth and prediction; `null` in the state file).
+    #[serde(with = "nan_as_null")]
     pub val_iou: [f64; 3],
     /// Wall seconds of the epoch (training and validation).
     pub seconds: f64,
+}
+
+/// IoUs with `NaN` (no score) as JSON `null`, which serde_json writes for `NaN` but cannot
+/// read back into an `f64`: a state file must resume.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64; 3], s: S) -> Result<S::Ok, S::Error> {
+        v.map(|x| (!x.is_nan()).then_some(x)).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+        Ok(<[Option<f64>; 3]>::deserialize(d)?.map(|x| x.unwrap_or(f64::NAN)))
+    }
+}
+
+/// A fraction with `digits` decimals, or `n/a` for no score (`NaN`).
+pub fn score_cell(v: f64, digits: usize) -> String {
+    if v.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{v:.digits$}")
+    }
 }
 
 /// Where a run stands, written beside the weights every epoch.
@@ -491,6 +516,7 @@ pub fn validate(
     frames: &[FrameRef],
     device: &Device,
 ) -> Result<IouReport, TrainError> {
+    // A class counts only where the frame's dataset labels it; one no dataset labels is n/a.
     let mut acc = IouAccumulator::new();
     let loader = Loader::start(cfg.clone(), sources.clone(), frames.to_vec(), false, 0, 1);
     while let Some(sample) = loader.next_sample() {
@@ -503,7 +529,7 @@ pub fn validate(
                 *p = 0;
             }
         }
-        acc.add(&pred, &sample.gt, None);
+        acc.add_labelled(&pred, &sample.gt, sample.labelled);
     }
     Ok(acc.report())
 }
@@ -545,19 +571,10 @@ pub fn write_csv(rows: &[EpochRow], path: &Path) -> Result<(), TrainError> {
         "epoch,loss,loss_bev,loss_pv,loss_cvml,lr,val_miou,val_iou_divider,val_iou_ped_crossing,val_iou_boundary,seconds\n",
     );
     for r in rows {
+        let [d, p, b] = r.val_iou.map(|v| score_cell(v, 4));
         s.push_str(&format!(
-            "{},{:.6},{:.6},{:.6},{:.6},{:.3e},{:.4},{:.4},{:.4},{:.4},{:.1}\n",
-            r.epoch,
-            r.loss,
-            r.loss_bev,
-            r.loss_pv,
-            r.loss_cvml,
-            r.lr,
-            r.val_miou,
-            r.val_iou[0],
-            r.val_iou[1],
-            r.val_iou[2],
-            r.seconds
+            "{},{:.6},{:.6},{:.6},{:.6},{:.3e},{:.4},{d},{p},{b},{:.1}\n",
+            r.epoch, r.loss, r.loss_bev, r.loss_pv, r.loss_cvml, r.lr, r.val_miou, r.seconds
         ));
     }
     crate::atomic::write_atomic(path, s.as_bytes()).map_err(|e| io_err(path)(e.to_string()))
@@ -602,6 +619,34 @@ pub fn branch_sensitivity(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_epoch_row_without_a_score_survives_the_state_file() {
+        let row = EpochRow {
+            epoch: 1,
+            loss: 0.5,
+            loss_bev: 0.3,
+            loss_pv: 0.1,
+            loss_cvml: 0.1,
+            lr: 1e-4,
+            val_miou: 0.4,
+            val_iou: [f64::NAN, 0.25, f64::NAN],
+            seconds: 3.0,
+        };
+        let text = serde_json::to_string(&row).unwrap();
+        assert!(text.contains("[null,0.25,null]"), "{text}");
+        let back: EpochRow = serde_json::from_str(&text).unwrap();
+        assert!(back.val_iou[0].is_nan() && back.val_iou[2].is_nan());
+        assert_eq!(back.val_iou[1], 0.25);
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("log.csv");
+        write_csv(&[row], &csv).unwrap();
+        let text = std::fs::read_to_string(&csv).unwrap();
+        assert!(
+            text.lines().nth(1).unwrap().contains(",n/a,0.2500,n/a,"),
+            "{text}"
+        );
+    }
 
     #[test]
     fn cosine_schedule_runs_from_lr_to_min() {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use genmapping::train::{TrainOptions, sidecar, train};
+use genmapping::train::{TrainOptions, score_cell, sidecar, train};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `genmapping train`.
@@ -100,15 +100,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
             ));
         },
         |row| {
+            let [d, p, b] = row.val_iou.map(|v| score_cell(v, 4));
             bar.println(format!(
-                "epoch {}: loss {:.4}, val mIoU {:.4} (divider {:.4}, ped_crossing {:.4}, boundary {:.4}), {:.0} s",
-                row.epoch,
-                row.loss,
-                row.val_miou,
-                row.val_iou[0],
-                row.val_iou[1],
-                row.val_iou[2],
-                row.seconds
+                "epoch {}: loss {:.4}, val mIoU {:.4} (divider {d}, ped_crossing {p}, boundary {b}), {:.0} s",
+                row.epoch, row.loss, row.val_miou, row.seconds
             ));
         },
     )

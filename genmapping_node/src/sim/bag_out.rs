@@ -12,14 +12,16 @@ use std::path::{Path, PathBuf};
 
 use genmapping_msgs::builtin_interfaces::Time;
 use genmapping_msgs::genmapping::{MapElement as MapElementMsg, MapElementArray};
-use genmapping_msgs::geometry_msgs::{Point, Pose, Quaternion, TransformStamped};
+use genmapping_msgs::geometry_msgs::{
+    Point, Pose, Quaternion, Transform, TransformStamped, Vector3,
+};
 use genmapping_msgs::nav_msgs::{MapMetaData, OccupancyGrid};
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix, NavSatStatus};
 use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
 
-use super::{MapElement, SimError, SimFrame};
-use crate::bag::{BagWriter, Qos, Topic};
+use super::{GpsFix, MapElement, SimError, SimFrame};
+use crate::bag::{BagError, BagWriter, Qos, Topic};
 use crate::geometry::{Rig, transform_from_isometry};
 use crate::grid::BevGrid;
 
@@ -50,97 +52,31 @@ struct CameraTopics {
     camera_info: CameraInfo,
 }
 
-/// Writes [`SimFrame`]s of one rig into a rosbag2 bag directory.
-pub struct SimBagWriter {
-    writer: BagWriter,
+/// The topics a vehicle records, plus the ground truth, on one bag: the layout that
+/// simulated drives and converted real scenes share, so the node and `replay` read both alike.
+pub struct VehicleTopics {
     cameras: Vec<CameraTopics>,
     tf_static: Topic<TFMessage>,
     tf: Topic<TFMessage>,
     gps: Topic<NavSatFix>,
     semantic: Topic<OccupancyGrid>,
     elements: Topic<MapElementArray>,
-    static_transforms: TFMessage,
-    wrote_static: bool,
+    /// The cameras' mountings, until they are written once.
+    static_transforms: Option<TFMessage>,
 }
 
-fn stamp_of(frame: &SimFrame) -> (Time, u64) {
-    let ns = SIM_EPOCH_NS + (frame.stamp_s * 1e9).round() as i64;
-    (Time::from_nanos(ns), ns.max(0) as u64)
+/// The bag log time of a message stamped `stamp` (negative stamps at 0).
+fn log_ns(stamp: Time) -> u64 {
+    u64::try_from(stamp.as_nanos()).unwrap_or(0)
 }
 
-fn header(stamp: Time, frame_id: &str) -> Header {
-    Header {
-        stamp,
-        frame_id: frame_id.to_string(),
-    }
-}
-
-fn yaw_quaternion(yaw: f64) -> Quaternion {
-    Quaternion {
-        x: 0.0,
-        y: 0.0,
-        z: (yaw / 2.0).sin(),
-        w: (yaw / 2.0).cos(),
-    }
-}
-
-/// The `/ground_truth/semantic` message: one class id per cell of `grid` (−1 where nothing is
-/// labelled), in `base_link`.
-pub fn truth_grid_msg(stamp: Time, grid: &BevGrid, cells: Vec<i8>) -> OccupancyGrid {
-    OccupancyGrid {
-        header: header(stamp, "base_link"),
-        info: MapMetaData {
-            map_load_time: stamp,
-            resolution: grid.resolution as f32,
-            width: grid.cols as u32,
-            height: grid.rows as u32,
-            origin: Pose {
-                position: Point {
-                    x: grid.x_min,
-                    y: grid.y_min,
-                    z: 0.0,
-                },
-                orientation: Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.0,
-                    w: 1.0,
-                },
-            },
-        },
-        data: cells,
-    }
-}
-
-/// The `/ground_truth/elements` message of elements in `base_link`.
-pub fn truth_elements_msg(stamp: Time, elements: &[MapElement]) -> MapElementArray {
-    MapElementArray {
-        header: header(stamp, "base_link"),
-        elements: elements
-            .iter()
-            .map(|e| MapElementMsg {
-                class_id: e.class.id(),
-                id: e.id,
-                confidence: 1.0,
-                closed: e.closed,
-                points: e
-                    .points
-                    .iter()
-                    .map(|p| Point {
-                        x: p[0],
-                        y: p[1],
-                        z: 0.0,
-                    })
-                    .collect(),
-            })
-            .collect(),
-    }
-}
-
-impl SimBagWriter {
-    /// Creates the bag directory `dir` (it must not exist) for frames rendered through `rig`.
-    pub fn create(dir: &Path, rig: &Rig, images: ImageFormat) -> Result<Self, SimError> {
-        let mut writer = BagWriter::create(dir)?;
+impl VehicleTopics {
+    /// Adds the topics of `rig`'s cameras (images as `images`) and the shared ones to `writer`.
+    pub fn create(
+        writer: &mut BagWriter,
+        rig: &Rig,
+        images: ImageFormat,
+    ) -> Result<Self, BagError> {
         let mut cameras = Vec::with_capacity(rig.cameras.len());
         let mut static_transforms = TFMessage::default();
         for cam in &rig.cameras {
@@ -172,48 +108,287 @@ impl SimBagWriter {
             gps: writer.add_topic("/gps/fix", Qos::SENSOR)?,
             semantic: writer.add_topic("/ground_truth/semantic", Qos::LATCHED)?,
             elements: writer.add_topic("/ground_truth/elements", Qos::LATCHED)?,
-            writer,
             cameras,
-            static_transforms,
-            wrote_static: false,
+            static_transforms: Some(static_transforms),
+        })
+    }
+
+    /// Number of cameras.
+    pub fn cameras(&self) -> usize {
+        self.cameras.len()
+    }
+
+    /// Writes `/tf_static` stamped `stamp`, the first time only.
+    pub fn write_static(&mut self, w: &mut BagWriter, stamp: Time) -> Result<(), BagError> {
+        if let Some(mut tf) = self.static_transforms.take() {
+            for t in &mut tf.transforms {
+                t.header.stamp = stamp;
+            }
+            w.write(&self.tf_static, log_ns(stamp), &tf)?;
+        }
+        Ok(())
+    }
+
+    fn camera(&self, w: &BagWriter, k: usize) -> Result<&CameraTopics, BagError> {
+        self.cameras.get(k).ok_or_else(|| BagError::Write {
+            path: w.path().to_path_buf(),
+            reason: format!("camera {k} of a bag made for {}", self.cameras.len()),
+        })
+    }
+
+    /// Writes camera `k`'s calibration stamped `stamp`.
+    pub fn write_camera_info(
+        &self,
+        w: &mut BagWriter,
+        k: usize,
+        stamp: Time,
+    ) -> Result<(), BagError> {
+        let cam = self.camera(w, k)?;
+        let mut info = cam.camera_info.clone();
+        info.header = header(stamp, &cam.frame_id);
+        w.write(&cam.info, log_ns(stamp), &info)
+    }
+
+    /// Writes camera `k`'s image stamped `stamp`: RGB8 pixels on a raw topic, or their
+    /// `jpeg` (with its CompressedImage `format`) on a compressed one.
+    pub fn write_image(
+        &self,
+        w: &mut BagWriter,
+        k: usize,
+        stamp: Time,
+        image: CameraFrameImage<'_>,
+    ) -> Result<(), BagError> {
+        let cam = self.camera(w, k)?;
+        let head = header(stamp, &cam.frame_id);
+        match (&cam.image, image) {
+            (ImageTopic::Raw(topic), CameraFrameImage::Rgb { width, height, rgb }) => {
+                let msg = Image {
+                    header: head,
+                    height: height as u32,
+                    width: width as u32,
+                    encoding: "rgb8".into(),
+                    is_bigendian: 0,
+                    step: (width * 3) as u32,
+                    data: rgb.to_vec(),
+                };
+                w.write(topic, log_ns(stamp), &msg)
+            }
+            (ImageTopic::Jpeg(topic), CameraFrameImage::Jpeg { format, data }) => {
+                let msg = CompressedImage {
+                    header: head,
+                    format: format.into(),
+                    data,
+                };
+                w.write(topic, log_ns(stamp), &msg)
+            }
+            _ => Err(BagError::Write {
+                path: w.path().to_path_buf(),
+                reason: format!("camera {k}: image of another transport than its topic"),
+            }),
+        }
+    }
+
+    /// Writes `map` → `base_link` stamped `stamp`.
+    pub fn write_pose(
+        &self,
+        w: &mut BagWriter,
+        stamp: Time,
+        pose: Transform,
+    ) -> Result<(), BagError> {
+        let tf = TFMessage {
+            transforms: vec![TransformStamped {
+                header: header(stamp, "map"),
+                child_frame_id: "base_link".into(),
+                transform: pose,
+            }],
+        };
+        w.write(&self.tf, log_ns(stamp), &tf)
+    }
+
+    /// Writes the GPS fix stamped `stamp`: a diagonal covariance of its `sigma_m`, or unknown
+    /// covariance for an exact fix (`sigma_m` 0).
+    pub fn write_fix(&self, w: &mut BagWriter, stamp: Time, gps: &GpsFix) -> Result<(), BagError> {
+        let var = gps.sigma_m * gps.sigma_m;
+        let (position_covariance, position_covariance_type) = if var > 0.0 {
+            (
+                [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4.0 * var],
+                NavSatFix::COVARIANCE_TYPE_DIAGONAL_KNOWN,
+            )
+        } else {
+            ([0.0; 9], NavSatFix::COVARIANCE_TYPE_UNKNOWN)
+        };
+        let fix = NavSatFix {
+            header: header(stamp, "gps"),
+            status: NavSatStatus {
+                status: NavSatStatus::STATUS_FIX,
+                service: NavSatStatus::SERVICE_GPS,
+            },
+            latitude: gps.lat,
+            longitude: gps.lon,
+            altitude: gps.alt,
+            position_covariance,
+            position_covariance_type,
+        };
+        w.write(&self.gps, log_ns(stamp), &fix)
+    }
+
+    /// Writes the ground truth stamped `stamp`: a class id per cell of `grid` (−1 where
+    /// nothing is labelled) and the elements in `base_link`.
+    pub fn write_truth(
+        &self,
+        w: &mut BagWriter,
+        stamp: Time,
+        grid: &BevGrid,
+        cells: Vec<i8>,
+        elements: &[MapElement],
+    ) -> Result<(), BagError> {
+        w.write(
+            &self.semantic,
+            log_ns(stamp),
+            &truth_grid_msg(stamp, grid, cells),
+        )?;
+        w.write(
+            &self.elements,
+            log_ns(stamp),
+            &truth_elements_msg(stamp, elements),
+        )
+    }
+}
+
+/// One camera image handed to [`VehicleTopics::write_image`].
+#[derive(Debug, Clone)]
+pub enum CameraFrameImage<'a> {
+    /// RGB8 pixels, for a raw topic.
+    Rgb {
+        /// Width, pixels.
+        width: usize,
+        /// Height, pixels.
+        height: usize,
+        /// Row-major RGB8.
+        rgb: &'a [u8],
+    },
+    /// A JPEG, for a compressed topic.
+    Jpeg {
+        /// The CompressedImage `format` field.
+        format: &'static str,
+        /// The JPEG bytes.
+        data: Vec<u8>,
+    },
+}
+
+/// Writes [`SimFrame`]s of one rig into a rosbag2 bag directory.
+pub struct SimBagWriter {
+    writer: BagWriter,
+    topics: VehicleTopics,
+    images: ImageFormat,
+}
+
+fn stamp_of(frame: &SimFrame) -> Time {
+    Time::from_nanos(SIM_EPOCH_NS + (frame.stamp_s * 1e9).round() as i64)
+}
+
+fn header(stamp: Time, frame_id: &str) -> Header {
+    Header {
+        stamp,
+        frame_id: frame_id.to_string(),
+    }
+}
+
+fn yaw_quaternion(yaw: f64) -> Quaternion {
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (yaw / 2.0).sin(),
+        w: (yaw / 2.0).cos(),
+    }
+}
+
+/// The `/ground_truth/semantic` message: one class id per cell of `grid` (−1 where nothing is
+/// labelled), in `base_link`.
+fn truth_grid_msg(stamp: Time, grid: &BevGrid, cells: Vec<i8>) -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(stamp, "base_link"),
+        info: MapMetaData {
+            map_load_time: stamp,
+            resolution: grid.resolution as f32,
+            width: grid.cols as u32,
+            height: grid.rows as u32,
+            origin: Pose {
+                position: Point {
+                    x: grid.x_min,
+                    y: grid.y_min,
+                    z: 0.0,
+                },
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+        },
+        data: cells,
+    }
+}
+
+/// The `/ground_truth/elements` message of elements in `base_link`.
+fn truth_elements_msg(stamp: Time, elements: &[MapElement]) -> MapElementArray {
+    MapElementArray {
+        header: header(stamp, "base_link"),
+        elements: elements
+            .iter()
+            .map(|e| MapElementMsg {
+                class_id: e.class.id(),
+                id: e.id,
+                confidence: 1.0,
+                closed: e.closed,
+                points: e
+                    .points
+                    .iter()
+                    .map(|p| Point {
+                        x: p[0],
+                        y: p[1],
+                        z: 0.0,
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+impl SimBagWriter {
+    /// Creates the bag directory `dir` (it must not exist) for frames rendered through `rig`.
+    pub fn create(dir: &Path, rig: &Rig, images: ImageFormat) -> Result<Self, SimError> {
+        let mut writer = BagWriter::create(dir)?;
+        let topics = VehicleTopics::create(&mut writer, rig, images)?;
+        Ok(Self {
+            writer,
+            topics,
+            images,
         })
     }
 
     /// Writes one frame: images, calibration, transforms, GPS and ground truth.
     pub fn write_frame(&mut self, frame: &SimFrame) -> Result<(), SimError> {
-        let (stamp, ns) = stamp_of(frame);
-        if !self.wrote_static {
-            for t in &mut self.static_transforms.transforms {
-                t.header.stamp = stamp;
-            }
-            self.writer
-                .write(&self.tf_static, ns, &self.static_transforms)?;
-            self.wrote_static = true;
-        }
-        if frame.images.len() != self.cameras.len() {
+        let stamp = stamp_of(frame);
+        let w = &mut self.writer;
+        self.topics.write_static(w, stamp)?;
+        if frame.images.len() != self.topics.cameras() {
             return Err(SimError::BadArgument(format!(
                 "frame {} has {} images, the bag was made for {} cameras",
                 frame.index,
                 frame.images.len(),
-                self.cameras.len()
+                self.topics.cameras()
             )));
         }
-        for (cam, img) in self.cameras.iter().zip(&frame.images) {
-            let head = header(stamp, &cam.frame_id);
-            match &cam.image {
-                ImageTopic::Raw(topic) => {
-                    let msg = Image {
-                        header: head.clone(),
-                        height: img.height as u32,
-                        width: img.width as u32,
-                        encoding: "rgb8".into(),
-                        is_bigendian: 0,
-                        step: (img.width * 3) as u32,
-                        data: img.rgb.clone(),
-                    };
-                    self.writer.write(topic, ns, &msg)?;
-                }
-                ImageTopic::Jpeg(topic) => {
+        for (k, img) in frame.images.iter().enumerate() {
+            let image = match self.images {
+                ImageFormat::Raw => CameraFrameImage::Rgb {
+                    width: img.width,
+                    height: img.height,
+                    rgb: &img.rgb,
+                },
+                ImageFormat::Jpeg => {
                     let mut jpeg = Vec::new();
                     image::codecs::jpeg::JpegEncoder::new_with_quality(
                         &mut Cursor::new(&mut jpeg),
@@ -229,56 +404,28 @@ impl SimBagWriter {
                         path: format!("{} of frame {}", img.name, frame.index).into(),
                         reason: e.to_string(),
                     })?;
-                    let msg = CompressedImage {
-                        header: head.clone(),
-                        format: "rgb8; jpeg compressed bgr8".into(),
+                    CameraFrameImage::Jpeg {
+                        format: "rgb8; jpeg compressed bgr8",
                         data: jpeg,
-                    };
-                    self.writer.write(topic, ns, &msg)?;
+                    }
                 }
-            }
-            let mut info = cam.camera_info.clone();
-            info.header = head;
-            self.writer.write(&cam.info, ns, &info)?;
+            };
+            self.topics.write_image(w, k, stamp, image)?;
+            self.topics.write_camera_info(w, k, stamp)?;
         }
-        let pose = TransformStamped {
-            header: header(stamp, "map"),
-            child_frame_id: "base_link".into(),
-            transform: genmapping_msgs::geometry_msgs::Transform {
-                translation: genmapping_msgs::geometry_msgs::Vector3 {
-                    x: frame.pose.x,
-                    y: frame.pose.y,
-                    z: 0.0,
-                },
-                rotation: yaw_quaternion(frame.pose.yaw),
+        let pose = Transform {
+            translation: Vector3 {
+                x: frame.pose.x,
+                y: frame.pose.y,
+                z: 0.0,
             },
+            rotation: yaw_quaternion(frame.pose.yaw),
         };
-        self.writer.write(
-            &self.tf,
-            ns,
-            &TFMessage {
-                transforms: vec![pose],
-            },
-        )?;
-        let var = frame.gps.sigma_m * frame.gps.sigma_m;
-        let fix = NavSatFix {
-            header: header(stamp, "gps"),
-            status: NavSatStatus {
-                status: NavSatStatus::STATUS_FIX,
-                service: NavSatStatus::SERVICE_GPS,
-            },
-            latitude: frame.gps.lat,
-            longitude: frame.gps.lon,
-            altitude: frame.gps.alt,
-            position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4.0 * var],
-            position_covariance_type: NavSatFix::COVARIANCE_TYPE_DIAGONAL_KNOWN,
-        };
-        self.writer.write(&self.gps, ns, &fix)?;
+        self.topics.write_pose(w, stamp, pose)?;
+        self.topics.write_fix(w, stamp, &frame.gps)?;
         let cells = frame.gt.iter().map(|&c| c as i8).collect();
-        let grid = truth_grid_msg(stamp, &frame.grid, cells);
-        self.writer.write(&self.semantic, ns, &grid)?;
-        let elements = truth_elements_msg(stamp, &frame.elements);
-        self.writer.write(&self.elements, ns, &elements)?;
+        self.topics
+            .write_truth(w, stamp, &frame.grid, cells, &frame.elements)?;
         Ok(())
     }
 

@@ -6,11 +6,10 @@ use genmapping::geometry::Rig;
 use genmapping::grid::BevGrid;
 use genmapping::osm::{EgoPose, OsmPrior, OsmPriorConfig};
 use genmapping::sim::corrupt::ALL_KINDS;
-use genmapping::sim::dataset::{CameraEntry, FORMAT_NAME, GridSpec};
 use genmapping::sim::osm_out::{OsmErrorModel, write_osm_xml};
 use genmapping::sim::{
-    Corruption, CorruptionContext, Dataset, DatasetWriter, FORMAT_VERSION, GT_THICKNESS_CELLS,
-    Manifest, Severity, Simulator, procedural,
+    Corruption, CorruptionContext, Dataset, DatasetWriter, Manifest, Severity, Simulator,
+    procedural,
 };
 
 fn small_rig() -> Rig {
@@ -19,37 +18,12 @@ fn small_rig() -> Rig {
 }
 
 fn manifest(rig: &Rig, sim: &Simulator) -> Manifest {
+    let origin = sim.world().geo_origin;
     Manifest {
-        format: FORMAT_NAME.into(),
-        version: FORMAT_VERSION,
-        rig: rig.name.clone(),
         world: "procedural".into(),
-        map: None,
         seed: 4,
         frame_period_s: 0.5,
-        grid: GridSpec::from(BevGrid::default()),
-        cameras: rig
-            .cameras
-            .iter()
-            .map(|c| CameraEntry {
-                name: c.model.name.clone(),
-                width: c.model.width,
-                height: c.model.height,
-            })
-            .collect(),
-        geo_origin: [
-            sim.world().geo_origin.lat_deg,
-            sim.world().geo_origin.lon_deg,
-        ],
-        corruption: None,
-        gt_thickness_cells: GT_THICKNESS_CELLS,
-        frames: vec![],
-        labelled_classes: None,
-        osm_file: Some(genmapping::sim::dataset::OSM_FILE.into()),
-        image_format: Default::default(),
-        pv_gt: true,
-        per_frame_calibration: false,
-        provenance: None,
+        ..Manifest::new(rig, BevGrid::default(), [origin.lat_deg, origin.lon_deg])
     }
 }
 

@@ -8,11 +8,10 @@ use std::path::{Path, PathBuf};
 
 use super::bag_out::RealBagWriter;
 use super::{RealError, RealFrame, RealScene};
+use crate::sim::SimError;
 use crate::sim::dataset::{
-    CameraEntry, DatasetWriter, FORMAT_NAME, FORMAT_VERSION, FrameFiles, FrameMeta, GridSpec,
-    ImageData, ImageFileFormat, Manifest,
+    DatasetWriter, FrameFiles, FrameMeta, ImageData, ImageFileFormat, Manifest,
 };
-use crate::sim::{GT_THICKNESS_CELLS, SimError};
 
 /// File name, in a converted dataset, of the node parameters its bag needs.
 pub const NODE_PARAMS_FILE: &str = "node_params.yaml";
@@ -69,33 +68,19 @@ impl RealWriter {
         }
         let rig = &first.mounted;
         let manifest = Manifest {
-            format: FORMAT_NAME.into(),
-            version: FORMAT_VERSION,
-            rig: scene.rig_name.clone(),
             world: "real".into(),
-            map: None,
-            seed: 0,
-            frame_period_s: 0.5,
-            grid: GridSpec::from(scene.grid),
-            cameras: rig
-                .cameras
-                .iter()
-                .map(|c| CameraEntry {
-                    name: c.model.name.clone(),
-                    width: c.model.width,
-                    height: c.model.height,
-                })
-                .collect(),
-            geo_origin: [scene.geo_origin.lat_deg, scene.geo_origin.lon_deg],
-            corruption: None,
-            gt_thickness_cells: GT_THICKNESS_CELLS,
-            frames: Vec::new(),
             labelled_classes: Some(scene.labelled.clone()),
             osm_file: None,
             image_format: ImageFileFormat::Jpeg,
             pv_gt: false,
             per_frame_calibration: true,
             provenance: Some(scene.provenance.clone()),
+            rig: scene.rig_name.clone(),
+            ..Manifest::new(
+                rig,
+                scene.grid,
+                [scene.geo_origin.lat_deg, scene.geo_origin.lon_deg],
+            )
         };
         let mut w = Self {
             out: out.to_path_buf(),

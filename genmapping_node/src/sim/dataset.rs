@@ -130,6 +130,43 @@ pub struct Manifest {
     pub provenance: Option<Provenance>,
 }
 
+impl Manifest {
+    /// The manifest of a dataset of `rig`'s cameras (at their image sizes) on `grid`, in the
+    /// ENU frame at `geo_origin` ([lat, lon]): a synthetic drive's defaults everywhere else
+    /// (PNG images, `pv_gt/`, the OSM extract, one calibration, every class labelled).
+    pub fn new(rig: &Rig, grid: BevGrid, geo_origin: [f64; 2]) -> Self {
+        Self {
+            format: FORMAT_NAME.into(),
+            version: FORMAT_VERSION,
+            rig: rig.name.clone(),
+            world: String::new(),
+            map: None,
+            seed: 0,
+            frame_period_s: super::DEFAULT_FRAME_PERIOD_S,
+            grid: GridSpec::from(grid),
+            cameras: rig
+                .cameras
+                .iter()
+                .map(|c| CameraEntry {
+                    name: c.model.name.clone(),
+                    width: c.model.width,
+                    height: c.model.height,
+                })
+                .collect(),
+            geo_origin,
+            corruption: None,
+            gt_thickness_cells: super::GT_THICKNESS_CELLS,
+            frames: Vec::new(),
+            labelled_classes: None,
+            osm_file: default_osm_file(),
+            image_format: ImageFileFormat::Png,
+            pv_gt: true,
+            per_frame_calibration: false,
+            provenance: None,
+        }
+    }
+}
+
 fn default_osm_file() -> Option<String> {
     Some(OSM_FILE.to_string())
 }

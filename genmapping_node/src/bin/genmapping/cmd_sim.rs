@@ -7,11 +7,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use genmapping::geometry::Rig;
 use genmapping::sim::bag_out::ImageFormat;
-use genmapping::sim::dataset::{CameraEntry, GridSpec};
 use genmapping::sim::osm_out::{OsmErrorModel, write_osm_xml};
 use genmapping::sim::{
-    Corruption, DatasetWriter, FORMAT_VERSION, GT_THICKNESS_CELLS, Manifest, SimBagWriter,
-    Simulator, World, lanelet2, procedural,
+    Corruption, DatasetWriter, Manifest, SimBagWriter, Simulator, World, lanelet2, procedural,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -149,37 +147,14 @@ pub fn run(args: SimArgs) -> Result<()> {
             args.frames
         );
     }
+    let origin = sim.world().geo_origin;
     let manifest = Manifest {
-        format: genmapping::sim::dataset::FORMAT_NAME.into(),
-        version: FORMAT_VERSION,
-        rig: rig.name.clone(),
         world: sim.world().kind.clone(),
         map: args.map.as_ref().map(|p| p.display().to_string()),
         seed: args.seed,
         frame_period_s: args.frame_period,
-        grid: GridSpec::from(grid),
-        cameras: rig
-            .cameras
-            .iter()
-            .map(|c| CameraEntry {
-                name: c.model.name.clone(),
-                width: c.model.width,
-                height: c.model.height,
-            })
-            .collect(),
-        geo_origin: [
-            sim.world().geo_origin.lat_deg,
-            sim.world().geo_origin.lon_deg,
-        ],
         corruption: corruption.map(|c| c.to_string()),
-        gt_thickness_cells: GT_THICKNESS_CELLS,
-        frames: Vec::new(),
-        labelled_classes: None,
-        osm_file: Some(genmapping::sim::dataset::OSM_FILE.into()),
-        image_format: Default::default(),
-        pv_gt: true,
-        per_frame_calibration: false,
-        provenance: None,
+        ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     let osm = write_osm_xml(sim.world(), args.seed, &OsmErrorModel::default());
     let mut writer = DatasetWriter::create(&args.out, manifest, &rig, Some(&osm))?;

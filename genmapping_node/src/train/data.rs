@@ -155,35 +155,13 @@ pub fn make_sample(
     })
 }
 
-/// The BEV ground truth as each camera sees it through IPM: for every pixel whose ray meets
-/// the ground plane z = 0 inside the grid, that cell's value (what `genmapping sim` stores as
-/// `pv_gt/`, for datasets that store none); 0 elsewhere.
+/// The BEV ground truth as each camera sees it through IPM, exactly as `genmapping sim` makes
+/// `pv_gt/` (for datasets that store none): per pixel whose ray meets the ground plane z = 0
+/// inside the grid, that cell's value; 0 elsewhere.
 pub fn project_ground_truth(rig: &crate::geometry::Rig, grid: &BevGrid, gt: &[u8]) -> Vec<Vec<u8>> {
-    rig.cameras
-        .iter()
-        .map(|cam| {
-            let m = &cam.model;
-            let (w, h) = (m.width as usize, m.height as usize);
-            let origin = cam.base_link_from_camera.translation.vector;
-            let mut out = vec![0u8; w * h];
-            for v in 0..h {
-                for u in 0..w {
-                    let Some(ray) = m.unproject(u as f64, v as f64) else {
-                        continue;
-                    };
-                    let d = cam.base_link_from_camera.rotation * ray;
-                    if d.z >= -1e-6 {
-                        continue;
-                    }
-                    let t = -origin.z / d.z;
-                    let (x, y) = (origin.x + t * d.x, origin.y + t * d.y);
-                    if let Some((r, c)) = grid.cell_of(x, y) {
-                        out[v * w + u] = gt.get(r * grid.cols + c).copied().unwrap_or(0);
-                    }
-                }
-            }
-            out
-        })
+    let rays = crate::sim::Renderer::new(rig);
+    (0..rig.cameras.len())
+        .map(|k| rays.perspective_gt(k, gt, grid))
         .collect()
 }
 

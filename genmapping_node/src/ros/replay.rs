@@ -599,19 +599,8 @@ pub fn replay(
         let diag = ingest.diagnostics(&node, timing.header.stamp, now, &status);
         w.write(&outputs.diagnostics, log_ns, &diag)?;
 
+        // Every ground-truth grid was checked against the node's before the first frame.
         let near = truth.nearest(stamp, slop_ns);
-        if let Some((gt_stamp, g)) = near
-            && (g.cols, g.rows) != (out.grid.cols, out.grid.rows)
-        {
-            return Err(ReplayError::TruthGrid {
-                bag: in_bag.to_path_buf(),
-                stamp_ns: gt_stamp,
-                cols: g.cols,
-                rows: g.rows,
-                want_cols: out.grid.cols,
-                want_rows: out.grid.rows,
-            });
-        }
         let gt = near.map(|(_, g)| g.cells.as_slice());
         let gt_elements = near
             .and_then(|(s, _)| truth.elements.get(&s))

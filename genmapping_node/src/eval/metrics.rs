@@ -18,8 +18,8 @@ pub struct IouAccumulator {
     union: [u64; 3],
     frames: usize,
     labelled: [bool; 3],
-    /// With [`IouAccumulator::add_labelled`]: which classes some added frame labels.
-    seen: Option<[bool; 3]>,
+    /// Classes some added frame labelled (so were counted at all).
+    counted: [bool; 3],
 }
 
 impl Default for IouAccumulator {
@@ -29,7 +29,7 @@ impl Default for IouAccumulator {
             union: [0; 3],
             frames: 0,
             labelled: [true; 3],
-            seen: None,
+            counted: [false; 3],
         }
     }
 }
@@ -78,13 +78,24 @@ impl IouAccumulator {
     /// `valid` (if given) restricts the count to cells some camera sees; truth cells that are
     /// no class id (the datasets' unlabelled 255) are left out.
     pub fn add(&mut self, pred: &[u8], truth: &[u8], valid: Option<&[bool]>) {
+        self.count(pred, truth, valid, self.labelled);
+    }
+
+    /// Adds one frame whose ground truth labels only the classes marked in `labelled`: the
+    /// others are not counted for it. A class no added frame labels reports `NaN`.
+    pub fn add_labelled(&mut self, pred: &[u8], truth: &[u8], labelled: [bool; 3]) {
+        let classes = [0, 1, 2].map(|k| self.labelled[k] && labelled[k]);
+        self.count(pred, truth, None, classes);
+    }
+
+    fn count(&mut self, pred: &[u8], truth: &[u8], valid: Option<&[bool]>, classes: [bool; 3]) {
         for (i, (&p, &t)) in pred.iter().zip(truth).enumerate() {
             if t > 3 || valid.is_some_and(|v| !v.get(i).copied().unwrap_or(false)) {
                 continue;
             }
             for c in 1..=3u8 {
                 let k = c as usize - 1;
-                if !self.labelled[k] {
+                if !classes[k] {
                     continue;
                 }
                 let (a, b) = (p == c, t == c);
@@ -92,29 +103,23 @@ impl IouAccumulator {
                 self.union[k] += u64::from(a || b);
             }
         }
+        for (seen, now) in self.counted.iter_mut().zip(classes) {
+            *seen |= now;
+        }
         self.frames += 1;
     }
 
-    /// Adds one frame whose ground truth labels only the classes marked in `labelled`: the
-    /// others are not counted for it. A class no added frame labels reports `NaN`.
-    pub fn add_labelled(&mut self, pred: &[u8], truth: &[u8], labelled: [bool; 3]) {
-        let keep = self.labelled;
-        self.seen.get_or_insert([false; 3]);
-        self.labelled = [0, 1, 2].map(|k| keep[k] && labelled[k]);
-        self.add(pred, truth, None);
-        self.labelled = keep;
-        if let Some(seen) = self.seen.as_mut() {
-            for k in 0..3 {
-                seen[k] |= keep[k] && labelled[k];
-            }
-        }
+    /// Which classes the report scores: those labelled, and counted in some frame once any
+    /// frame is in.
+    fn scored(&self) -> [bool; 3] {
+        [0, 1, 2].map(|k| self.labelled[k] && (self.frames == 0 || self.counted[k]))
     }
 
     /// The IoU so far.
     pub fn report(&self) -> IouReport {
+        let scored = self.scored();
         let iou: [f64; 3] = std::array::from_fn(|k| {
-            let labelled = self.labelled[k] && self.seen.is_none_or(|s| s[k]);
-            if self.union[k] == 0 || !labelled {
+            if self.union[k] == 0 || !scored[k] {
                 f64::NAN
             } else {
                 self.intersection[k] as f64 / self.union[k] as f64
@@ -130,7 +135,7 @@ impl IouAccumulator {
             iou,
             miou,
             frames: self.frames,
-            labelled: [0, 1, 2].map(|k| self.labelled[k] && self.seen.is_none_or(|s| s[k])),
+            labelled: scored,
         }
     }
 }

@@ -67,15 +67,10 @@ impl Targets {
                 valid.push(f32::from(u8::from(c > 0)));
                 if partial {
                     // Background of a dataset that leaves classes out: background or any of them.
-                    allowed.push(1.0);
-                    for k in 1..CLASSES {
-                        let open = class == 0 && !s.labelled[k - 1];
-                        allowed.push(f32::from(u8::from(class == k || open)));
-                    }
-                    if class != 0 {
-                        let at = allowed.len() - CLASSES;
-                        allowed[at] = 0.0;
-                    }
+                    allowed.extend((0..CLASSES).map(|k| {
+                        let open = class == 0 && k > 0 && !s.labelled[k - 1];
+                        f32::from(u8::from(k == class || open))
+                    }));
                 }
             }
             let (iw, ih) = s.inputs.image_size;

@@ -3,6 +3,8 @@
 //! cells computed by hand from the fixture map, GPS, the dataset and bag read back, and bad
 //! inputs refused with named errors and nothing left behind.
 
+mod common;
+
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -287,9 +289,7 @@ fn refused(tmp: &Path, log: &Path, what: &[&str]) -> RealError {
     for w in what {
         assert!(msg.contains(w), "{w:?} not in {msg:?}");
     }
-    for p in ["out", "out.partial", "bag", "bag.partial"] {
-        assert!(!tmp.join(p).exists(), "{p} left behind after {msg}");
-    }
+    common::assert_nothing_left(&[&out, &tmp.join("bag")], &msg);
     err
 }
 

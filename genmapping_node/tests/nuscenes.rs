@@ -7,6 +7,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 use genmapping::grid::BevGrid;
 use genmapping::ipm::IpmLut;
 use genmapping::real::nuscenes;
@@ -441,12 +443,7 @@ fn broken(breakage: impl FnOnce(&Path), scene: &str, copy_samples: bool) -> Stri
     ) else {
         panic!("the conversion of a broken {scene} succeeded");
     };
-    for p in [&out, &bag] {
-        assert!(!p.exists(), "{} left behind", p.display());
-        let mut partial = p.as_os_str().to_owned();
-        partial.push(".partial");
-        assert!(!Path::new(&partial).exists(), "{partial:?} left behind");
-    }
+    common::assert_nothing_left(&[&out, &bag], &err.to_string());
     err.to_string()
 }
 

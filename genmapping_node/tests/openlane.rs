@@ -10,6 +10,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 use genmapping::grid::BevGrid;
 use genmapping::ipm::{IpmImage, IpmLut};
 use genmapping::real::openlane;
@@ -360,12 +362,7 @@ fn broken(breakage: impl FnOnce(&Path, &Path)) -> String {
     let (out, bag) = (tmp.path().join("ds"), tmp.path().join("bag"));
     let err: RealError =
         openlane::convert(&img, &lanes, &out, Some(&bag)).expect_err("the conversion fails");
-    for p in [&out, &bag] {
-        assert!(!p.exists(), "{} left behind", p.display());
-        let mut partial = p.as_os_str().to_owned();
-        partial.push(".partial");
-        assert!(!Path::new(&partial).exists(), "{partial:?} left behind");
-    }
+    common::assert_nothing_left(&[&out, &bag], &err.to_string());
     err.to_string()
 }
 

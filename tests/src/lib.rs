@@ -45,6 +45,24 @@ pub fn require_test_python() -> PathBuf {
     python
 }
 
+/// Everything in the bag at `dir` as `tests/python/read_bag.py` prints it (the independent
+/// `rosbags` reader): `{"topics": [...], "messages": [...]}`; panics with its error output if
+/// the script fails.
+pub fn read_bag_with_rosbags(dir: &Path) -> serde_json::Value {
+    let python = require_test_python();
+    let out = std::process::Command::new(&python)
+        .arg(workspace_root().join("tests/python/read_bag.py"))
+        .arg(dir)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
+    assert!(
+        out.status.success(),
+        "read_bag.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("read_bag.py output: {e}"))
+}
+
 /// Collects the differences between two JSON values into `errors`, numbers compared as f64 with
 /// a relative tolerance of 1e-6 (float32 fields reach Python widened to float64, and print
 /// differently from serde's f32).

@@ -4,26 +4,9 @@
 //! bytes, calibration and stamps.
 
 use std::collections::BTreeMap;
-use std::path::Path;
-use std::process::Command;
 
 use serde_json::Value;
-use tests::{require_test_python, workspace_root};
-
-fn read_with_rosbags(dir: &Path) -> Value {
-    let python = require_test_python();
-    let out = Command::new(&python)
-        .arg(workspace_root().join("tests/python/read_bag.py"))
-        .arg(dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "read_bag.py failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+use tests::{read_bag_with_rosbags, workspace_root};
 
 fn stamp_ns(header: &Value) -> i64 {
     header["stamp"]["sec"].as_i64().unwrap() * 1_000_000_000
@@ -46,7 +29,7 @@ fn rosbags_reads_a_converted_nuscenes_bag_with_the_source_bytes_and_stamps() {
     .unwrap();
     assert_eq!(done.len(), 1);
     assert_eq!(done[0].frames, 4);
-    let v = read_with_rosbags(&bag);
+    let v = read_bag_with_rosbags(&bag);
 
     let topics: BTreeMap<&str, (&str, u64)> = v["topics"]
         .as_array()

@@ -3,7 +3,6 @@
 //! message value must come back as written. `metadata.yaml` is checked as plain YAML.
 
 use std::path::Path;
-use std::process::Command;
 
 use genmapping::bag::{BagWriter, Qos, type_description_hash};
 use genmapping_msgs::RosMessage;
@@ -19,7 +18,7 @@ use genmapping_msgs::tf2_msgs::TFMessage;
 use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 use serde::Serialize;
 use serde_json::Value;
-use tests::{json_same, require_test_python, workspace_root};
+use tests::{json_same, read_bag_with_rosbags};
 
 fn header(sec: i32, nanosec: u32, frame: &str) -> Header {
     Header {
@@ -352,22 +351,10 @@ const TOPICS: [(&str, &str, u64, &str); 8] = [
 
 #[test]
 fn rosbags_reads_every_topic_and_value_of_our_bag() {
-    let python = require_test_python();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("our_bag");
     let mut expected = write_bag(&dir);
-    let script = workspace_root().join("tests/python/read_bag.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "read_bag.py failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let got: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let got = read_bag_with_rosbags(&dir);
 
     let topics = got["topics"].as_array().unwrap();
     assert_eq!(topics.len(), TOPICS.len());

@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 
 use genmapping::bag::{Bag, type_description_hash};
 use genmapping::geometry::Rig;
@@ -16,7 +15,7 @@ use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix};
 use genmapping_msgs::tf2_msgs::TFMessage;
 use serde_json::Value;
-use tests::{json_same, require_test_python, workspace_root};
+use tests::{json_same, read_bag_with_rosbags, workspace_root};
 
 const FRAMES: usize = 3;
 
@@ -35,21 +34,6 @@ fn write(dir: &Path, rig: &Rig, frames: &[SimFrame], format: ImageFormat) {
         w.write_frame(f).unwrap();
     }
     w.finish().unwrap();
-}
-
-fn read_with_rosbags(dir: &Path) -> Value {
-    let python = require_test_python();
-    let out = Command::new(&python)
-        .arg(workspace_root().join("tests/python/read_bag.py"))
-        .arg(dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "read_bag.py failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 /// Every message of our bag decoded by our reader into its Rust type, as JSON, in log order.
@@ -96,7 +80,7 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("drive");
     write(&dir, &rig, &frames, ImageFormat::Raw);
-    let got = read_with_rosbags(&dir);
+    let got = read_bag_with_rosbags(&dir);
 
     // Topics, types, counts, hashes and QoS as a recording of this rig would have them.
     let mut want: Vec<(String, &str, u64, &str)> = Vec::new();
@@ -250,7 +234,7 @@ fn compressed_drive_has_jpeg_images_that_decode_to_the_frames() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("drive_jpeg");
     write(&dir, &rig, &frames, ImageFormat::Jpeg);
-    let got = read_with_rosbags(&dir);
+    let got = read_bag_with_rosbags(&dir);
     let topics = got["topics"].as_array().unwrap();
     let t = topics
         .iter()

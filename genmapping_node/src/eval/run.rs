@@ -39,6 +39,8 @@ pub struct EvalOptions {
     pub corruption: Option<Corruption>,
     /// Evaluate at most this many frames.
     pub max_frames: Option<usize>,
+    /// Evaluate only these frame indices (clipped to the dataset), before `max_frames`.
+    pub frames: Option<std::ops::Range<usize>>,
 }
 
 /// The result of one evaluation.
@@ -155,12 +157,15 @@ pub fn evaluate(
         .corruption
         .is_some_and(|c| c.kind == crate::sim::CorruptionKind::Fog);
     let mut depths: Option<(Rig, Vec<Vec<f32>>)> = None;
-    let n = opts.max_frames.map_or(ds.len(), |m| m.min(ds.len()));
+    let range = opts.frames.clone().unwrap_or(0..ds.len());
+    let first = range.start.min(ds.len());
+    let end = range.end.clamp(first, ds.len());
+    let n = opts.max_frames.map_or(end - first, |m| m.min(end - first));
     let labelled = ds.labelled();
     let mut iou = IouAccumulator::with_labelled(labelled);
     let mut ap = ApEvaluator::with_labelled(labelled);
     let mut model_s = 0.0;
-    for k in 0..n {
+    for (i, k) in (first..first + n).enumerate() {
         let LoadedFrame {
             frame: mut f,
             rig,
@@ -207,7 +212,7 @@ pub fn evaluate(
             })
             .collect();
         ap.add(&out.elements, &truth);
-        progress(k + 1, n);
+        progress(i + 1, n);
     }
     Ok(EvalReport {
         iou: iou.report(),

@@ -41,6 +41,26 @@ pub struct EvalArgs {
     /// Evaluate at most this many frames of each dataset.
     #[arg(long)]
     max_frames: Option<usize>,
+    /// Evaluate only frames START..END (indices, END excluded), e.g. `0..20`.
+    #[arg(long, value_parser = parse_range)]
+    frames: Option<std::ops::Range<usize>>,
+}
+
+/// Parses `START..END` with START ≤ END.
+fn parse_range(s: &str) -> Result<std::ops::Range<usize>, String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("`{s}` is not START..END"))?;
+    let parse = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|e| format!("`{t}` in `{s}`: {e}"))
+    };
+    let (a, b) = (parse(a)?, parse(b)?);
+    if a > b {
+        return Err(format!("`{s}`: START is after END"));
+    }
+    Ok(a..b)
 }
 
 /// A fraction with four decimals, or `n/a` (a class the ground truth does not label).
@@ -78,6 +98,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         no_osm: args.no_osm,
         corruption,
         max_frames: args.max_frames,
+        frames: args.frames.clone(),
     };
     let run_one = |model: &mut Pipeline, data: &PathBuf| -> Result<EvalReport> {
         let bar = ProgressBar::new(0);

@@ -138,10 +138,7 @@ fn hard_corruptions_change_images_more_than_easy_and_are_deterministic() {
         .map(|b| genmapping::sim::PlacedBox::at(b, 0.0))
         .collect();
     let pose = sim.pose(0);
-    let light = genmapping::sim::Lighting {
-        sun: [0.3, 0.3, 0.9],
-        noise_seed: 1,
-    };
+    let light = genmapping::sim::Conditions::plain([0.3, 0.3, 0.9], 1);
     let renders: Vec<_> = (0..6)
         .map(|k| {
             sim.renderer().render_camera(

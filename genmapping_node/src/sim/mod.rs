@@ -6,6 +6,7 @@
 //! and polylines in `base_link`, the ground truth projected into every camera, the pose and a
 //! GPS fix. [`DatasetWriter`] and [`Dataset`] store and read frames (format in `FORMAT.md`).
 
+pub mod appearance;
 pub mod bag_out;
 pub mod corrupt;
 pub mod dataset;
@@ -16,11 +17,12 @@ pub mod procedural;
 pub mod render;
 pub mod world;
 
+pub use appearance::Appearance;
 pub use bag_out::SimBagWriter;
 pub use corrupt::{Corruption, CorruptionContext, CorruptionKind, Severity};
 pub use dataset::{Dataset, DatasetWriter, FORMAT_VERSION, Manifest};
 pub use gt::{GT_THICKNESS_CELLS, elements_in_base_link, rasterize_elements};
-pub use render::{CameraRender, Exposure, Lighting, PlacedBox, Renderer};
+pub use render::{CameraRender, Conditions, Exposure, PlacedBox, Renderer};
 pub use world::{BoxKind, ElementClass, MapElement, World};
 
 use std::path::PathBuf;
@@ -175,6 +177,7 @@ pub struct Simulator {
     seed: u64,
     corruption: Option<Corruption>,
     sun: [f64; 3],
+    appearance: Appearance,
 }
 
 impl Simulator {
@@ -198,7 +201,26 @@ impl Simulator {
             seed,
             corruption,
             sun: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+            appearance: Appearance::PLAIN,
         }
+    }
+
+    /// The same simulator rendering with `look` (domain randomisation) instead of the plain
+    /// look; a low sun comes with it when the look's light is not overcast.
+    pub fn with_appearance(mut self, look: Appearance) -> Self {
+        self.appearance = look;
+        if look != Appearance::PLAIN {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0x5a12);
+            let az = self.sun[1].atan2(self.sun[0]);
+            let el: f64 = rng.random_range(0.2..1.2);
+            self.sun = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+        }
+        self
+    }
+
+    /// The drive's look.
+    pub fn appearance(&self) -> &Appearance {
+        &self.appearance
     }
 
     /// The world.
@@ -239,8 +261,12 @@ impl Simulator {
     pub fn exposure(&self, index: usize, cam: usize) -> Exposure {
         let mut rng =
             ChaCha8Rng::seed_from_u64(self.seed ^ ((index as u64) << 20) ^ (cam as u64) ^ 0xE4F0);
-        let frame_gain: f32 =
-            ChaCha8Rng::seed_from_u64(self.seed ^ ((index as u64) << 20)).random_range(0.92..1.08);
+        let mut frame_rng = ChaCha8Rng::seed_from_u64(self.seed ^ ((index as u64) << 20));
+        let mut frame_gain: f32 = frame_rng.random_range(0.92..1.08);
+        let (lo, hi) = self.appearance.frame_gain;
+        if hi > lo {
+            frame_gain *= frame_rng.random_range(lo..hi);
+        }
         Exposure {
             gain: frame_gain * rng.random_range(0.85..1.15),
             white_balance: [
@@ -266,16 +292,18 @@ impl Simulator {
         let mut images = Vec::with_capacity(rig.cameras.len());
         let mut pv = Vec::with_capacity(rig.cameras.len());
         for (k, cam) in rig.cameras.iter().enumerate() {
-            let lighting = Lighting {
+            let conditions = Conditions {
                 sun: self.sun,
                 noise_seed: self.seed ^ ((index as u64) << 8) ^ k as u64,
+                appearance: self.appearance,
+                body: self.appearance.body_jitter(index),
             };
             let mut r = self.renderer.render_camera(
                 &self.world,
                 &boxes,
                 (pose.x, pose.y, pose.yaw),
                 k,
-                &lighting,
+                &conditions,
                 self.exposure(index, k),
             );
             let mut dropped = false;

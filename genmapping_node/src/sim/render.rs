@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+use super::appearance::Appearance;
 use super::world::{BoxKind, SimBox, Surface, World};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
@@ -50,13 +51,29 @@ impl Default for Exposure {
     }
 }
 
-/// Scene lighting of one frame.
+/// The conditions of one frame: light, the drive's look, and how the car's body sits.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lighting {
+pub struct Conditions {
     /// Unit vector towards the sun (world frame, z up).
     pub sun: [f64; 3],
     /// Seed of the sensor noise pattern.
     pub noise_seed: u64,
+    /// Shadows, wear and sky of the drive ([`Appearance::PLAIN`]: none).
+    pub appearance: Appearance,
+    /// Body roll, pitch (radians) and heave (metres) the calibration does not know about.
+    pub body: (f64, f64, f64),
+}
+
+impl Conditions {
+    /// Clear light from `sun`, the plain look, the body where the calibration says.
+    pub fn plain(sun: [f64; 3], noise_seed: u64) -> Self {
+        Self {
+            sun,
+            noise_seed,
+            appearance: Appearance::PLAIN,
+            body: (0.0, 0.0, 0.0),
+        }
+    }
 }
 
 /// A box placed at one frame's time, with what the ray test needs precomputed.
@@ -183,7 +200,7 @@ const GAMMA_STEPS: usize = 4096;
 
 /// Integer hash → [0, 1).
 #[inline]
-fn hash01(a: i64, b: i64, seed: u64) -> f32 {
+pub(super) fn hash01(a: i64, b: i64, seed: u64) -> f32 {
     let mut h = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
         ^ (b as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
         ^ seed.wrapping_mul(0x1656_67B1_9E37_79F9);
@@ -195,7 +212,7 @@ fn hash01(a: i64, b: i64, seed: u64) -> f32 {
 
 /// Smooth value noise in [0, 1) at unit cell scale.
 #[inline]
-fn value_noise(x: f64, y: f64, seed: u64) -> f32 {
+pub(super) fn value_noise(x: f64, y: f64, seed: u64) -> f32 {
     let (fx, fy) = (x.floor(), y.floor());
     let (tx, ty) = ((x - fx) as f32, (y - fy) as f32);
     let (ix, iy) = (fx as i64, fy as i64);
@@ -258,19 +275,25 @@ impl Renderer {
         boxes: &[PlacedBox],
         pose: (f64, f64, f64),
         cam: usize,
-        lighting: &Lighting,
+        conditions: &Conditions,
         exposure: Exposure,
     ) -> CameraRender {
         let rays = &self.cams[cam];
         let (w, h) = (rays.width, rays.height);
         let (ex, ey, yaw) = pose;
         let (cy, sy) = (yaw.cos(), yaw.sin());
-        let ob = rays.origin;
+        // The body's roll and pitch turn the camera's rays and position about base_link.
+        let (roll, pitch, heave) = conditions.body;
+        let tilt = nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0);
+        let tilted = roll != 0.0 || pitch != 0.0;
+        let ob = tilt * rays.origin + Vector3::new(0.0, 0.0, heave);
         let o = [ex + cy * ob.x - sy * ob.y, ey + sy * ob.x + cy * ob.y, ob.z];
         let cull = self.cull(boxes, pose, cam);
-        let sun = lighting.sun;
-        let ambient = 0.5f32;
-        let ground_light = ambient + (1.0 - ambient) * sun[2].max(0.0) as f32;
+        let sun = conditions.sun;
+        let look = &conditions.appearance;
+        let sun_az = sun[1].atan2(sun[0]);
+        let ambient = look.ambient;
+        let direct = (1.0 - ambient) * sun[2].max(0.0) as f32;
         let pal = world.palette;
         let hc = world.curb_height;
         let seed = world.seed;
@@ -295,7 +318,12 @@ impl Renderer {
                     if db[0].is_nan() {
                         continue;
                     }
-                    let (bx, by, bz) = (db[0] as f64, db[1] as f64, db[2] as f64);
+                    let (bx, by, bz) = if tilted {
+                        let r = tilt * Vector3::new(db[0] as f64, db[1] as f64, db[2] as f64);
+                        (r.x, r.y, r.z)
+                    } else {
+                        (db[0] as f64, db[1] as f64, db[2] as f64)
+                    };
                     let d = [cy * bx - sy * by, sy * bx + cy * by, bz];
                     // Nearest box.
                     let mut best_t = f64::INFINITY;
@@ -344,8 +372,12 @@ impl Renderer {
                         if t1 < best_t {
                             let p1 = [o[0] + d[0] * t1, o[1] + d[1] * t1];
                             let (s1, margin) = world.surface_and_margin(p1[0], p1[1]);
-                            let (t, c) = if s1 != Surface::Road {
-                                (t1, raised_color(&pal, s1, p1, seed))
+                            let (t, c, lit) = if s1 != Surface::Road {
+                                (
+                                    t1,
+                                    raised_color(&pal, s1, p1, seed),
+                                    look.light_at(p1, sun_az),
+                                )
                             } else {
                                 let t0 = -o[2] / d[2];
                                 let p0 = [o[0] + d[0] * t0, o[1] + d[1] * t0];
@@ -358,14 +390,19 @@ impl Renderer {
                                     world.surface_at(p0[0], p0[1])
                                 };
                                 match s0 {
-                                    Surface::Road => (t0, road_color(world, p0, seed)),
+                                    Surface::Road => (
+                                        t0,
+                                        road_color(world, look, p0, seed),
+                                        look.light_at(p0, sun_az),
+                                    ),
                                     // The ray enters the curb's vertical face between the two.
-                                    _ => (t1, pal.curb.map(|c| c * 0.8)),
+                                    _ => (t1, pal.curb.map(|c| c * 0.8), look.light_at(p1, sun_az)),
                                 }
                             };
                             if t < best_t {
                                 best_t = t;
-                                color = c.map(|c| c * ground_light);
+                                let light = ambient + direct * lit;
+                                color = c.map(|c| c * light);
                             }
                         }
                     }
@@ -377,7 +414,7 @@ impl Renderer {
                             pal.sky[2] * (1.0 - 0.1 * up),
                         ];
                     }
-                    let noise = (hash01(u as i64, v as i64, lighting.noise_seed) - 0.5) * 0.02;
+                    let noise = (hash01(u as i64, v as i64, conditions.noise_seed) - 0.5) * 0.02;
                     let px = &mut row[u * 3..u * 3 + 3];
                     for c in 0..3 {
                         let lin = (color[c] * gains[c] + noise).clamp(0.0, 1.0);
@@ -489,24 +526,37 @@ impl Renderer {
     }
 }
 
-/// Colour of asphalt (with paint) at a ground point.
+/// Colour of asphalt (with paint, worn as `look` says) at a ground point.
 #[inline]
-fn road_color(world: &World, p: [f64; 2], seed: u64) -> [f32; 3] {
+fn road_color(world: &World, look: &Appearance, p: [f64; 2], seed: u64) -> [f32; 3] {
     let grain = hash01(
         (p[0] / 0.03).floor() as i64,
         (p[1] / 0.03).floor() as i64,
         seed,
     );
-    if let Some(b) = world.paint_at(p[0], p[1]) {
-        let k = b * (0.95 + 0.08 * grain);
-        return [k, k, k * 0.98];
-    }
     let pal = &world.palette;
     let patch = value_noise(p[0] / 0.7, p[1] / 0.7, seed ^ 7);
     let big = value_noise(p[0] / 6.0, p[1] / 6.0, seed ^ 11);
     let n =
         1.0 + pal.asphalt_noise * ((patch - 0.5) * 1.2 + (grain - 0.5) * 1.0 + (big - 0.5) * 0.8);
-    pal.asphalt.map(|c| c * n)
+    let asphalt = pal.asphalt.map(|c| c * n * look.asphalt_at(p));
+    match world.paint_at(p[0], p[1]) {
+        Some(b) => {
+            let k = b * (0.95 + 0.08 * grain);
+            let paint = [
+                k * look.paint_tint[0],
+                k * look.paint_tint[1],
+                k * 0.98 * look.paint_tint[2],
+            ];
+            let left = look.paint_at(p);
+            // Fresh paint is exactly the paint (no rounding through the mix).
+            if left >= 1.0 {
+                return paint;
+            }
+            [0, 1, 2].map(|c| asphalt[c] + (paint[c] - asphalt[c]) * left)
+        }
+        None => asphalt,
+    }
 }
 
 /// Colour of the raised surfaces (sidewalk paving, grass).

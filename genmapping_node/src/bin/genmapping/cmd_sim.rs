@@ -63,6 +63,11 @@ pub struct SimArgs {
     /// images.
     #[arg(long, requires = "bag")]
     compressed: bool,
+    /// Domain randomisation: draw the drive's look from its seed (canopy shadows, overcast or
+    /// low sun, worn and yellow paint, cracked and patched asphalt, body pitch and roll the
+    /// calibration does not know) instead of the plain look.
+    #[arg(long)]
+    randomize: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -132,7 +137,10 @@ pub fn run(args: SimArgs) -> Result<()> {
     let route = args.frames as f64 * args.frame_period * 11.0 + 20.0;
     let world = make_world(args.world, args.map.as_deref(), args.seed, route)?;
     let t0 = Instant::now();
-    let sim = Simulator::new(world, &rig, grid, args.frame_period, args.seed, corruption);
+    let mut sim = Simulator::new(world, &rig, grid, args.frame_period, args.seed, corruption);
+    if args.randomize {
+        sim = sim.with_appearance(genmapping::sim::Appearance::random(args.seed));
+    }
     tracing::info!(
         "rays of {} cameras ready in {:.2} s",
         rig.cameras.len(),

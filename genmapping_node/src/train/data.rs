@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::TrainError;
+use super::photometric::Photometric;
 use crate::grid::BevGrid;
 use crate::model::config::NetworkConfig;
 use crate::model::input::{FrameInputs, InputTables, flip_plane_rows, prepare, rotate_rig};
@@ -36,13 +37,17 @@ pub struct Sample {
     pub labelled: [bool; 3],
 }
 
-/// BiDA's forward augmentation of one sample.
+/// The augmentation of one sample: BiDA's forward half and the photometric draw.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Augment {
     /// Rotation of the BEV plane about the ego origin, radians.
     pub rotation: f64,
     /// Mirror y → −y.
     pub flip: bool,
+    /// Seed of the per-camera [`Photometric`] draws; `None`: images as rendered.
+    pub photometric: Option<u64>,
+    /// Leave the OSM prior empty for this sample, as for a user without an extract.
+    pub drop_osm: bool,
 }
 
 impl Augment {
@@ -50,6 +55,8 @@ impl Augment {
     pub const NONE: Self = Self {
         rotation: 0.0,
         flip: false,
+        photometric: None,
+        drop_osm: false,
     };
 
     /// A random draw: rotation uniform in ±10° and a flip with probability ½, each applied
@@ -63,8 +70,30 @@ impl Augment {
                 0.0
             },
             flip: rng.random_bool(0.5),
+            photometric: None,
+            drop_osm: false,
         }
     }
+}
+
+/// Which augmentations the loader draws for each sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AugmentPolicy {
+    /// BiDA's forward rotation and flip.
+    pub bida: bool,
+    /// A photometric draw per camera.
+    pub photometric: bool,
+    /// Probability of training a sample without its OSM prior.
+    pub osm_dropout: f64,
+}
+
+impl AugmentPolicy {
+    /// No augmentation (validation).
+    pub const NONE: Self = Self {
+        bida: false,
+        photometric: false,
+        osm_dropout: 0.0,
+    };
 }
 
 /// One dataset opened for training, with its OSM prior.
@@ -121,6 +150,17 @@ pub fn make_sample(
     if frame.perspective_gt.is_empty() {
         frame.perspective_gt = project_ground_truth(&loaded.rig, &grid, &frame.gt);
     }
+    if let Some(seed) = aug.photometric {
+        for (c, img) in frame.images.iter_mut().enumerate() {
+            let cam_seed = seed ^ (c as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+            Photometric::random(&mut ChaCha8Rng::seed_from_u64(cam_seed)).apply(
+                &mut img.rgb,
+                img.width,
+                img.height,
+                cam_seed,
+            );
+        }
+    }
     let rig = rotate_rig(&loaded.rig, aug.rotation);
     // A camera blacked out by CameraCrash/FrameLost still delivers an (all-black) image, and
     // the network sees it as the live node would: every camera is present.
@@ -128,7 +168,7 @@ pub fn make_sample(
     // The augmented grid shows the original ground turned by +rotation, so the prior is
     // rasterized at heading yaw − rotation (cell c ↔ ENU t + R(yaw) R(−rotation) c).
     let raster = match &src.osm {
-        Some(prior) => {
+        Some(prior) if !aug.drop_osm => {
             let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw - aug.rotation);
             Some(
                 prior
@@ -136,7 +176,7 @@ pub fn make_sample(
                     .map_err(|e| err(e.to_string()))?,
             )
         }
-        None => None,
+        _ => None,
     };
     let mut inputs = prepare(cfg, &grid, 0.0, &rig, &views, raster.as_ref(), tables, true)
         .map_err(|e| err(e.to_string()))?;
@@ -237,12 +277,13 @@ pub struct Loader {
 }
 
 impl Loader {
-    /// Starts `threads` workers over `order`; `augment` draws a BiDA per sample from `seed`.
+    /// Starts `threads` workers over `order`, each sample augmented as `policy` says with
+    /// draws from `seed`.
     pub fn start(
         cfg: NetworkConfig,
         sources: std::sync::Arc<Vec<Source>>,
         order: Vec<FrameRef>,
-        augment: bool,
+        policy: AugmentPolicy,
         seed: u64,
         threads: usize,
     ) -> Self {
@@ -267,11 +308,17 @@ impl Loader {
                         let mut rng = ChaCha8Rng::seed_from_u64(
                             seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
                         );
-                        let aug = if augment {
+                        let mut aug = if policy.bida {
                             Augment::random(&mut rng)
                         } else {
                             Augment::NONE
                         };
+                        if policy.photometric {
+                            aug.photometric = Some(rng.random());
+                        }
+                        if policy.osm_dropout > 0.0 {
+                            aug.drop_osm = rng.random_bool(policy.osm_dropout.min(1.0));
+                        }
                         let sample =
                             make_sample(&cfg, &sources[fr.source], fr.frame, aug, &mut tables);
                         let (lock, cv) = &*turn;

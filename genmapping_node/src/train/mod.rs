@@ -4,6 +4,7 @@
 
 pub mod data;
 pub mod loss;
+pub mod photometric;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -21,7 +22,7 @@ use crate::eval::metrics::{IouAccumulator, IouReport};
 use crate::model::NetworkConfig;
 use crate::model::infer::{load_weights_file, save_weights, to_network_input};
 use crate::model::network::{CLASSES, GenMapping};
-use data::{FrameRef, Loader, Sample, Source};
+use data::{AugmentPolicy, FrameRef, Loader, Sample, Source};
 use loss::{LossWeights, Targets, losses};
 
 /// What can stop a training run.
@@ -81,6 +82,13 @@ pub struct TrainOptions {
     pub no_osm: bool,
     /// BiDA's forward augmentation on.
     pub augment: bool,
+    /// Photometric augmentation of the camera images on ([`photometric`]).
+    pub photometric: bool,
+    /// Probability of training a sample with an empty OSM prior.
+    pub osm_dropout: f64,
+    /// Weights to start from instead of a random initialisation (fine-tuning); unlike
+    /// `resume`, a fresh schedule, optimizer and log.
+    pub init: Option<PathBuf>,
     /// Initial learning rate (paper: 2.5e-4).
     pub lr: f64,
     /// Final learning rate of the cosine schedule (paper: 1e-5).
@@ -113,6 +121,9 @@ impl TrainOptions {
             resume: None,
             no_osm: false,
             augment: true,
+            photometric: false,
+            osm_dropout: 0.0,
+            init: None,
             lr: 2.5e-4,
             min_lr: 1e-5,
             weight_decay: 1e-4,
@@ -321,6 +332,15 @@ pub fn train(
         data: opts.data.clone(),
         log: Vec::new(),
     };
+    if let Some(init) = &opts.init {
+        if opts.resume.is_some() {
+            return Err(TrainError::Options(
+                "--init and --resume exclude each other (a resumed run has its weights)".into(),
+            ));
+        }
+        net = load_weights_file(net, init)?;
+        tracing::info!("starting from the weights in {}", init.display());
+    }
     if let Some(ckpt) = &opts.resume {
         let state_path = sidecar(ckpt, ".state.json");
         let text =
@@ -365,7 +385,11 @@ pub fn train(
             cfg.clone(),
             sources.clone(),
             order,
-            opts.augment,
+            AugmentPolicy {
+                bida: opts.augment,
+                photometric: opts.photometric,
+                osm_dropout: opts.osm_dropout,
+            },
             opts.seed.wrapping_add(epoch as u64 * 7919),
             opts.loader_threads,
         );
@@ -518,7 +542,14 @@ pub fn validate(
 ) -> Result<IouReport, TrainError> {
     // A class counts only where the frame's dataset labels it; one no dataset labels is n/a.
     let mut acc = IouAccumulator::new();
-    let loader = Loader::start(cfg.clone(), sources.clone(), frames.to_vec(), false, 0, 1);
+    let loader = Loader::start(
+        cfg.clone(),
+        sources.clone(),
+        frames.to_vec(),
+        AugmentPolicy::NONE,
+        0,
+        1,
+    );
     while let Some(sample) = loader.next_sample() {
         let sample = sample?;
         let logits = net.forward_bev(to_network_input(&[&sample.inputs], device))?;

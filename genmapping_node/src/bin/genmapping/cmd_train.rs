@@ -34,6 +34,17 @@ pub struct TrainArgs {
     /// Train without the OSM prior.
     #[arg(long)]
     no_osm: bool,
+    /// Photometric augmentation per camera image: exposure, contrast, gamma, colour, blur,
+    /// motion blur, sensor noise, JPEG re-encoding.
+    #[arg(long)]
+    photometric: bool,
+    /// Probability of training a sample without its OSM prior, so that the weights map well
+    /// with no extract at hand.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_probability)]
+    osm_dropout: f64,
+    /// Start from these weights (fine-tuning) with a fresh schedule and optimizer.
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
     /// Turn off Bidirectional Data Augmentation's forward rotation/flip.
     #[arg(long)]
     no_augment: bool,
@@ -61,6 +72,16 @@ pub struct TrainArgs {
     stop_after: Option<usize>,
 }
 
+/// Parses a probability in [0, 1].
+fn parse_probability(s: &str) -> Result<f64, String> {
+    let p: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(format!("`{s}` is not a probability in [0, 1]"))
+    }
+}
+
 /// Runs `genmapping train`.
 pub fn run(args: TrainArgs) -> Result<()> {
     let mut opts = TrainOptions::new(args.data.clone(), args.out.clone());
@@ -71,6 +92,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     opts.resume = args.resume;
     opts.no_osm = args.no_osm;
     opts.augment = !args.no_augment;
+    opts.photometric = args.photometric;
+    opts.osm_dropout = args.osm_dropout;
+    opts.init = args.init;
     opts.loss.alpha[2] = args.cvml_weight;
     opts.lr = args.lr;
     opts.min_lr = args.min_lr;

@@ -8,6 +8,7 @@ pub mod allocator;
 pub mod atomic;
 pub mod bag;
 pub mod eval;
+pub mod files;
 pub mod geometry;
 pub mod grid;
 pub mod ipm;

@@ -47,7 +47,7 @@ pub(crate) struct McapSummary {
 
 /// Maps a file read-only.
 fn map(path: &Path) -> Result<Arc<Mmap>, BagError> {
-    let file = std::fs::File::open(path).map_err(|e| BagError::io(path, e))?;
+    let file = crate::files::open_regular(path).map_err(|e| BagError::io(path, e))?;
     // SAFETY: the map is read-only and private to this process. A bag file that another process
     // truncates or rewrites while we read it is outside what this reader supports (the same
     // holds for every mmap-based bag reader); we never write through the map.
@@ -95,7 +95,10 @@ pub(crate) fn summarize(path: &Path) -> Result<McapSummary, BagError> {
         let mut counts: HashMap<String, u64> = HashMap::new();
         for (id, n) in &stats.channel_message_counts {
             if let Some(c) = summary.channels.get(id) {
-                *counts.entry(c.topic.clone()).or_default() += n;
+                // The statistics are file data: two channels of one topic may claim counts
+                // whose sum overflows.
+                let count = counts.entry(c.topic.clone()).or_default();
+                *count = count.saturating_add(*n);
             }
         }
         let time_range =
@@ -136,9 +139,18 @@ fn check_magic(path: &Path, data: &[u8]) -> Result<(), BagError> {
     Ok(())
 }
 
-/// Largest uncompressed chunk accepted (writers aim for ~1 MiB; one huge message makes one
-/// huge chunk, but not this huge).
-const MAX_CHUNK_BYTES: u64 = 4 << 30;
+/// Largest uncompressed chunk accepted by default (writers aim for ~1 MiB; one huge message
+/// makes one huge chunk, but a 4K RGB image is 25 MB). `GENMAPPING_MAX_CHUNK_MIB` raises it.
+pub const DEFAULT_MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The chunk cap in force: [`DEFAULT_MAX_CHUNK_BYTES`] unless `GENMAPPING_MAX_CHUNK_MIB` says
+/// otherwise (an unreadable value keeps the default).
+fn max_chunk_bytes() -> u64 {
+    std::env::var("GENMAPPING_MAX_CHUNK_MIB")
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .map_or(DEFAULT_MAX_CHUNK_BYTES, |mib| mib.saturating_mul(1 << 20))
+}
 
 /// Refuses chunk headers whose claimed uncompressed size no real compressor could produce:
 /// the `mcap` crate reserves that size up front, and an absurd claim would abort the process
@@ -155,7 +167,7 @@ fn plausible_chunk(header: &mcap::records::ChunkHeader) -> Result<(), String> {
         // Unsupported compressions fail in the chunk reader with their own message.
         _ => return Ok(()),
     }
-    .min(MAX_CHUNK_BYTES);
+    .min(max_chunk_bytes());
     if claimed > limit {
         return Err(format!(
             "chunk ({:?}) claims {claimed} uncompressed bytes from {packed} stored (at most \

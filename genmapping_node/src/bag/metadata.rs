@@ -125,7 +125,7 @@ fn qos_list_or_string<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Qos>, D::Er
 impl BagMetadata {
     /// Reads and parses `path` (a `metadata.yaml`).
     pub fn read(path: &Path) -> Result<Self, BagError> {
-        let text = std::fs::read_to_string(path).map_err(|e| BagError::io(path, e))?;
+        let text = crate::files::read_text(path).map_err(|e| BagError::io(path, e))?;
         Self::parse(&text).map_err(|reason| BagError::Metadata {
             path: path.to_path_buf(),
             reason,

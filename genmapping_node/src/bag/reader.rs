@@ -40,7 +40,7 @@ impl StorageKind {
             _ => {}
         }
         let mut head = [0u8; 16];
-        let n = std::fs::File::open(path)
+        let n = crate::files::open_regular(path)
             .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
             .ok()?;
         if head[..n].starts_with(b"\x89MCAP0") {
@@ -263,7 +263,10 @@ impl Bag {
             for t in found {
                 match topics.iter_mut().find(|x| x.name == t.name) {
                     // One topic may appear in several files (split bags): add the counts.
-                    Some(existing) => existing.message_count += t.message_count,
+                    Some(existing) => {
+                        existing.message_count =
+                            existing.message_count.saturating_add(t.message_count)
+                    }
                     None => topics.push(t),
                 }
             }
@@ -331,7 +334,9 @@ impl Bag {
 
     /// Messages in all storage files.
     pub fn message_count(&self) -> u64 {
-        self.topics.iter().map(|t| t.message_count).sum()
+        self.topics
+            .iter()
+            .fold(0u64, |n, t| n.saturating_add(t.message_count))
     }
 
     /// Log time of the first message, ns since the epoch.

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use rusqlite::{Connection, OpenFlags};
+use rusqlite::{Connection, OpenFlags, OptionalExtension};
 
 use super::error::BagError;
 use super::reader::RawMessage;
@@ -40,12 +40,36 @@ fn sqlite_err(path: &Path, e: impl std::fmt::Display) -> BagError {
 }
 
 fn open(path: &Path) -> Result<Connection, BagError> {
+    // sqlite would open a FIFO and block on it.
+    crate::files::open_regular(path).map_err(|e| BagError::io(path, e))?;
     // Read-only: a reader must never create journals or change the file it inspects.
-    Connection::open_with_flags(
+    let conn = Connection::open_with_flags(
         path,
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
-    .map_err(|e| sqlite_err(path, e))
+    .map_err(|e| sqlite_err(path, e))?;
+    // Only stored tables: a view named `messages` can be a recursive query that never ends.
+    for table in ["topics", "messages"] {
+        let kind: Option<String> = conn
+            .query_row(
+                "SELECT type FROM sqlite_master WHERE name = ?1",
+                [table],
+                |row| row.get(0),
+            )
+            .optional()
+            .map_err(|e| sqlite_err(path, format!("{table}: {e}")))?;
+        match kind.as_deref() {
+            Some("table") => {}
+            Some(other) => {
+                return Err(sqlite_err(
+                    path,
+                    format!("`{table}` is a {other}, not a table (a rosbag2 file has tables)"),
+                ));
+            }
+            None => return Err(sqlite_err(path, format!("no table `{table}`"))),
+        }
+    }
+    Ok(conn)
 }
 
 /// Reads the `topics` table (optional columns of older versions default to empty).

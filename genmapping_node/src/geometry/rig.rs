@@ -87,7 +87,7 @@ struct RigFile {
 impl Rig {
     /// Loads a rig YAML file (format in `params/README.md`).
     pub fn load(path: &Path) -> Result<Self, GeometryError> {
-        let text = std::fs::read_to_string(path).map_err(|e| GeometryError::RigFile {
+        let text = crate::files::read_text(path).map_err(|e| GeometryError::RigFile {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;

@@ -260,7 +260,11 @@ fn denormalize_ipm(inputs: &FrameInputs) -> Vec<u8> {
 
 /// Loads a burnpack file into `net`; the error names the file and why it does not fit.
 pub fn load_weights_file(net: GenMapping, path: &Path) -> Result<GenMapping, ModelError> {
-    let bytes = std::fs::read(path).map_err(|e| ModelError::Weights {
+    // A burnpack holds each parameter once as f32 plus a header: twice that, and a megabyte of
+    // slack, bounds any file of this network (a stray `/dev/zero` or a multi-gigabyte file is
+    // refused before it is read).
+    let max = burn::module::Module::num_params(&net) as u64 * 8 + (1 << 20);
+    let bytes = crate::files::read_bounded(path, max).map_err(|e| ModelError::Weights {
         source_name: path.display().to_string(),
         reason: e.to_string(),
     })?;

@@ -102,13 +102,13 @@ pub(crate) fn load(path: &Path, highways: &HashSet<String>) -> Result<Extract, O
         path: path.to_path_buf(),
         error,
     };
-    let mut file = File::open(path).map_err(io_err)?;
+    let mut file = crate::files::open_regular(path).map_err(io_err)?;
     let mut head = [0u8; 64];
     let n = read_up_to(&mut file, &mut head).map_err(io_err)?;
     let head = &head[..n];
     let format = detect_format(path, head)?;
     // Reopen rather than seek so each reader owns a fresh buffered stream from byte 0.
-    let file = File::open(path).map_err(io_err)?;
+    let file = crate::files::open_regular(path).map_err(io_err)?;
     let mut nodes = NodeTable::default();
     let mut raw = Vec::new();
     let mut stats = LoadStats::default();

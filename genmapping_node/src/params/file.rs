@@ -117,7 +117,7 @@ impl ParamsFile {
     /// Reads and parses `file`.
     pub fn load(file: impl AsRef<Path>) -> Result<Self, ParamsFileError> {
         let file = file.as_ref();
-        let text = std::fs::read_to_string(file).map_err(|source| ParamsFileError::Io {
+        let text = crate::files::read_text(file).map_err(|source| ParamsFileError::Io {
             file: file.to_path_buf(),
             source,
         })?;

@@ -77,7 +77,7 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
         path: path.to_path_buf(),
         reason,
     };
-    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+    let text = crate::files::read_text(path).map_err(|source| SimError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -72,8 +72,7 @@ fn render(bag: &Bag) -> String {
         .files()
         .iter()
         .filter_map(|f| std::fs::metadata(f).ok())
-        .map(|m| m.len())
-        .sum();
+        .fold(0u64, |n, m| n.saturating_add(m.len()));
     let pad = "                   ";
     // Writing into a String cannot fail.
     let _ = writeln!(

@@ -49,6 +49,22 @@ pub struct NetworkConfig {
     /// The MLP view transform's shape (with `view_transform: mlp` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mlp_view: Option<MlpViewConfig>,
+    /// How the IPM image's colours are normalised before the network sees them.
+    #[serde(default)]
+    pub ipm_normalization: IpmNormalization,
+}
+
+/// Normalisation of the IPM image.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IpmNormalization {
+    /// One fixed mean and scale for every image ([`super::input::PIXEL_MEAN`], `PIXEL_STD`).
+    #[default]
+    Global,
+    /// Each cell against the mean and spread of the seen cells around it
+    /// ([`super::input::LOCAL_NORM_RADIUS`]): exposure, colour cast, shading and shadows drop
+    /// out, markings and curbs (local contrast) stay.
+    Local,
 }
 
 /// How the camera images are brought into the BEV grid.
@@ -97,10 +113,11 @@ impl NetworkConfig {
             "paper" => Self::parse(PAPER, "params/models/paper.yaml"),
             "baseline" => Self::parse(BASELINE, "params/models/baseline.yaml"),
             path => {
-                let text = std::fs::read_to_string(path).map_err(|e| ModelError::Config {
-                    source_name: path.to_owned(),
-                    reason: format!("cannot read it ({e}); built-in names are {BUILTIN:?}"),
-                })?;
+                let text =
+                    crate::files::read_text(Path::new(path)).map_err(|e| ModelError::Config {
+                        source_name: path.to_owned(),
+                        reason: format!("cannot read it ({e}); built-in names are {BUILTIN:?}"),
+                    })?;
                 Self::parse(&text, path)
             }
         }

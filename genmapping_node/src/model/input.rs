@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::ModelError;
-use super::config::{FEATURE_STRIDE, NetworkConfig};
+use super::config::{FEATURE_STRIDE, IpmNormalization, NetworkConfig};
 use super::view::{PLACEMENT_STRIDE, placement};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
@@ -17,6 +17,14 @@ use crate::osm::OsmRaster;
 pub const PIXEL_MEAN: f32 = 0.45;
 /// Divisor after subtracting the mean.
 pub const PIXEL_STD: f32 = 0.25;
+
+/// Half-width in cells of the window of [`IpmNormalization::Local`] (±1.2 m on the 0.15 m
+/// grid: wider than a lane marking or a curb's step, narrower than a lane).
+pub const LOCAL_NORM_RADIUS: usize = 8;
+
+/// Spread below which [`IpmNormalization::Local`] stops amplifying (flat asphalt would otherwise
+/// become sensor noise at full contrast), in normalised units.
+const LOCAL_NORM_FLOOR: f32 = 0.2;
 
 /// The network's inputs for one frame, plain data.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,6 +63,52 @@ impl FrameInputs {
         self.feature_ipm = self.feature_ipm.flip_rows(self.feature_grid.rows);
         if let Some(m) = &self.map_ipm {
             self.map_ipm = Some(m.flip_rows(rows));
+        }
+    }
+}
+
+/// Replaces every seen cell (`count` > 0) of a [rows, cols] plane by its difference from the
+/// mean of the seen cells within `radius`, over their spread (floored), clamped to ±4; unseen
+/// cells stay 0.
+pub fn local_normalize(plane: &mut [f32], count: &[u8], rows: usize, cols: usize, radius: usize) {
+    // Summed-area tables of the seen cells' count, values and squares, (rows+1) × (cols+1).
+    let w = cols + 1;
+    let mut n = vec![0f64; (rows + 1) * w];
+    let mut s = vec![0f64; (rows + 1) * w];
+    let mut q = vec![0f64; (rows + 1) * w];
+    for r in 0..rows {
+        let (mut rn, mut rs, mut rq) = (0f64, 0f64, 0f64);
+        for c in 0..cols {
+            if count[r * cols + c] > 0 {
+                let v = f64::from(plane[r * cols + c]);
+                rn += 1.0;
+                rs += v;
+                rq += v * v;
+            }
+            let (i, up) = ((r + 1) * w + c + 1, r * w + c + 1);
+            n[i] = n[up] + rn;
+            s[i] = s[up] + rs;
+            q[i] = q[up] + rq;
+        }
+    }
+    let sum = |t: &[f64], r0: usize, c0: usize, r1: usize, c1: usize| {
+        t[r1 * w + c1] - t[r0 * w + c1] - t[r1 * w + c0] + t[r0 * w + c0]
+    };
+    let floor = f64::from(LOCAL_NORM_FLOOR);
+    for r in 0..rows {
+        let (r0, r1) = (r.saturating_sub(radius), (r + radius + 1).min(rows));
+        for c in 0..cols {
+            let i = r * cols + c;
+            if count[i] == 0 {
+                plane[i] = 0.0;
+                continue;
+            }
+            let (c0, c1) = (c.saturating_sub(radius), (c + radius + 1).min(cols));
+            let k = sum(&n, r0, c0, r1, c1);
+            let mean = sum(&s, r0, c0, r1, c1) / k;
+            let var = (sum(&q, r0, c0, r1, c1) / k - mean * mean).max(0.0);
+            let spread = var.sqrt().max(floor);
+            plane[i] = ((f64::from(plane[i]) - mean) / spread).clamp(-4.0, 4.0) as f32;
         }
     }
 }
@@ -134,6 +188,17 @@ pub fn prepare(
         }
         for ch in 0..3 {
             ipm[ch * cells + cell] = normalize(ipm_img.rgb[cell * 3 + ch]);
+        }
+    }
+    if cfg.ipm_normalization == IpmNormalization::Local {
+        for plane in ipm.chunks_mut(cells) {
+            local_normalize(
+                plane,
+                &ipm_img.count,
+                grid.rows,
+                grid.cols,
+                LOCAL_NORM_RADIUS,
+            );
         }
     }
     let osm_plane = match osm {
@@ -255,6 +320,33 @@ mod tests {
     fn rig() -> Rig {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml");
         Rig::load(&path).unwrap()
+    }
+
+    #[test]
+    fn local_normalisation_keeps_markings_and_drops_exposure() {
+        let (rows, cols) = (40, 60);
+        // Grey road with a bright line at column 30; the right quarter unseen.
+        let road = |gain: f32, offset: f32| -> Vec<f32> {
+            (0..rows * cols)
+                .map(|i| if i % cols == 30 { 2.0 } else { 0.2 } * gain + offset)
+                .collect()
+        };
+        let count: Vec<u8> = (0..rows * cols).map(|i| u8::from(i % cols < 45)).collect();
+        let mut a = road(1.0, 0.0);
+        local_normalize(&mut a, &count, rows, cols, LOCAL_NORM_RADIUS);
+        let at = |p: &[f32], r: usize, c: usize| p[r * cols + c];
+        assert!(at(&a, 20, 30) > 2.0, "{}", at(&a, 20, 30));
+        assert!(at(&a, 20, 29) < 0.0);
+        // Far from the line the road is flat: nothing.
+        assert_eq!(at(&a, 20, 5), 0.0);
+        assert_eq!(at(&a, 20, 50), 0.0);
+        // A brighter exposure (offset) changes nothing; a gain, nothing above the floor.
+        let mut b = road(1.0, 1.5);
+        local_normalize(&mut b, &count, rows, cols, LOCAL_NORM_RADIUS);
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-4));
+        let mut c = road(3.0, -0.5);
+        local_normalize(&mut c, &count, rows, cols, LOCAL_NORM_RADIUS);
+        assert!((at(&a, 20, 30) - at(&c, 20, 30)).abs() < 1e-3);
     }
 
     #[test]

@@ -168,12 +168,16 @@ pub fn jpeg_size(bytes: &[u8]) -> Result<(u32, u32), String> {
     if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
         return Err("not a JPEG file (no start-of-image marker)".into());
     }
-    let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
-    dec.read_info().map_err(|e| format!("JPEG header: {e}"))?;
-    let info = dec
-        .info()
-        .ok_or_else(|| "JPEG header without a frame".to_string())?;
-    Ok((u32::from(info.width), u32::from(info.height)))
+    // A decoder panic on a crafted header must be an error naming the file, not a crash.
+    std::panic::catch_unwind(|| {
+        let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
+        dec.read_info().map_err(|e| format!("JPEG header: {e}"))?;
+        let info = dec
+            .info()
+            .ok_or_else(|| "JPEG header without a frame".to_string())?;
+        Ok((u32::from(info.width), u32::from(info.height)))
+    })
+    .unwrap_or_else(|_| Err("the JPEG decoder panicked on this header".into()))
 }
 
 /// The ground truth of one frame from map elements in the `map` frame: the elements seen from

@@ -28,6 +28,17 @@ pub enum ImageError {
         /// Bytes present.
         len: usize,
     },
+    /// More pixels than any camera the node maps from (checked from the header, before the
+    /// decoder allocates).
+    #[error("image {width}×{height} has more than the {max} pixels accepted")]
+    TooLarge {
+        /// Width, pixels.
+        width: u64,
+        /// Height, pixels.
+        height: u64,
+        /// The cap, pixels.
+        max: u64,
+    },
     /// A compressed image that is not a decodable JPEG or PNG.
     #[error("cannot decode the compressed image ({format:?}): {reason}")]
     Compressed {
@@ -36,6 +47,23 @@ pub enum ImageError {
         /// The decoder's reason.
         reason: String,
     },
+}
+
+/// Most pixels a camera image may have (8192 × 8192): far above any automotive camera, far
+/// below what a crafted header can declare (a 200-byte JPEG can claim 65535 × 65535, whose
+/// decode buffers need gigabytes).
+pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
+
+/// Refuses a declared size above [`MAX_IMAGE_PIXELS`].
+fn check_pixels(width: u64, height: u64) -> Result<(), ImageError> {
+    if width.saturating_mul(height) > MAX_IMAGE_PIXELS {
+        return Err(ImageError::TooLarge {
+            width,
+            height,
+            max: MAX_IMAGE_PIXELS,
+        });
+    }
+    Ok(())
 }
 
 /// An owned RGB8 image, row-major.
@@ -55,6 +83,7 @@ pub fn decode_image(msg: &Image) -> Result<Rgb, ImageError> {
     if w == 0 || h == 0 {
         return Err(ImageError::Empty(w, h));
     }
+    check_pixels(u64::from(w), u64::from(h))?;
     // (bytes per pixel, index of R, G, B within a pixel)
     let (bpp, idx): (u32, [usize; 3]) = match msg.encoding.as_str() {
         "rgb8" => (3, [0, 1, 2]),
@@ -116,17 +145,30 @@ pub fn decode_compressed_at_least(
     let decoded = std::panic::catch_unwind(|| {
         let mut d = jpeg_decoder::Decoder::new(msg.data.as_slice());
         d.read_info()?;
-        let full = d.info().map_or(0, |i| i.width);
+        let (full, full_h) = d.info().map_or((0, 0), |i| (i.width, i.height));
+        // The decoder sizes its buffers by the declared frame, whatever the scale.
+        if u64::from(full) * u64::from(full_h) > MAX_IMAGE_PIXELS {
+            return Ok(Err((u64::from(full), u64::from(full_h))));
+        }
         // The decoder takes the smallest scale meeting either axis: an unreachable height
         // leaves the decision to the width.
         let want = min_width.clamp(1, u32::from(full.max(1))) as u16;
         d.scale(want, u16::MAX)?;
         let pixels = d.decode()?;
-        Ok::<_, jpeg_decoder::Error>((pixels, d.info()))
+        Ok::<_, jpeg_decoder::Error>(Ok((pixels, d.info())))
     })
     .map_err(|_| bad("the JPEG decoder panicked".into()))?
     .map_err(|e| bad(e.to_string()))?;
-    let (pixels, info) = decoded;
+    let (pixels, info) = match decoded {
+        Ok(done) => done,
+        Err((width, height)) => {
+            return Err(ImageError::TooLarge {
+                width,
+                height,
+                max: MAX_IMAGE_PIXELS,
+            });
+        }
+    };
     let info = info.ok_or_else(|| bad("no frame header".into()))?;
     let (w, h) = (u32::from(info.width), u32::from(info.height));
     if w == 0 || h == 0 {
@@ -173,9 +215,16 @@ pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
     if !matches!(format, image::ImageFormat::Jpeg | image::ImageFormat::Png) {
         return Err(bad(format!("{format:?} is neither JPEG nor PNG")));
     }
-    let img = image::load_from_memory_with_format(&msg.data, format)
-        .map_err(|e| bad(e.to_string()))?
-        .to_rgb8();
+    let mut reader =
+        image::ImageReader::with_format(std::io::Cursor::new(msg.data.as_slice()), format);
+    let (w, h) = reader.into_dimensions().map_err(|e| bad(e.to_string()))?;
+    check_pixels(u64::from(w), u64::from(h))?;
+    reader = image::ImageReader::with_format(std::io::Cursor::new(msg.data.as_slice()), format);
+    let mut limits = image::Limits::default();
+    // RGBA16 of the largest image accepted, the widest buffer a PNG decode makes.
+    limits.max_alloc = Some(MAX_IMAGE_PIXELS * 8);
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| bad(e.to_string()))?.to_rgb8();
     Ok(Rgb {
         width: img.width(),
         height: img.height(),
@@ -200,6 +249,47 @@ mod tests {
             data: bytes,
             ..Default::default()
         }
+    }
+
+    /// `msg` with its JPEG frame header (SOF0/SOF2) declaring `w` × `h`.
+    fn claiming(mut msg: CompressedImage, w: u16, h: u16) -> CompressedImage {
+        let d = &mut msg.data;
+        let at = (0..d.len() - 1)
+            .find(|&i| d[i] == 0xFF && (d[i + 1] == 0xC0 || d[i + 1] == 0xC2))
+            .unwrap();
+        // FF Cx, length (2), precision (1), height (2), width (2).
+        d[at + 5..at + 7].copy_from_slice(&h.to_be_bytes());
+        d[at + 7..at + 9].copy_from_slice(&w.to_be_bytes());
+        msg
+    }
+
+    #[test]
+    fn a_jpeg_declaring_65535_squared_pixels_is_refused_from_its_header() {
+        let msg = claiming(jpeg(16, 16, [90, 90, 90]), 65535, 65535);
+        for r in [
+            decode_compressed(&msg),
+            decode_compressed_at_least(&msg, Some(200)),
+        ] {
+            assert_eq!(
+                r.unwrap_err(),
+                ImageError::TooLarge {
+                    width: 65535,
+                    height: 65535,
+                    max: MAX_IMAGE_PIXELS
+                }
+            );
+        }
+        let raw = Image {
+            width: 100_000,
+            height: 100_000,
+            encoding: "mono8".into(),
+            step: 100_000,
+            ..Default::default()
+        };
+        assert!(matches!(
+            decode_image(&raw),
+            Err(ImageError::TooLarge { .. })
+        ));
     }
 
     #[test]

@@ -34,7 +34,7 @@ pub struct OsmArgs {
     #[arg(long, value_name = "DIR")]
     cache: Option<PathBuf>,
     /// Seconds to wait for the tiles of the patch (and the limit of one HTTP request).
-    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    #[arg(long, value_name = "S", default_value_t = 60.0, value_parser = crate::bounds::timeout)]
     timeout: f64,
     /// Zoom level of the tiles.
     #[arg(long, default_value_t = genmapping::osm::tiles::DEFAULT_ZOOM)]
@@ -111,11 +111,6 @@ fn from_tiles(
     pose: &EgoPose,
     grid: &genmapping::grid::BevGrid,
 ) -> Result<(OsmRaster, String)> {
-    anyhow::ensure!(
-        args.timeout.is_finite() && args.timeout > 0.0,
-        "--timeout {} is not a positive number of seconds",
-        args.timeout
-    );
     let timeout = Duration::from_secs_f64(args.timeout);
     let online = args.online.as_ref().map(|url| OverpassConfig {
         timeout,

@@ -28,8 +28,8 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Width of one camera tile, pixels.
-    #[arg(long, default_value_t = 400)]
+    /// Width of one camera tile, pixels (16–4096).
+    #[arg(long, default_value_t = 400, value_parser = clap::value_parser!(u32).range(16..=4096))]
     tile: u32,
 }
 

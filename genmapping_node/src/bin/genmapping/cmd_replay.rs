@@ -38,7 +38,7 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "DIR")]
     png: Option<PathBuf>,
     /// Hold playback to this multiple of real time.
-    #[arg(long, conflicts_with = "fast")]
+    #[arg(long, conflicts_with = "fast", value_parser = crate::bounds::rate)]
     rate: Option<f64>,
     /// As fast as the model allows (the default).
     #[arg(long)]
@@ -196,11 +196,6 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     }
     if let Some(m) = args.osm {
         params.osm.map_file = Some(m);
-    }
-    if let Some(r) = args.rate
-        && !(r.is_finite() && r > 0.0)
-    {
-        bail!("--rate must be a positive number, got {r}");
     }
     let setup = ReplaySetup {
         params,

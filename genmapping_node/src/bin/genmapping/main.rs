@@ -1,5 +1,6 @@
 //! `genmapping`: the project's tools (IPM, OSM prior, sim, train, model, …).
 
+mod bounds;
 mod cmd_argoverse2;
 mod cmd_bag_info;
 mod cmd_demo;

@@ -353,11 +353,16 @@ fn decode(tile: TileId, bytes: &[u8]) -> Result<(String, SystemTime, &[u8]), Str
             "checksum mismatch (stored {sum_line}, computed {actual})"
         ));
     }
-    let fetched = if fetched.is_finite() && fetched >= 0.0 {
-        UNIX_EPOCH + Duration::from_secs_f64(fetched)
-    } else {
-        return Err("fetch time out of range".into());
-    };
+    // Checked: `Duration::from_secs_f64` and `SystemTime + Duration` panic on a time no
+    // clock can hold, and the file decides the number.
+    let fetched = Duration::try_from_secs_f64(fetched)
+        .ok()
+        .and_then(|d| UNIX_EPOCH.checked_add(d))
+        .filter(|t| {
+            t.duration_since(SystemTime::now())
+                .map_or(true, |ahead| ahead < Duration::from_secs(86_400))
+        })
+        .ok_or_else(|| format!("fetch time {fetched} is out of range or in the future"))?;
     Ok((source, fetched, payload))
 }
 
@@ -388,6 +393,26 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("1.osm.gmt")]);
+    }
+
+    #[test]
+    fn a_fetch_time_no_clock_can_hold_is_an_error_not_a_panic() {
+        for fetched in [
+            "1e30",
+            "18446744073709551616",
+            "-5",
+            "inf",
+            "4102444800.000",
+        ] {
+            let head = format!(
+                "{MAGIC}\ntile {}\nsource s\nfetched {fetched}\nbytes 6\n",
+                tile(1)
+            );
+            let sum = fnv1a64(&[head.as_bytes(), b"<osm/>"]);
+            let bytes = format!("{head}fnv1a64 {sum:016x}\n\n<osm/>");
+            let err = decode(tile(1), bytes.as_bytes()).unwrap_err();
+            assert!(err.contains("fetch time"), "{fetched}: {err}");
+        }
     }
 
     #[test]

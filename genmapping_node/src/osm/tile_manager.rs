@@ -472,7 +472,16 @@ fn worker(shared: Arc<Shared>) {
                 st = shared.cv.wait(st).unwrap_or_else(|p| p.into_inner());
             }
         };
-        let outcome = shared.resolve(tile);
+        // A panic while resolving (a parser bug on some tile's data) must settle the tile as
+        // failed: a worker that died with the slot in flight would leave it pending forever.
+        let outcome =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| shared.resolve(tile)))
+                .unwrap_or_else(|_| {
+                    Err((
+                        TileState::Failed,
+                        "resolving the tile panicked (a bug; the tile is left out)".to_owned(),
+                    ))
+                });
         let mut st = shared.lock();
         let e = st.entries.entry(tile).or_insert(Entry {
             slot: Slot::Missing,

@@ -320,3 +320,22 @@ fn config_rig_and_params_files_that_are_not_regular_files_are_refused() {
         &["character device"],
     );
 }
+
+#[test]
+fn an_osm_way_spanning_the_world_is_refused_by_the_tile_cap() {
+    let dir = tempfile::tempdir().unwrap();
+    let xml = r#"<?xml version="1.0" encoding="UTF-8"?>
+<osm version="0.6">
+  <node id="1" lat="-60.0" lon="-179.0"/>
+  <node id="2" lat="60.0" lon="179.0"/>
+  <way id="1"><nd ref="1"/><nd ref="2"/><tag k="highway" v="primary"/></way>
+</osm>
+"#;
+    let map = write(dir.path(), "world.osm", xml.as_bytes());
+    let out = dir.path().join("tiles");
+    assert_refused(
+        &["osm-tiles", "--map", s(&map), "--out", s(&out)],
+        &["world.osm", "--max-tiles"],
+    );
+    assert!(!out.exists(), "tiles were written before the refusal");
+}

@@ -534,7 +534,7 @@ impl TileManager {
         let extract = match &config.extract {
             Some(path) => {
                 let x = extract::load(path, &highways).map_err(TileError::Extract)?;
-                Some(cut_extract(path.clone(), x.ways, config.zoom))
+                Some(cut_extract(path.clone(), x.ways, config.zoom)?)
             }
             None => None,
         };
@@ -826,7 +826,7 @@ impl Drop for TileManager {
 }
 
 /// Cuts the extract's ways into tiles and notes the tile range its bounding box spans.
-fn cut_extract(path: PathBuf, ways: Vec<OsmWay>, z: u8) -> ExtractTiles {
+fn cut_extract(path: PathBuf, ways: Vec<OsmWay>, z: u8) -> Result<ExtractTiles, TileError> {
     let mut lo = (u32::MAX, u32::MAX);
     let mut hi = (0u32, 0u32);
     for c in ways.iter().flat_map(|w| &w.coords) {
@@ -834,7 +834,9 @@ fn cut_extract(path: PathBuf, ways: Vec<OsmWay>, z: u8) -> ExtractTiles {
         lo = (lo.0.min(t.x), lo.1.min(t.y));
         hi = (hi.0.max(t.x), hi.1.max(t.y));
     }
-    let tiles: HashMap<TileId, Arc<TileData>> = tiles::cut_into_tiles(&ways, z)
+    let cut = tiles::cut_into_tiles(&ways, z, tiles::DEFAULT_MAX_TILES)
+        .map_err(|e| TileError::BadConfig(format!("extract {}: {e}", path.display())))?;
+    let tiles: HashMap<TileId, Arc<TileData>> = cut
         .into_iter()
         .map(|(t, ways)| {
             (
@@ -847,14 +849,14 @@ fn cut_extract(path: PathBuf, ways: Vec<OsmWay>, z: u8) -> ExtractTiles {
         })
         .collect();
     tracing::info!(file = %path.display(), tiles = tiles.len(), z, "extract cut into tiles");
-    ExtractTiles {
+    Ok(ExtractTiles {
         tiles,
         range: (lo.0, hi.0, lo.1, hi.1),
         empty: Arc::new(TileData {
             ways: Vec::new(),
             origin: TileOrigin::Extract(path),
         }),
-    }
+    })
 }
 
 #[cfg(test)]

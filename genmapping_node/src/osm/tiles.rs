@@ -189,21 +189,38 @@ fn segment_meets_tile(a: (f64, f64), b: (f64, f64), tx: f64, ty: f64, eps: f64) 
 ///
 /// A segment is straight in ECEF and the raster draws it so, but nearly straight in Mercator at
 /// way-segment lengths; tiles are grown by a thousandth of a tile (≈ 0.6 m at z = 15 and 60° N)
-/// so a segment grazing a border lands on both sides rather than on neither.
+/// so a segment grazing a border lands on both sides rather than on neither. The walk goes
+/// column by column along each segment, so its cost is the number of tiles crossed, not the
+/// area of the segment's bounding box (a segment across the world is 2¹⁵ columns at z = 15,
+/// its box 2³⁰ tiles).
 pub fn tiles_of_way(way: &OsmWay, z: u8) -> Vec<TileId> {
     let z = z.min(MAX_ZOOM);
     let n = tiles_per_axis(z);
     let mut out = Vec::new();
     let pts: Vec<(f64, f64)> = way.coords.iter().map(|c| tile_xy(*c, z)).collect();
+    const EPS: f64 = 1e-3;
     for s in pts.windows(2) {
         let (a, b) = (s[0], s[1]);
-        const EPS: f64 = 1e-3;
-        let (xa, xb) = ((a.0.min(b.0) - EPS).floor(), (a.0.max(b.0) + EPS).floor());
-        let (ya, yb) = ((a.1.min(b.1) - EPS).floor(), (a.1.max(b.1) + EPS).floor());
-        let mut ty = ya.max(0.0);
-        while ty <= yb.min(f64::from(n) - 1.0) {
-            let mut tx = xa;
-            while tx <= xb {
+        let (x_lo, x_hi) = (a.0.min(b.0), a.0.max(b.0));
+        let (xa, xb) = ((x_lo - EPS).floor(), (x_hi + EPS).floor());
+        // y of the segment at x (a vertical segment: its whole extent).
+        let y_at = |x: f64| -> (f64, f64) {
+            if (b.0 - a.0).abs() < 1e-12 {
+                (a.1.min(b.1), a.1.max(b.1))
+            } else {
+                let t = ((x - a.0) / (b.0 - a.0)).clamp(0.0, 1.0);
+                let y = a.1 + t * (b.1 - a.1);
+                (y, y)
+            }
+        };
+        let mut tx = xa;
+        while tx <= xb {
+            let (c0, c1) = ((tx - EPS).max(x_lo), (tx + 1.0 + EPS).min(x_hi));
+            let (p0, p1) = (y_at(c0), y_at(c1));
+            let (y_lo, y_hi) = (p0.0.min(p1.0), p0.1.max(p1.1));
+            let mut ty = (y_lo - EPS).floor().max(0.0);
+            let y_end = (y_hi + EPS).floor().min(f64::from(n) - 1.0);
+            while ty <= y_end {
                 if segment_meets_tile(a, b, tx, ty, EPS) {
                     out.push(TileId {
                         z,
@@ -211,9 +228,9 @@ pub fn tiles_of_way(way: &OsmWay, z: u8) -> Vec<TileId> {
                         y: ty as u32,
                     });
                 }
-                tx += 1.0;
+                ty += 1.0;
             }
-            ty += 1.0;
+            tx += 1.0;
         }
     }
     if out.is_empty() {
@@ -227,18 +244,44 @@ pub fn tiles_of_way(way: &OsmWay, z: u8) -> Vec<TileId> {
     out
 }
 
-/// Cuts `ways` into tiles at zoom `z`: each way goes into every tile its segments touch.
-pub fn cut_into_tiles(ways: &[OsmWay], z: u8) -> BTreeMap<TileId, Vec<OsmWay>> {
+/// Most tiles an extract may be cut into by default (z = 15 tiles are about a kilometre
+/// across: this is a country, far more than a vehicle needs around it).
+pub const DEFAULT_MAX_TILES: usize = 250_000;
+
+/// Cutting would make more tiles than allowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the ways span more than {max} tiles at zoom {z} (a way across a continent?)")]
+pub struct TooManyTiles {
+    /// The cap.
+    pub max: usize,
+    /// The zoom.
+    pub z: u8,
+}
+
+/// Cuts `ways` into tiles at zoom `z`: each way goes into every tile its segments touch; more
+/// than `max_tiles` tiles is an error.
+pub fn cut_into_tiles(
+    ways: &[OsmWay],
+    z: u8,
+    max_tiles: usize,
+) -> Result<BTreeMap<TileId, Vec<OsmWay>>, TooManyTiles> {
     let mut tiles: BTreeMap<TileId, Vec<OsmWay>> = BTreeMap::new();
     for w in ways {
-        for t in tiles_of_way(w, z) {
+        let of_way = tiles_of_way(w, z);
+        if of_way.len() > max_tiles {
+            return Err(TooManyTiles { max: max_tiles, z });
+        }
+        for t in of_way {
             tiles.entry(t).or_default().push(w.clone());
+        }
+        if tiles.len() > max_tiles {
+            return Err(TooManyTiles { max: max_tiles, z });
         }
     }
     for ways in tiles.values_mut() {
         ways.sort_by_key(|w| w.id);
     }
-    tiles
+    Ok(tiles)
 }
 
 /// Appends `s` to `out` with the five XML special characters escaped.
@@ -311,6 +354,88 @@ mod tests {
     use super::*;
     use crate::osm::geodesy::EnuFrame;
     use nalgebra::Vector3;
+
+    /// The tiles of `way` by scanning every tile of each segment's bounding box.
+    fn tiles_by_box_scan(way: &OsmWay, z: u8) -> Vec<TileId> {
+        let n = tiles_per_axis(z);
+        let pts: Vec<(f64, f64)> = way.coords.iter().map(|c| tile_xy(*c, z)).collect();
+        let mut out = Vec::new();
+        for s in pts.windows(2) {
+            let (a, b) = (s[0], s[1]);
+            let (xa, xb) = ((a.0.min(b.0) - 1e-3).floor(), (a.0.max(b.0) + 1e-3).floor());
+            let (ya, yb) = ((a.1.min(b.1) - 1e-3).floor(), (a.1.max(b.1) + 1e-3).floor());
+            let mut ty = ya.max(0.0);
+            while ty <= yb.min(f64::from(n) - 1.0) {
+                let mut tx = xa;
+                while tx <= xb {
+                    if segment_meets_tile(a, b, tx, ty, 1e-3) {
+                        out.push(TileId {
+                            z,
+                            x: wrap(tx as i64, n),
+                            y: ty as u32,
+                        });
+                    }
+                    tx += 1.0;
+                }
+                ty += 1.0;
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    #[test]
+    fn the_column_walk_finds_the_tiles_a_box_scan_finds() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..300 {
+            let coords: Vec<LatLon> = (0..2 + k % 4)
+                .map(|_| LatLon::new(60.15 + 0.06 * next(), 24.90 + 0.12 * next()))
+                .collect();
+            let w = OsmWay {
+                id: k as i64,
+                highway: "primary".into(),
+                name: None,
+                node_ids: (0..coords.len() as i64).collect(),
+                coords,
+            };
+            let z = 13 + (k % 4) as u8;
+            let walked = tiles_of_way(&w, z);
+            if walked.len() > 1 || w.coords.len() > 1 {
+                assert_eq!(walked, tiles_by_box_scan(&w, z), "way {k} at z {z}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_way_across_the_world_costs_its_tiles_not_its_box_and_hits_the_cap() {
+        let w = OsmWay {
+            id: 1,
+            highway: "primary".into(),
+            name: None,
+            node_ids: vec![1, 2],
+            coords: vec![LatLon::new(-60.0, -179.0), LatLon::new(60.0, 179.0)],
+        };
+        let t0 = std::time::Instant::now();
+        let tiles = tiles_of_way(&w, 15);
+        // About one tile per column and row crossed, of the 2³⁰ in its box.
+        assert!(
+            tiles.len() > 32_000 && tiles.len() < 70_000,
+            "{}",
+            tiles.len()
+        );
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5));
+        assert_eq!(
+            cut_into_tiles(std::slice::from_ref(&w), 15, 10_000).unwrap_err(),
+            TooManyTiles { max: 10_000, z: 15 }
+        );
+    }
 
     #[test]
     fn helsinki_point_at_z15_matches_the_slippy_formula_by_hand() {
@@ -449,7 +574,7 @@ mod tests {
         assert!(tiles.contains(&TileId::new(15, 18655, 9482).unwrap()));
         // Not the north-west neighbour the bounding box would have added.
         assert!(!tiles.contains(&TileId::new(15, 18653, 9483).unwrap()));
-        let cut = cut_into_tiles(std::slice::from_ref(&w), 15);
+        let cut = cut_into_tiles(std::slice::from_ref(&w), 15, DEFAULT_MAX_TILES).unwrap();
         assert_eq!(cut.len(), tiles.len());
         // The XML of a tile reads back to the same way, bit for bit.
         let xml = ways_to_osm_xml([&w]);

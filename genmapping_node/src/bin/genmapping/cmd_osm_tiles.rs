@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use genmapping::osm::tiles::{DEFAULT_ZOOM, MAX_ZOOM, cut_into_tiles, ways_to_osm_xml};
+use genmapping::osm::tiles::{
+    DEFAULT_MAX_TILES, DEFAULT_ZOOM, MAX_ZOOM, cut_into_tiles, ways_to_osm_xml,
+};
 use genmapping::osm::{DEFAULT_HIGHWAYS, OsmMap, TileId};
 
 /// Arguments of `genmapping osm-tiles`.
@@ -22,6 +24,9 @@ pub struct OsmTilesArgs {
     /// `highway` values kept, comma-separated [default: the 15 road classes of DESIGN.md].
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     highways: Option<Vec<String>>,
+    /// Most tiles to write (a way spanning the world would otherwise make a billion).
+    #[arg(long, default_value_t = DEFAULT_MAX_TILES)]
+    max_tiles: usize,
 }
 
 /// Writes `bytes` to `path` (creating its folder) by way of a temporary file and a rename.
@@ -40,7 +45,8 @@ pub fn run(args: OsmTilesArgs) -> Result<()> {
         .highways
         .unwrap_or_else(|| DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect());
     let map = OsmMap::load(&args.map, &highways).context("loading the OSM map")?;
-    let mut tiles = cut_into_tiles(map.ways(), args.z);
+    let mut tiles = cut_into_tiles(map.ways(), args.z, args.max_tiles)
+        .with_context(|| format!("cutting {} (--max-tiles)", args.map.display()))?;
     // Tiles of the extract's area without roads are written too (empty), so a reader can tell
     // "no roads here" from "tile not there".
     let corners = map
@@ -55,6 +61,15 @@ pub fn run(args: OsmTilesArgs) -> Result<()> {
             })
         });
     if let Some((x0, x1, y0, y1)) = corners {
+        let area = (u64::from(x1 - x0) + 1) * (u64::from(y1 - y0) + 1);
+        anyhow::ensure!(
+            area <= args.max_tiles as u64,
+            "{}: the extract's bounding box spans {area} tiles at z = {}, more than \
+             --max-tiles {}",
+            args.map.display(),
+            args.z,
+            args.max_tiles
+        );
         for x in x0..=x1 {
             for y in y0..=y1 {
                 if let Some(t) = TileId::new(args.z, x, y) {

@@ -21,13 +21,19 @@ const DEADLINE: Duration = Duration::from_secs(30);
 const MAX_RSS: u64 = 1 << 30;
 
 /// Runs `genmapping ARGS`, killing it at the deadline, and reads its peak RSS from `wait4`.
+fn run(args: &[&str]) -> Outcome {
+    run_with(args, &[])
+}
+
+/// [`run`] with extra environment variables.
 // The child is reaped by `wait4` (which alone reports its rusage), not by `Child::wait`.
 #[allow(clippy::zombie_processes)]
-fn run(args: &[&str]) -> Outcome {
+fn run_with(args: &[&str], envs: &[(&str, &str)]) -> Outcome {
     let err_file = tempfile::NamedTempFile::new().unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_genmapping"))
         .args(args)
         .env("RUST_LOG", "warn")
+        .envs(envs.iter().copied())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(err_file.reopen().unwrap())
@@ -65,7 +71,12 @@ fn run(args: &[&str]) -> Outcome {
 
 /// Asserts a clean failure whose message holds every one of `needles`.
 fn assert_refused(args: &[&str], needles: &[&str]) {
-    let o = run(args);
+    assert_refused_with(args, &[], needles);
+}
+
+/// [`assert_refused`] with extra environment variables.
+fn assert_refused_with(args: &[&str], envs: &[(&str, &str)], needles: &[&str]) {
+    let o = run_with(args, envs);
     assert!(
         o.elapsed < DEADLINE,
         "{args:?}: still running after {:?}",
@@ -338,4 +349,38 @@ fn an_osm_way_spanning_the_world_is_refused_by_the_tile_cap() {
         &["world.osm", "--max-tiles"],
     );
     assert!(!out.exists(), "tiles were written before the refusal");
+}
+
+#[test]
+fn an_extract_with_more_nodes_than_the_cap_is_refused_naming_the_cap() {
+    // The committed Helsinki extract against a cap of 1000 nodes stands in for a PBF whose
+    // blocks inflate to billions: the same check stops both.
+    let pbf = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../params/osm/helsinki.osm.pbf"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.png");
+    assert_refused_with(
+        &[
+            "osm",
+            "--map",
+            pbf,
+            "--lat",
+            "60.1699",
+            "--lon",
+            "24.9384",
+            "--yaw-deg",
+            "90",
+            "--out",
+            s(&out),
+        ],
+        &[("GENMAPPING_MAX_OSM_NODES", "1000")],
+        &[
+            "helsinki.osm.pbf",
+            "more than 1000 nodes",
+            "GENMAPPING_MAX_OSM_NODES",
+        ],
+    );
+    assert!(!out.exists());
 }

@@ -75,11 +75,34 @@ struct RawWay {
 #[derive(Default)]
 struct NodeTable {
     entries: Vec<(i64, i32, i32)>,
+    max: std::sync::OnceLock<usize>,
+}
+
+/// Most nodes an extract may hold by default: 32 M (512 MB of table) is a large region; a
+/// crafted PBF whose blocks inflate to billions of nodes stops here instead of at the OOM
+/// killer. `GENMAPPING_MAX_OSM_NODES` raises it for a country extract.
+pub const DEFAULT_MAX_OSM_NODES: usize = 32 << 20;
+
+/// The node cap in force (see [`DEFAULT_MAX_OSM_NODES`]); also bounds the way node refs kept.
+fn max_osm_nodes() -> usize {
+    std::env::var("GENMAPPING_MAX_OSM_NODES")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(DEFAULT_MAX_OSM_NODES)
 }
 
 impl NodeTable {
-    fn push(&mut self, id: i64, lat_e7: i32, lon_e7: i32) {
+    /// Adds a node; `Err(cap)` once the table holds the cap.
+    fn push(&mut self, id: i64, lat_e7: i32, lon_e7: i32) -> Result<(), usize> {
+        if self.entries.len() >= self.max() {
+            return Err(self.max());
+        }
         self.entries.push((id, lat_e7, lon_e7));
+        Ok(())
+    }
+
+    fn max(&self) -> usize {
+        *self.max.get_or_init(max_osm_nodes)
     }
 
     /// Sorts by id unless the file already was (PBF and XML from osmium are), for binary search.
@@ -233,6 +256,7 @@ fn read_pbf_blocks(
     };
     let mut saw_header = false;
     let mut end_of_last_block = 0;
+    let mut refs_kept = 0usize;
     for (i, blob) in BlobReader::new(counting).enumerate() {
         let blob = blob.map_err(|e| pbf_err(path, format!("block {i}: {e}")))?;
         end_of_last_block = consumed.load(Ordering::Relaxed);
@@ -287,11 +311,23 @@ fn read_pbf_blocks(
                             }
                         }
                         if let Some(hw) = highway.filter(|h| highways.contains(*h)) {
+                            let refs: Vec<i64> = w.refs().collect();
+                            refs_kept += refs.len();
+                            if refs_kept > nodes.max() {
+                                return Err(pbf_err(
+                                    path,
+                                    format!(
+                                        "road ways refer to more than {} nodes \
+                                         (GENMAPPING_MAX_OSM_NODES raises the cap)",
+                                        nodes.max()
+                                    ),
+                                ));
+                            }
                             ways.push(RawWay {
                                 id: w.id(),
                                 highway: hw.to_owned(),
                                 name: name.map(str::to_owned),
-                                refs: w.refs().collect(),
+                                refs,
                             });
                         }
                     }
@@ -346,7 +382,12 @@ fn push_node(
             format!("node {id} has coordinates out of range ({lat_e7}e-7, {lon_e7}e-7)"),
         ));
     }
-    nodes.push(id, lat_e7, lon_e7);
+    nodes.push(id, lat_e7, lon_e7).map_err(|cap| {
+        pbf_err(
+            path,
+            format!("more than {cap} nodes (GENMAPPING_MAX_OSM_NODES raises the cap)"),
+        )
+    })?;
     stats.nodes_read += 1;
     Ok(())
 }
@@ -439,7 +480,12 @@ fn read_xml(
                     1 => match name {
                         b"node" => {
                             let (id, lat, lon) = node_attrs(e).map_err(err)?;
-                            nodes.push(id, lat, lon);
+                            nodes.push(id, lat, lon).map_err(|cap| {
+                                err(format!(
+                                    "more than {cap} nodes (GENMAPPING_MAX_OSM_NODES raises \
+                                     the cap)"
+                                ))
+                            })?;
                             ways_in.stats.nodes_read += 1;
                             Open::Other
                         }
@@ -455,7 +501,16 @@ fn read_xml(
                     _ => {
                         if let Some(Open::Way(Some(w))) = stack.last_mut() {
                             match name {
-                                b"nd" => w.refs.push(int_attr(e, b"ref").map_err(err)?),
+                                b"nd" => {
+                                    if w.refs.len() >= nodes.max() {
+                                        return Err(err(format!(
+                                            "way {} refers to more than {} nodes",
+                                            w.id,
+                                            nodes.max()
+                                        )));
+                                    }
+                                    w.refs.push(int_attr(e, b"ref").map_err(err)?)
+                                }
                                 b"tag" => {
                                     let k = str_attr(e, b"k").map_err(err)?;
                                     if k == "highway" || k == "name" {

@@ -384,3 +384,16 @@ fn an_extract_with_more_nodes_than_the_cap_is_refused_naming_the_cap() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn train_refuses_an_out_that_its_own_log_would_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["w.csv", "W.CSV.csv"] {
+        let out = dir.path().join(name);
+        assert_refused(
+            &["train", "--data", "nowhere", "--out", s(&out)],
+            &[name, "name the weights W.bpk"],
+        );
+        assert!(!out.exists());
+    }
+}

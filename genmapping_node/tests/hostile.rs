@@ -397,3 +397,32 @@ fn train_refuses_an_out_that_its_own_log_would_overwrite() {
         assert!(!out.exists());
     }
 }
+
+#[test]
+fn sim_checks_its_bag_folder_before_writing_the_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bag");
+    std::fs::create_dir(&bag).unwrap();
+    let out = dir.path().join("data");
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    assert_refused(
+        &[
+            "sim",
+            "--rig",
+            rig,
+            "--frames",
+            "1",
+            "--image-size",
+            "160x90",
+            "--out",
+            s(&out),
+            "--bag",
+            s(&bag),
+        ],
+        &["bag", "already exists"],
+    );
+    assert!(
+        !out.exists(),
+        "the dataset was written before the bag was checked"
+    );
+}

@@ -164,6 +164,15 @@ pub fn run(args: SimArgs) -> Result<()> {
         corruption: corruption.map(|c| c.to_string()),
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
+    // Every output is checked before any is written: a bag folder that is already there
+    // would otherwise fail after the dataset folder had been made.
+    if let Some(dir) = &args.bag {
+        anyhow::ensure!(
+            !dir.exists(),
+            "bag folder {} already exists (rosbag2 writes a new folder)",
+            dir.display()
+        );
+    }
     let osm = write_osm_xml(sim.world(), args.seed, &OsmErrorModel::default());
     let mut writer = DatasetWriter::create(&args.out, manifest, &rig, Some(&osm))?;
     let mut bag = match &args.bag {

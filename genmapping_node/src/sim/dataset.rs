@@ -102,6 +102,9 @@ pub struct Manifest {
     pub geo_origin: [f64; 2],
     /// Corruption applied to the images (`NAME:LEVEL`), if any.
     pub corruption: Option<String>,
+    /// Whether the renderer's look was randomised (`sim --randomize`); absent: plain.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub randomized: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -155,6 +158,7 @@ impl Manifest {
                 .collect(),
             geo_origin,
             corruption: None,
+            randomized: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,

@@ -162,6 +162,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         seed: args.seed,
         frame_period_s: args.frame_period,
         corruption: corruption.map(|c| c.to_string()),
+        randomized: args.randomize,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there

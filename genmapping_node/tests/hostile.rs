@@ -107,6 +107,14 @@ fn assert_refused_with(args: &[&str], envs: &[(&str, &str)], needles: &[&str]) {
     );
 }
 
+/// Makes a FIFO at `path` (no writer: opening it for reading would block).
+fn mkfifo(path: &Path) -> PathBuf {
+    let c = std::ffi::CString::new(s(path)).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    path.to_path_buf()
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -237,10 +245,7 @@ fn a_db3_whose_messages_is_a_recursive_view_is_refused() {
 #[test]
 fn a_fifo_named_like_a_bag_is_refused_at_once() {
     let dir = tempfile::tempdir().unwrap();
-    let fifo = dir.path().join("x.mcap");
-    let c = std::ffi::CString::new(s(&fifo)).unwrap();
-    // SAFETY: a valid NUL-terminated path.
-    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let fifo = mkfifo(&dir.path().join("x.mcap"));
     assert_refused(&["bag-info", s(&fifo)], &["x.mcap", "FIFO"]);
 }
 
@@ -304,10 +309,7 @@ fn weights_that_are_a_device_or_far_too_big_are_refused_before_reading() {
 #[test]
 fn config_rig_and_params_files_that_are_not_regular_files_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let fifo = dir.path().join("cfg.yaml");
-    let c = std::ffi::CString::new(s(&fifo)).unwrap();
-    // SAFETY: a valid NUL-terminated path.
-    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let fifo = mkfifo(&dir.path().join("cfg.yaml"));
     assert_refused(
         &["eval", "--data", "nowhere", "--config", s(&fifo)],
         &["cfg.yaml", "FIFO"],

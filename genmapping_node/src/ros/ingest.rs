@@ -385,7 +385,13 @@ impl Ingest {
             return Ok(None);
         };
         let decoded = match decoded {
-            Ok(d) => d,
+            Ok(d) => match self.sync.refuses(stamp_ns) {
+                None => d,
+                Some(reason) => {
+                    let topic = slot.image_topic.clone();
+                    return Err(slot.reject(now, &topic, reason));
+                }
+            },
             Err(reason) => {
                 let topic = slot.image_topic.clone();
                 return Err(slot.reject(now, &topic, reason));

@@ -43,6 +43,11 @@ pub struct Synchronizer<T> {
     dropped: u64,
 }
 
+/// How far a stamp may run ahead of the stream's newest accepted one, and how far behind it a
+/// stamp means the stream restarted (a bag played again, a clock reset), nanoseconds. Judged
+/// against the stream, never the wall clock: a 2018 bag replayed today must still map.
+pub const MAX_STAMP_JUMP_NS: i64 = 30_000_000_000;
+
 impl<T> Synchronizer<T> {
     /// A synchronizer for `cameras` cameras.
     pub fn new(cameras: usize, slop_ns: i64, timeout_ns: i64) -> Self {
@@ -66,24 +71,52 @@ impl<T> Synchronizer<T> {
     /// Whether camera `i` counts as missing now.
     pub fn is_missing(&self, i: usize) -> bool {
         match self.last_seen.get(i).copied().flatten() {
-            Some(t) => self.newest_ns - t > self.timeout_ns,
+            Some(t) => self.newest_ns.saturating_sub(t) > self.timeout_ns,
             // A camera never heard from is waited for for one timeout after the first message.
             None => self
                 .first_ns
-                .is_some_and(|f| self.newest_ns - f > self.timeout_ns),
+                .is_some_and(|f| self.newest_ns.saturating_sub(f) > self.timeout_ns),
         }
     }
 
-    /// Adds a message of camera `camera`; returns a set when this completes one.
+    /// Why a message stamped `stamp_ns` must not enter (a negative stamp, or one far ahead of
+    /// the stream: stored, it would make every real message look stale until a restart).
+    pub fn refuses(&self, stamp_ns: i64) -> Option<String> {
+        if stamp_ns < 0 {
+            return Some(format!("negative stamp {stamp_ns} ns"));
+        }
+        if self.first_ns.is_some() && stamp_ns > self.newest_ns.saturating_add(MAX_STAMP_JUMP_NS) {
+            return Some(format!(
+                "stamp {:.3} s is {:.1} s ahead of the stream (more than {} s)",
+                stamp_ns as f64 * 1e-9,
+                (stamp_ns - self.newest_ns) as f64 * 1e-9,
+                MAX_STAMP_JUMP_NS / 1_000_000_000
+            ));
+        }
+        None
+    }
+
+    /// Adds a message of camera `camera`; returns a set when this completes one. A stamp far
+    /// behind the stream starts it afresh (everything queued is dropped); one that
+    /// [`Self::refuses`] is dropped.
     pub fn push(&mut self, camera: usize, stamp_ns: i64, msg: T) -> Option<SyncedSet<T>> {
-        if camera >= self.queues.len() {
+        if camera >= self.queues.len() || self.refuses(stamp_ns).is_some() {
             self.dropped += 1;
             return None;
+        }
+        if self.first_ns.is_some() && stamp_ns < self.newest_ns.saturating_sub(MAX_STAMP_JUMP_NS) {
+            tracing::warn!(
+                "camera stamps jumped back {:.1} s: starting the stream afresh",
+                (self.newest_ns - stamp_ns) as f64 * 1e-9
+            );
+            let dropped = self.dropped + self.queues.iter().map(|q| q.len() as u64).sum::<u64>();
+            *self = Self::new(self.queues.len(), self.slop_ns, self.timeout_ns);
+            self.dropped = dropped;
         }
         // Older than (or as old as) a set already made: it can never be used.
         if self
             .last_set_ns
-            .is_some_and(|s| stamp_ns <= s - self.slop_ns)
+            .is_some_and(|s| stamp_ns <= s.saturating_sub(self.slop_ns))
         {
             self.dropped += 1;
             return None;
@@ -124,7 +157,7 @@ impl<T> Synchronizer<T> {
                 .map(|&i| {
                     self.queues[i]
                         .iter()
-                        .rposition(|(s, _)| *s <= t && *s >= t - self.slop_ns)
+                        .rposition(|(s, _)| *s <= t && *s >= t.saturating_sub(self.slop_ns))
                         .map(|k| (i, k))
                 })
                 .collect();
@@ -142,7 +175,10 @@ impl<T> Synchronizer<T> {
         }
         // Queued messages of cameras now missing, or older than the set, are stale too.
         for q in &mut self.queues {
-            while q.front().is_some_and(|(s, _)| *s <= stamp - self.slop_ns) {
+            while q
+                .front()
+                .is_some_and(|(s, _)| *s <= stamp.saturating_sub(self.slop_ns))
+            {
                 q.pop_front();
                 self.dropped += 1;
             }
@@ -160,6 +196,33 @@ mod tests {
     use super::*;
 
     const MS: i64 = 1_000_000;
+
+    #[test]
+    fn a_stamp_far_ahead_is_refused_and_a_jump_back_restarts_the_stream() {
+        let s_ns = 1_000_000_000i64;
+        // A 2018 stream (stamps in 2018), one camera.
+        let t0 = 1_530_000_000 * s_ns;
+        let mut s = Synchronizer::new(1, s_ns / 10, 3 * s_ns);
+        assert!(s.push(0, t0, ()).is_some());
+        // A year ahead: refused, nothing stored, the stream goes on.
+        assert!(s.refuses(t0 + 365 * 86_400 * s_ns).is_some());
+        assert!(s.push(0, t0 + 365 * 86_400 * s_ns, ()).is_none());
+        assert_eq!(
+            s.push(0, t0 + s_ns / 2, ()).map(|x| x.stamp_ns),
+            Some(t0 + s_ns / 2)
+        );
+        assert!(s.refuses(-5).unwrap().contains("negative"));
+        assert!(s.push(0, i64::MIN, ()).is_none());
+        // The bag played again from its start: the stream restarts and maps.
+        assert_eq!(
+            s.push(0, t0, ()).map(|x| x.stamp_ns),
+            None,
+            "within 30 s: stale"
+        );
+        let mut s = Synchronizer::new(1, s_ns / 10, 3 * s_ns);
+        assert!(s.push(0, t0 + 100 * s_ns, ()).is_some());
+        assert_eq!(s.push(0, t0, ()).map(|x| x.stamp_ns), Some(t0));
+    }
 
     #[test]
     fn cameras_firing_in_sequence_make_one_set_per_round() {

@@ -121,6 +121,29 @@ impl TfBuffer {
             );
             return Ok(());
         }
+        // Judged against this edge's own newest sample, never the wall clock: a sample far
+        // ahead would push every real one out of the cache, one far behind means the stream
+        // restarted (a bag played again), so its history starts afresh.
+        if stamp < 0 {
+            return Err(bad(format!("negative stamp {stamp} ns")));
+        }
+        let mut restart = false;
+        if let Some(Link {
+            parent: p,
+            edge: Edge::Dynamic(samples),
+        }) = self.links.get(&child)
+            && *p == parent
+            && let Some(&(newest, _)) = samples.back()
+        {
+            if stamp > newest.saturating_add(super::sync::MAX_STAMP_JUMP_NS) {
+                return Err(bad(format!(
+                    "stamp {:.3} s is {:.1} s ahead of this transform's newest",
+                    stamp as f64 * 1e-9,
+                    (stamp - newest) as f64 * 1e-9
+                )));
+            }
+            restart = stamp < newest.saturating_sub(super::sync::MAX_STAMP_JUMP_NS);
+        }
         let link = self.links.entry(child).or_insert_with(|| Link {
             parent: parent.clone(),
             edge: Edge::Dynamic(VecDeque::new()),
@@ -131,6 +154,9 @@ impl TfBuffer {
             link.edge = Edge::Dynamic(VecDeque::new());
         }
         if let Edge::Dynamic(samples) = &mut link.edge {
+            if restart {
+                samples.clear();
+            }
             let pos = samples.partition_point(|(s, _)| *s <= stamp);
             if pos > 0 && samples[pos - 1].0 == stamp {
                 samples[pos - 1].1 = iso;
@@ -140,7 +166,7 @@ impl TfBuffer {
             let newest = samples.back().map_or(stamp, |s| s.0);
             while samples
                 .front()
-                .is_some_and(|(s, _)| *s < newest - self.cache_ns)
+                .is_some_and(|(s, _)| *s < newest.saturating_sub(self.cache_ns))
             {
                 samples.pop_front();
             }
@@ -314,6 +340,34 @@ mod tests {
         )
         .unwrap();
         b
+    }
+
+    #[test]
+    fn a_sample_far_ahead_is_refused_and_a_jump_back_restarts_the_edge() {
+        let mut b = buffer();
+        let ahead = tf("map", "base_link", 400 * 86_400 * S, [5.0, 0.0, 0.0], 0.0);
+        let err = b.insert(&ahead, false).unwrap_err();
+        assert!(err.to_string().contains("ahead"), "{err}");
+        // The real samples are still there.
+        let at = b.lookup("map", "base_link", 10 * S + S / 2).unwrap();
+        assert!((at.translation.vector.x - 5.0).abs() < 1e-9);
+        let mut before_epoch = tf("map", "base_link", 0, [0.0; 3], 0.0);
+        before_epoch.header.stamp = Time {
+            sec: -1,
+            nanosec: 0,
+        };
+        assert!(b.insert(&before_epoch, false).is_err());
+        // A drive that had reached 1000 s played again from its start: a fresh history.
+        let mut b = TfBuffer::default();
+        b.insert(
+            &tf("map", "base_link", 1000 * S, [1.0, 0.0, 0.0], 0.0),
+            false,
+        )
+        .unwrap();
+        b.insert(&tf("map", "base_link", 2 * S, [7.0, 0.0, 0.0], 0.0), false)
+            .unwrap();
+        let at = b.lookup("map", "base_link", 2 * S).unwrap();
+        assert!((at.translation.vector.x - 7.0).abs() < 1e-9);
     }
 
     #[test]

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # The paper's ablation (its Table of principal branch, Tri-EM, forward augmentation, CVML) on
 # our data (issue #5). Every row is a training run on the default weights' data, seeds and
-# budget (params/weights/train_default.sh: 5 epochs of a 6-epoch schedule, about 75 min here),
+# budget (stage 1 of params/weights/train_default.sh: 5 epochs of a 6-epoch schedule, about
+# 75 min here),
 # evaluated on the procedural test world of docs/experiments.sh (seed 9002, 40 frames) through
 # the nuScenes rig and the Argoverse 2 rig.
 #   1. principal branch alone (params/models/lite_principal.yaml), no BiDA, no CVML
 #   2. + Tri-EM (the OSM and perspective branches: lite), no BiDA, no CVML
 #   3. + forward augmentation (BiDA), no CVML
-#   4. + CVML: the default weights themselves (params/weights/genmapping_lite.bpk)
+#   4. + CVML: stage 1 of the default weights (params/weights/genmapping_lite_stage1.bpk)
 #
 # Usage: docs/ablation.sh TRAIN_DATA_DIR [WORK_DIR]   (default /tmp/genmapping-ablation)
 # A run that was interrupted resumes from its last epoch when the script is run again; a
@@ -31,7 +32,7 @@ train() { # name config [train args…]
     if [ "$(epochs_done "$work/$name.state.json")" -ge 5 ]; then return 0; fi
     resume=(--resume)
   fi
-  CONFIG=$config OUT=$out GENMAPPING=$gm \
+  CONFIG=$config OUT=$out GENMAPPING=$gm STAGE=1 \
     params/weights/train_default.sh "$data" "${resume[@]}" "$@" "${smoke[@]}"
 }
 train principal params/models/lite_principal.yaml --no-augment --cvml-weight 0
@@ -53,7 +54,7 @@ ev() { # name config weights
 ev principal params/models/lite_principal.yaml "$work/principal.bpk"
 ev tri_em lite "$work/tri_em.bpk"
 ev bida lite "$work/bida.bpk"
-ev cvml lite params/weights/genmapping_lite.bpk
+ev cvml lite params/weights/genmapping_lite_stage1.bpk
 
 python3 - "$work" <<'PY'
 import json, sys

@@ -1,22 +1,35 @@
 #!/usr/bin/env bash
-# Regenerates the training data of the default weights and trains them (issue #5).
+# Regenerates the training data of the default weights and trains them in two stages.
 # Usage: params/weights/train_default.sh DATA_DIR [--resume] [MORE TRAIN ARGS…]
-# CONFIG=baseline trains the camera-baked baseline on the same data, seeds and schedule into
-# params/weights/baseline.bpk (README "Experiments"); CONFIG=FILE with OUT=W.bpk trains any
-# other configuration (docs/ablation.sh). The budget: 5 epochs of a 6-epoch cosine schedule.
+#
+# Stage 1 (about 75 min on 2 cores): the synthetic recipe, from random weights, into
+# genmapping_lite_stage1.bpk: 5 epochs of a 6-epoch cosine schedule from 2.5e-4.
+# Stage 2 (about 20 min): the real-roads recipe, a fine-tune of stage 1 on the same frames with
+# photometric augmentation of every camera image and the OSM prior left out of half the
+# samples, 2 epochs from 1e-4, into genmapping_lite.bpk (the embedded default). Stage 2 starts
+# from the committed stage-1 weights, so it can be rerun alone: STAGE=2.
+#
+# CONFIG=baseline trains the camera-baked baseline the same way into baseline_stage1.bpk and
+# baseline.bpk (README "Experiments"); CONFIG=FILE with OUT=W.bpk trains any other
+# configuration (docs/ablation.sh runs STAGE=1 only). STAGE=1 or STAGE=2 runs one stage;
+# --resume and MORE TRAIN ARGS go to the stage(s) run.
 # Seeds: training worlds 1–60 (procedural) and 101–102 (Karlsruhe Lanelet2), validation world
-# 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here.
+# 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here; the real
+# frames of README "Real roads" are never trained on.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 data=${1:?usage: $0 DATA_DIR [--resume] [MORE TRAIN ARGS…]}
 shift
 gm=${GENMAPPING:-target/debug/genmapping}
 config=${CONFIG:-lite}
+stage=${STAGE:-both}
 case "$config" in
   lite) out=${OUT:-params/weights/genmapping_lite.bpk} ;;
   baseline) out=${OUT:-params/weights/baseline.bpk} ;;
   *) out=${OUT:?OUT=W.bpk is needed with CONFIG=$config} ;;
 esac
+# With STAGE=1 alone the stage-1 weights are the output.
+if [ "$stage" = 1 ]; then stage1=$out; else stage1=${out%.bpk}_stage1.bpk; fi
 mkdir -p "$data"
 sets=()
 for seed in $(seq 1 60); do
@@ -34,7 +47,18 @@ done
 val="$data/val-5000"
 [ -f "$val/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
   --seed 5000 --frames 12 --image-size 800x450 --out "$val"
-resume=()
-if [ "${1:-}" = "--resume" ]; then resume=(--resume "$out"); shift; fi
-"$gm" train --config "$config" --data "$(IFS=,; echo "${sets[*]}")" --val-data "$val" \
-  --epochs 6 --stop-after 5 --batch 2 --seed 1 --out "$out" "${resume[@]}" "$@"
+all=$(IFS=,; echo "${sets[*]}")
+resume=0
+if [ "${1:-}" = "--resume" ]; then resume=1; shift; fi
+if [ "$stage" != 2 ]; then
+  r=(); if [ $resume = 1 ]; then r=(--resume "$stage1"); fi
+  "$gm" train --config "$config" --data "$all" --val-data "$val" \
+    --epochs 6 --stop-after 5 --batch 2 --seed 1 --out "$stage1" "${r[@]}" "$@"
+fi
+if [ "$stage" != 1 ]; then
+  r=(--init "$stage1")
+  if [ $resume = 1 ] && [ -f "${out%.bpk}.state.json" ]; then r=(--resume "$out"); fi
+  "$gm" train --config "$config" --data "$all" --val-data "$val" \
+    --epochs 2 --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --photometric --osm-dropout 0.5 \
+    --out "$out" "${r[@]}" "$@"
+fi

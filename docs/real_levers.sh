@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# The real-roads lever table of README "Experiments": each row fine-tunes the stage-1 weights
+# (params/weights/genmapping_lite_stage1.bpk) for one epoch over 400 training frames
+# (procedural 1–30 and Karlsruhe 101, plain or `sim --randomize`), then scores it on real
+# frames without a prior and on the floor test's synthetic drive.
+#
+# Usage: docs/real_levers.sh WORK_DIR NUSCENES_DATASET OPENLANE_DATASET
+#   (the datasets as `genmapping nuscenes` / `genmapping openlane` write them)
+# Levers are chosen on NUSCENES frames 0–19 and OPENLANE frame 0; 20–39 and frame 1 are
+# reported. A finished row is not retrained. About 5 min a row on 2 cores.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+work=${1:?usage: $0 WORK_DIR NUSCENES_DATASET OPENLANE_DATASET}
+nusc=${2:?NUSCENES_DATASET}
+ol=${3:?OPENLANE_DATASET}
+gm=${GENMAPPING:-target/debug/genmapping}   # cargo build --bin genmapping
+init=params/weights/genmapping_lite_stage1.bpk
+mkdir -p "$work"
+
+sim() { # look seed world frames dir
+  local flag=(); [ "$1" = rand ] && flag=(--randomize)
+  [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
+    --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
+}
+sets() { # look
+  local out=()
+  for s in $(seq 1 30); do sim "$1" "$s" procedural 12 "$work/$1-proc-$s"; out+=("$work/$1-proc-$s"); done
+  sim "$1" 101 lanelet2 40 "$work/$1-karl-101"; out+=("$work/$1-karl-101")
+  (IFS=,; echo "${out[*]}")
+}
+val="$work/val-5000"
+[ -f "$val/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
+  --seed 5000 --frames 12 --image-size 800x450 --out "$val" > /dev/null
+floor="$work/floor-9001"
+[ -f "$floor/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
+  --seed 9001 --frames 12 --image-size 800x450 --out "$floor" > /dev/null
+
+row() { # name look config [train args…]
+  local name=$1 look=$2 config=$3; shift 3
+  if [ ! -f "$work/$name.csv" ]; then
+    "$gm" train --config "$config" --data "$(sets "$look")" --val-data "$val" --epochs 1 \
+      --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --init "$init" --out "$work/$name.bpk" "$@" \
+      > "$work/$name.log" 2>&1
+  fi
+  score "$name" "$config" "$work/$name.bpk"
+}
+score() { # name config weights
+  local name=$1 w=(--config "$2" --weights "$3") cells=()
+  for spec in "$nusc 0..20 2" "$nusc 20..40 2" "$ol 0..1 0" "$ol 1..2 0"; do
+    set -- $spec
+    "$gm" eval --data "$1" --frames "$2" --no-osm "${w[@]}" --json "$work/$name.json" > /dev/null
+    cells+=("$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["iou"]; f=lambda v: "n/a" if v is None else "%.3f" % v; print(f(d["boundary"]) if sys.argv[2]=="2" else f(d["divider"])+" / "+f(d["boundary"]))' "$work/$name.json" "$3")")
+  done
+  "$gm" eval --data "$floor" "${w[@]}" --json "$work/$name-floor.json" > /dev/null
+  cells+=("$(python3 -c 'import json,sys; print("%.3f" % json.load(open(sys.argv[1]))["miou"])' "$work/$name-floor.json")")
+  echo "| $name | ${cells[0]} | ${cells[1]} | ${cells[2]} | ${cells[3]} | ${cells[4]} |"
+}
+echo "| row | scene 0–19 | 20–39 | OpenLane 0 | OpenLane 1 | synthetic mIoU |"
+echo "| --- | ---: | ---: | ---: | ---: | ---: |"
+score stage1 lite "$init"
+row plain plain lite
+row plain-osmdrop plain lite --osm-dropout 0.5
+row plain-photo-osmdrop plain lite --photometric --osm-dropout 0.5
+row rand rand lite
+row rand-photo rand lite --photometric
+row rand-photo-osmdrop rand lite --photometric --osm-dropout 0.5
+cfg="$work/lite_local.yaml"
+sed 's/^name: lite$/name: lite_local/' params/models/lite.yaml > "$cfg"
+echo "ipm_normalization: local" >> "$cfg"
+row rand-photo-osmdrop-local rand "$cfg" --photometric --osm-dropout 0.5

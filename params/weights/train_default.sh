@@ -11,8 +11,9 @@
 #
 # CONFIG=baseline trains the camera-baked baseline the same way into baseline_stage1.bpk and
 # baseline.bpk (README "Experiments"); CONFIG=FILE with OUT=W.bpk trains any other
-# configuration (docs/ablation.sh runs STAGE=1 only). STAGE=1 or STAGE=2 runs one stage;
-# --resume and MORE TRAIN ARGS go to the stage(s) run.
+# configuration (docs/ablation.sh runs STAGE=1 only). STAGE=1 or STAGE=2 runs one stage
+# (STAGE1=W.bpk names the weights stage 2 starts from); --resume and MORE TRAIN ARGS go to
+# the stage(s) run.
 # Seeds: training worlds 1–60 (procedural) and 101–102 (Karlsruhe Lanelet2), validation world
 # 5000. Test sets (floor test, README tables) use seeds ≥ 9000, never seen here; the real
 # frames of README "Real roads" are never trained on.
@@ -29,7 +30,7 @@ case "$config" in
   *) out=${OUT:?OUT=W.bpk is needed with CONFIG=$config} ;;
 esac
 # With STAGE=1 alone the stage-1 weights are the output.
-if [ "$stage" = 1 ]; then stage1=$out; else stage1=${out%.bpk}_stage1.bpk; fi
+if [ "$stage" = 1 ]; then stage1=$out; else stage1=${STAGE1:-${out%.bpk}_stage1.bpk}; fi
 mkdir -p "$data"
 sets=()
 for seed in $(seq 1 60); do

@@ -49,13 +49,20 @@ pub struct IouReport {
     pub labelled: [bool; 3],
 }
 
+/// A score as a table cell: `digits` decimals, or `n/a` for no score (`NaN`: a class the ground
+/// truth does not label, or that neither truth nor prediction has).
+pub fn score_cell(v: f64, digits: usize) -> String {
+    if v.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{v:.digits$}")
+    }
+}
+
 impl IouReport {
     /// The IoU of class `k` (0: divider) as a table cell: three decimals, or `n/a`.
     pub fn cell(&self, k: usize) -> String {
-        match self.iou.get(k) {
-            Some(v) if !v.is_nan() => format!("{v:.3}"),
-            _ => "n/a".into(),
-        }
+        score_cell(self.iou.get(k).copied().unwrap_or(f64::NAN), 3)
     }
 }
 

@@ -6,6 +6,6 @@ pub mod run;
 
 pub use metrics::{
     AP_THRESHOLDS_M, ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport, Latency,
-    chamfer_distance, resample,
+    chamfer_distance, resample, score_cell,
 };
 pub use run::{EvalError, EvalOptions, EvalReport, argmax, evaluate, generalization_ratio};

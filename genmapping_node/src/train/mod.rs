@@ -18,7 +18,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::eval::metrics::{IouAccumulator, IouReport};
+use crate::eval::metrics::{IouAccumulator, IouReport, score_cell};
 use crate::model::NetworkConfig;
 use crate::model::infer::{load_weights_file, save_weights, to_network_input};
 use crate::model::network::{CLASSES, GenMapping};
@@ -193,15 +193,6 @@ mod nan_as_null {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
         Ok(<[Option<f64>; 3]>::deserialize(d)?.map(|x| x.unwrap_or(f64::NAN)))
-    }
-}
-
-/// A fraction with `digits` decimals, or `n/a` for no score (`NaN`).
-pub fn score_cell(v: f64, digits: usize) -> String {
-    if v.is_nan() {
-        "n/a".into()
-    } else {
-        format!("{v:.digits$}")
     }
 }
 

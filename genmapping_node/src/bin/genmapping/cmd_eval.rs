@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use genmapping::eval::{EvalOptions, EvalReport, evaluate};
+use genmapping::eval::{EvalOptions, EvalReport, evaluate, score_cell};
 use genmapping::model::MapModel;
 use genmapping::pipeline::{Pipeline, PipelineConfig};
 use genmapping::sim::Corruption;
@@ -65,11 +65,7 @@ fn parse_range(s: &str) -> Result<std::ops::Range<usize>, String> {
 
 /// A fraction with four decimals, or `n/a` (a class the ground truth does not label).
 fn cell(v: f64) -> String {
-    if v.is_nan() {
-        "n/a".into()
-    } else {
-        format!("{v:.4}")
-    }
+    score_cell(v, 4)
 }
 
 fn print(name: &str, r: &EvalReport) {

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use genmapping::eval::score_cell;
 use genmapping::params::{ModelConfig, NODE_NAME, NodeParams, ParamsFile};
 use genmapping::pipeline::CLASS_NAMES;
 use genmapping::ros::launch::pipeline_for;
@@ -168,11 +169,7 @@ pub fn print_report(bag: &Path, r: &ReplayReport) {
             let per: Vec<String> = (0..3)
                 .map(|c| format!("{} {}", CLASS_NAMES[c + 1], s.iou.cell(c)))
                 .collect();
-            let map = if s.ap.map.is_nan() {
-                "n/a".to_string()
-            } else {
-                format!("{:.3}", s.ap.map)
-            };
+            let map = score_cell(s.ap.map, 3);
             println!(
                 "ground truth ({} frames): mIoU {:.3} ({}), vector mAP {map}",
                 s.frames,

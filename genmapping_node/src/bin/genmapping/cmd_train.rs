@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use genmapping::train::{TrainOptions, score_cell, sidecar, train};
+use genmapping::eval::score_cell;
+use genmapping::train::{TrainOptions, sidecar, train};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `genmapping train`.

@@ -534,29 +534,31 @@ fn road_color(world: &World, look: &Appearance, p: [f64; 2], seed: u64) -> [f32;
         (p[1] / 0.03).floor() as i64,
         seed,
     );
-    let pal = &world.palette;
-    let patch = value_noise(p[0] / 0.7, p[1] / 0.7, seed ^ 7);
-    let big = value_noise(p[0] / 6.0, p[1] / 6.0, seed ^ 11);
-    let n =
-        1.0 + pal.asphalt_noise * ((patch - 0.5) * 1.2 + (grain - 0.5) * 1.0 + (big - 0.5) * 0.8);
-    let asphalt = pal.asphalt.map(|c| c * n * look.asphalt_at(p));
-    match world.paint_at(p[0], p[1]) {
-        Some(b) => {
-            let k = b * (0.95 + 0.08 * grain);
-            let paint = [
-                k * look.paint_tint[0],
-                k * look.paint_tint[1],
-                k * 0.98 * look.paint_tint[2],
-            ];
-            let left = look.paint_at(p);
-            // Fresh paint is exactly the paint (no rounding through the mix).
-            if left >= 1.0 {
-                return paint;
-            }
-            [0, 1, 2].map(|c| asphalt[c] + (paint[c] - asphalt[c]) * left)
-        }
-        None => asphalt,
+    // The asphalt's noise is only evaluated where it shows: not under fresh paint.
+    let asphalt = || {
+        let pal = &world.palette;
+        let patch = value_noise(p[0] / 0.7, p[1] / 0.7, seed ^ 7);
+        let big = value_noise(p[0] / 6.0, p[1] / 6.0, seed ^ 11);
+        let n = 1.0
+            + pal.asphalt_noise * ((patch - 0.5) * 1.2 + (grain - 0.5) * 1.0 + (big - 0.5) * 0.8);
+        pal.asphalt.map(|c| c * n * look.asphalt_at(p))
+    };
+    let Some(b) = world.paint_at(p[0], p[1]) else {
+        return asphalt();
+    };
+    let k = b * (0.95 + 0.08 * grain);
+    let paint = [
+        k * look.paint_tint[0],
+        k * look.paint_tint[1],
+        k * 0.98 * look.paint_tint[2],
+    ];
+    let left = look.paint_at(p);
+    // Fresh paint is exactly the paint (no rounding through the mix).
+    if left >= 1.0 {
+        return paint;
     }
+    let asphalt = asphalt();
+    [0, 1, 2].map(|c| asphalt[c] + (paint[c] - asphalt[c]) * left)
 }
 
 /// Colour of the raised surfaces (sidewalk paving, grass).

@@ -258,14 +258,13 @@ pub fn train(
     if opts.batch == 0 || opts.epochs == 0 {
         return Err(TrainError::Options("batch and epochs must be ≥ 1".into()));
     }
-    // `--out w.csv` would have the log overwrite the weights (and `w.state.json` the state).
-    for suffix in [".csv", ".state.json", ".optim.bpk"] {
-        if sidecar(&opts.out, suffix) == opts.out {
-            return Err(TrainError::Options(format!(
-                "--out {} is where the run writes its {suffix} file; name the weights W.bpk",
-                opts.out.display()
-            )));
-        }
+    // `--out w.csv` would have the log overwrite the weights. Only the log can collide: a
+    // sidecar replaces the last extension, and the others' suffixes have two.
+    if sidecar(&opts.out, ".csv") == opts.out {
+        return Err(TrainError::Options(format!(
+            "--out {} is where the run writes its .csv file; name the weights W.bpk",
+            opts.out.display()
+        )));
     }
     let cfg = NetworkConfig::named(&opts.config)?;
     let sources: Vec<Source> = opts

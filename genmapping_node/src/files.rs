@@ -6,9 +6,21 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, Read};
 use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
 use std::path::Path;
+use std::sync::OnceLock;
 
 /// Largest text file (YAML, JSON, XML configuration) read whole: far above any real one.
 pub const MAX_TEXT_BYTES: u64 = 256 << 20;
+
+/// A cap read once per process: the whole number in environment variable `var` times `unit`,
+/// or `default` when it is unset or not a whole number.
+pub fn env_cap(cell: &'static OnceLock<u64>, var: &str, unit: u64, default: u64) -> u64 {
+    *cell.get_or_init(|| {
+        std::env::var(var)
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok())
+            .map_or(default, |v| v.saturating_mul(unit))
+    })
+}
 
 /// Opens `path` for reading if it is a regular file (after symlinks); anything else is an
 /// [`io::ErrorKind::InvalidInput`] error saying what it is.

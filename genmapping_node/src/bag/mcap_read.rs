@@ -146,10 +146,13 @@ pub const DEFAULT_MAX_CHUNK_BYTES: u64 = 256 << 20;
 /// The chunk cap in force: [`DEFAULT_MAX_CHUNK_BYTES`] unless `GENMAPPING_MAX_CHUNK_MIB` says
 /// otherwise (an unreadable value keeps the default).
 fn max_chunk_bytes() -> u64 {
-    std::env::var("GENMAPPING_MAX_CHUNK_MIB")
-        .ok()
-        .and_then(|v| v.trim().parse::<u64>().ok())
-        .map_or(DEFAULT_MAX_CHUNK_BYTES, |mib| mib.saturating_mul(1 << 20))
+    static CAP: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    crate::files::env_cap(
+        &CAP,
+        "GENMAPPING_MAX_CHUNK_MIB",
+        1 << 20,
+        DEFAULT_MAX_CHUNK_BYTES,
+    )
 }
 
 /// Refuses chunk headers whose claimed uncompressed size no real compressor could produce:

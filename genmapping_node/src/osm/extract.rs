@@ -75,7 +75,6 @@ struct RawWay {
 #[derive(Default)]
 struct NodeTable {
     entries: Vec<(i64, i32, i32)>,
-    max: std::sync::OnceLock<usize>,
 }
 
 /// Most nodes an extract may hold by default: 32 M (512 MB of table) is a large region; a
@@ -85,24 +84,25 @@ pub const DEFAULT_MAX_OSM_NODES: usize = 32 << 20;
 
 /// The node cap in force (see [`DEFAULT_MAX_OSM_NODES`]); also bounds the way node refs kept.
 fn max_osm_nodes() -> usize {
-    std::env::var("GENMAPPING_MAX_OSM_NODES")
-        .ok()
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or(DEFAULT_MAX_OSM_NODES)
+    static CAP: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    let cap = crate::files::env_cap(
+        &CAP,
+        "GENMAPPING_MAX_OSM_NODES",
+        1,
+        DEFAULT_MAX_OSM_NODES as u64,
+    );
+    usize::try_from(cap).unwrap_or(usize::MAX)
 }
 
 impl NodeTable {
     /// Adds a node; `Err(cap)` once the table holds the cap.
     fn push(&mut self, id: i64, lat_e7: i32, lon_e7: i32) -> Result<(), usize> {
-        if self.entries.len() >= self.max() {
-            return Err(self.max());
+        let max = max_osm_nodes();
+        if self.entries.len() >= max {
+            return Err(max);
         }
         self.entries.push((id, lat_e7, lon_e7));
         Ok(())
-    }
-
-    fn max(&self) -> usize {
-        *self.max.get_or_init(max_osm_nodes)
     }
 
     /// Sorts by id unless the file already was (PBF and XML from osmium are), for binary search.
@@ -313,13 +313,13 @@ fn read_pbf_blocks(
                         if let Some(hw) = highway.filter(|h| highways.contains(*h)) {
                             let refs: Vec<i64> = w.refs().collect();
                             refs_kept += refs.len();
-                            if refs_kept > nodes.max() {
+                            if refs_kept > max_osm_nodes() {
                                 return Err(pbf_err(
                                     path,
                                     format!(
                                         "road ways refer to more than {} nodes \
                                          (GENMAPPING_MAX_OSM_NODES raises the cap)",
-                                        nodes.max()
+                                        max_osm_nodes()
                                     ),
                                 ));
                             }
@@ -502,11 +502,11 @@ fn read_xml(
                         if let Some(Open::Way(Some(w))) = stack.last_mut() {
                             match name {
                                 b"nd" => {
-                                    if w.refs.len() >= nodes.max() {
+                                    if w.refs.len() >= max_osm_nodes() {
                                         return Err(err(format!(
                                             "way {} refers to more than {} nodes",
                                             w.id,
-                                            nodes.max()
+                                            max_osm_nodes()
                                         )));
                                     }
                                     w.refs.push(int_attr(e, b"ref").map_err(err)?)

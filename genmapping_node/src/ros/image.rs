@@ -215,16 +215,20 @@ pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
     if !matches!(format, image::ImageFormat::Jpeg | image::ImageFormat::Png) {
         return Err(bad(format!("{format:?} is neither JPEG nor PNG")));
     }
+    // One parse of the header: its size is checked before anything is decoded.
     let mut reader =
         image::ImageReader::with_format(std::io::Cursor::new(msg.data.as_slice()), format);
-    let (w, h) = reader.into_dimensions().map_err(|e| bad(e.to_string()))?;
+    reader.no_limits();
+    let mut decoder = reader.into_decoder().map_err(|e| bad(e.to_string()))?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
     check_pixels(u64::from(w), u64::from(h))?;
-    reader = image::ImageReader::with_format(std::io::Cursor::new(msg.data.as_slice()), format);
-    let mut limits = image::Limits::default();
+    let mut limits = image::Limits::no_limits();
     // RGBA16 of the largest image accepted, the widest buffer a PNG decode makes.
     limits.max_alloc = Some(MAX_IMAGE_PIXELS * 8);
-    reader.limits(limits);
-    let img = reader.decode().map_err(|e| bad(e.to_string()))?.to_rgb8();
+    image::ImageDecoder::set_limits(&mut decoder, limits).map_err(|e| bad(e.to_string()))?;
+    let img = image::DynamicImage::from_decoder(decoder)
+        .map_err(|e| bad(e.to_string()))?
+        .to_rgb8();
     Ok(Rgb {
         width: img.width(),
         height: img.height(),

@@ -384,14 +384,9 @@ impl Ingest {
         let Some(slot) = self.cameras.get_mut(cam) else {
             return Ok(None);
         };
-        let decoded = match decoded {
-            Ok(d) => match self.sync.refuses(stamp_ns) {
-                None => d,
-                Some(reason) => {
-                    let topic = slot.image_topic.clone();
-                    return Err(slot.reject(now, &topic, reason));
-                }
-            },
+        // A stamp the stream refuses is rejected like an undecodable image, by name.
+        let decoded = match decoded.and_then(|d| self.sync.refuses(stamp_ns).map_or(Ok(d), Err)) {
+            Ok(d) => d,
             Err(reason) => {
                 let topic = slot.image_topic.clone();
                 return Err(slot.reject(now, &topic, reason));

@@ -48,6 +48,41 @@ pub struct Synchronizer<T> {
 /// against the stream, never the wall clock: a 2018 bag replayed today must still map.
 pub const MAX_STAMP_JUMP_NS: i64 = 30_000_000_000;
 
+/// Where a stamp stands against a stream (camera images, one TF edge).
+#[derive(Debug, Clone, PartialEq)]
+pub enum StampCheck {
+    /// Take it.
+    Accept,
+    /// Far behind the stream's newest: the stream restarted, its history goes.
+    Restart,
+    /// Negative, or far ahead of the newest: stored, it would make every real message look
+    /// stale until a restart. Why, for the diagnostic.
+    Refuse(String),
+}
+
+/// Judges `stamp_ns` against the stream's newest accepted stamp (`None`: nothing yet), by
+/// [`MAX_STAMP_JUMP_NS`].
+pub fn check_stamp(stamp_ns: i64, newest_ns: Option<i64>) -> StampCheck {
+    if stamp_ns < 0 {
+        return StampCheck::Refuse(format!("negative stamp {stamp_ns} ns"));
+    }
+    let Some(newest) = newest_ns else {
+        return StampCheck::Accept;
+    };
+    if stamp_ns > newest.saturating_add(MAX_STAMP_JUMP_NS) {
+        StampCheck::Refuse(format!(
+            "stamp {:.3} s is {:.1} s ahead of the stream's newest (more than {} s)",
+            stamp_ns as f64 * 1e-9,
+            (stamp_ns - newest) as f64 * 1e-9,
+            MAX_STAMP_JUMP_NS / 1_000_000_000
+        ))
+    } else if stamp_ns < newest.saturating_sub(MAX_STAMP_JUMP_NS) {
+        StampCheck::Restart
+    } else {
+        StampCheck::Accept
+    }
+}
+
 impl<T> Synchronizer<T> {
     /// A synchronizer for `cameras` cameras.
     pub fn new(cameras: usize, slop_ns: i64, timeout_ns: i64) -> Self {
@@ -79,32 +114,29 @@ impl<T> Synchronizer<T> {
         }
     }
 
-    /// Why a message stamped `stamp_ns` must not enter (a negative stamp, or one far ahead of
-    /// the stream: stored, it would make every real message look stale until a restart).
+    /// Where a message stamped `stamp_ns` stands against the camera stream.
+    pub fn check(&self, stamp_ns: i64) -> StampCheck {
+        check_stamp(stamp_ns, self.first_ns.map(|_| self.newest_ns))
+    }
+
+    /// Why a message stamped `stamp_ns` must not enter, if it must not ([`StampCheck::Refuse`]).
     pub fn refuses(&self, stamp_ns: i64) -> Option<String> {
-        if stamp_ns < 0 {
-            return Some(format!("negative stamp {stamp_ns} ns"));
+        match self.check(stamp_ns) {
+            StampCheck::Refuse(why) => Some(why),
+            _ => None,
         }
-        if self.first_ns.is_some() && stamp_ns > self.newest_ns.saturating_add(MAX_STAMP_JUMP_NS) {
-            return Some(format!(
-                "stamp {:.3} s is {:.1} s ahead of the stream (more than {} s)",
-                stamp_ns as f64 * 1e-9,
-                (stamp_ns - self.newest_ns) as f64 * 1e-9,
-                MAX_STAMP_JUMP_NS / 1_000_000_000
-            ));
-        }
-        None
     }
 
     /// Adds a message of camera `camera`; returns a set when this completes one. A stamp far
     /// behind the stream starts it afresh (everything queued is dropped); one that
     /// [`Self::refuses`] is dropped.
     pub fn push(&mut self, camera: usize, stamp_ns: i64, msg: T) -> Option<SyncedSet<T>> {
-        if camera >= self.queues.len() || self.refuses(stamp_ns).is_some() {
+        let check = self.check(stamp_ns);
+        if camera >= self.queues.len() || matches!(check, StampCheck::Refuse(_)) {
             self.dropped += 1;
             return None;
         }
-        if self.first_ns.is_some() && stamp_ns < self.newest_ns.saturating_sub(MAX_STAMP_JUMP_NS) {
+        if check == StampCheck::Restart {
             tracing::warn!(
                 "camera stamps jumped back {:.1} s: starting the stream afresh",
                 (self.newest_ns - stamp_ns) as f64 * 1e-9

@@ -13,6 +13,7 @@ use genmapping_msgs::geometry_msgs::TransformStamped;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use thiserror::Error;
 
+use super::sync::{StampCheck, check_stamp};
 use crate::geometry::isometry_from_transform;
 
 /// Why a transform could not be stored or looked up.
@@ -124,26 +125,17 @@ impl TfBuffer {
         // Judged against this edge's own newest sample, never the wall clock: a sample far
         // ahead would push every real one out of the cache, one far behind means the stream
         // restarted (a bag played again), so its history starts afresh.
-        if stamp < 0 {
-            return Err(bad(format!("negative stamp {stamp} ns")));
-        }
-        let mut restart = false;
-        if let Some(Link {
-            parent: p,
-            edge: Edge::Dynamic(samples),
-        }) = self.links.get(&child)
-            && *p == parent
-            && let Some(&(newest, _)) = samples.back()
-        {
-            if stamp > newest.saturating_add(super::sync::MAX_STAMP_JUMP_NS) {
-                return Err(bad(format!(
-                    "stamp {:.3} s is {:.1} s ahead of this transform's newest",
-                    stamp as f64 * 1e-9,
-                    (stamp - newest) as f64 * 1e-9
-                )));
-            }
-            restart = stamp < newest.saturating_sub(super::sync::MAX_STAMP_JUMP_NS);
-        }
+        let newest = match self.links.get(&child) {
+            Some(Link {
+                parent: p,
+                edge: Edge::Dynamic(samples),
+            }) if *p == parent => samples.back().map(|s| s.0),
+            _ => None,
+        };
+        let restart = match check_stamp(stamp, newest) {
+            StampCheck::Refuse(why) => return Err(bad(why)),
+            check => check == StampCheck::Restart,
+        };
         let link = self.links.entry(child).or_insert_with(|| Link {
             parent: parent.clone(),
             edge: Edge::Dynamic(VecDeque::new()),

@@ -67,48 +67,49 @@ impl FrameInputs {
     }
 }
 
-/// Replaces every seen cell (`count` > 0) of a [rows, cols] plane by its difference from the
-/// mean of the seen cells within `radius`, over their spread (floored), clamped to ±4; unseen
-/// cells stay 0.
-pub fn local_normalize(plane: &mut [f32], count: &[u8], rows: usize, cols: usize, radius: usize) {
-    // Summed-area tables of the seen cells' count, values and squares, (rows+1) × (cols+1).
+/// Replaces every seen cell (`count` > 0) of each [rows, cols] plane of `planes` by its
+/// difference from the mean of the seen cells within `radius`, over their spread (floored),
+/// clamped to ±4; unseen cells stay 0.
+pub fn local_normalize(planes: &mut [f32], count: &[u8], rows: usize, cols: usize, radius: usize) {
+    // Summed-area tables, (rows+1) × (cols+1): of the seen cells once, then per plane of their
+    // values and squares.
     let w = cols + 1;
-    let mut n = vec![0f64; (rows + 1) * w];
-    let mut s = vec![0f64; (rows + 1) * w];
-    let mut q = vec![0f64; (rows + 1) * w];
-    for r in 0..rows {
-        let (mut rn, mut rs, mut rq) = (0f64, 0f64, 0f64);
-        for c in 0..cols {
-            if count[r * cols + c] > 0 {
-                let v = f64::from(plane[r * cols + c]);
-                rn += 1.0;
-                rs += v;
-                rq += v * v;
+    let table = |value: &dyn Fn(usize) -> f64| {
+        let mut t = vec![0f64; (rows + 1) * w];
+        for r in 0..rows {
+            let mut run = 0f64;
+            for c in 0..cols {
+                if count[r * cols + c] > 0 {
+                    run += value(r * cols + c);
+                }
+                t[(r + 1) * w + c + 1] = t[r * w + c + 1] + run;
             }
-            let (i, up) = ((r + 1) * w + c + 1, r * w + c + 1);
-            n[i] = n[up] + rn;
-            s[i] = s[up] + rs;
-            q[i] = q[up] + rq;
         }
-    }
+        t
+    };
     let sum = |t: &[f64], r0: usize, c0: usize, r1: usize, c1: usize| {
         t[r1 * w + c1] - t[r0 * w + c1] - t[r1 * w + c0] + t[r0 * w + c0]
     };
+    let n = table(&|_| 1.0);
     let floor = f64::from(LOCAL_NORM_FLOOR);
-    for r in 0..rows {
-        let (r0, r1) = (r.saturating_sub(radius), (r + radius + 1).min(rows));
-        for c in 0..cols {
-            let i = r * cols + c;
-            if count[i] == 0 {
-                plane[i] = 0.0;
-                continue;
+    for plane in planes.chunks_mut(rows * cols) {
+        let s = table(&|i| f64::from(plane[i]));
+        let q = table(&|i| f64::from(plane[i]).powi(2));
+        for r in 0..rows {
+            let (r0, r1) = (r.saturating_sub(radius), (r + radius + 1).min(rows));
+            for c in 0..cols {
+                let i = r * cols + c;
+                if count[i] == 0 {
+                    plane[i] = 0.0;
+                    continue;
+                }
+                let (c0, c1) = (c.saturating_sub(radius), (c + radius + 1).min(cols));
+                let k = sum(&n, r0, c0, r1, c1);
+                let mean = sum(&s, r0, c0, r1, c1) / k;
+                let var = (sum(&q, r0, c0, r1, c1) / k - mean * mean).max(0.0);
+                let spread = var.sqrt().max(floor);
+                plane[i] = ((f64::from(plane[i]) - mean) / spread).clamp(-4.0, 4.0) as f32;
             }
-            let (c0, c1) = (c.saturating_sub(radius), (c + radius + 1).min(cols));
-            let k = sum(&n, r0, c0, r1, c1);
-            let mean = sum(&s, r0, c0, r1, c1) / k;
-            let var = (sum(&q, r0, c0, r1, c1) / k - mean * mean).max(0.0);
-            let spread = var.sqrt().max(floor);
-            plane[i] = ((f64::from(plane[i]) - mean) / spread).clamp(-4.0, 4.0) as f32;
         }
     }
 }
@@ -191,15 +192,13 @@ pub fn prepare(
         }
     }
     if cfg.ipm_normalization == IpmNormalization::Local {
-        for plane in ipm.chunks_mut(cells) {
-            local_normalize(
-                plane,
-                &ipm_img.count,
-                grid.rows,
-                grid.cols,
-                LOCAL_NORM_RADIUS,
-            );
-        }
+        local_normalize(
+            &mut ipm,
+            &ipm_img.count,
+            grid.rows,
+            grid.cols,
+            LOCAL_NORM_RADIUS,
+        );
     }
     let osm_plane = match osm {
         Some(r) => {

@@ -7,7 +7,7 @@
 //! scan order, forms Δ = softplus(b_Δ + W_Δ dt) for them, runs the recurrence and adds y back at
 //! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized; reading them
 //! back and reordering them on the host was 6–14 ms of the previous op's ~14 ms at stride 4
-//! (session 5 laps), besides Burn's ~2 ms for Δ's projection.
+//! (timed laps on a 2-core machine), besides Burn's ~2 ms for Δ's projection.
 //!
 //! Every entry point takes the [`Ss2dOrders`] of the map, so that a forward and its backward
 //! build them once.

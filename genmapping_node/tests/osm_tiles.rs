@@ -3,246 +3,32 @@
 //!
 //! Every address used here is 127.0.0.1: no test contacts anything off this machine.
 
-use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+// Shared with the workspace's node tests, which use the parts these tests do not.
+#[allow(dead_code)]
+#[path = "common/overpass.rs"]
+mod overpass;
+
+use std::net::TcpListener;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use genmapping::grid::BevGrid;
 use genmapping::osm::overpass::OverpassConfig;
 use genmapping::osm::tile_cache::{CacheLookup, DiskCache};
 use genmapping::osm::{
-    EgoPose, OsmMap, OsmPriorConfig, OsmWay, TileId, TileManager, TileOrigin, TileSourceConfig,
+    EgoPose, OsmMap, OsmPriorConfig, SourceKind, TileId, TileManager, TileOrigin, TileSourceConfig,
     TileState,
 };
+
+use overpass::{Mode, Server};
 
 fn extract_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/osm/helsinki.osm.pbf")
 }
 
-/// What the stand-in server does with the next requests.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Mode {
-    Ok,
-    Sleep(Duration),
-    Status500,
-    Truncated,
-    Html,
-    NotOsm,
-}
-
-struct Server {
-    url: String,
-    mode: Arc<Mutex<Mode>>,
-    requests: Arc<AtomicUsize>,
-    agents: Arc<Mutex<Vec<String>>>,
-}
-
-impl Server {
-    fn set(&self, m: Mode) {
-        *self.mode.lock().unwrap() = m;
-    }
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        match b[i] {
-            b'+' => out.push(b' '),
-            b'%' if i + 2 < b.len() => {
-                let hex = std::str::from_utf8(&b[i + 1..i + 3]).unwrap();
-                out.push(u8::from_str_radix(hex, 16).unwrap());
-                i += 2;
-            }
-            c => out.push(c),
-        }
-        i += 1;
-    }
-    String::from_utf8(out).unwrap()
-}
-
-/// S, W, N, E from `way["highway"](S,W,N,E)` of an Overpass query.
-fn query_bbox(q: &str) -> [f64; 4] {
-    let inner = q
-        .split("way[\"highway\"](")
-        .nth(1)
-        .and_then(|r| r.split(')').next())
-        .unwrap_or_else(|| panic!("no bbox in {q}"));
-    let v: Vec<f64> = inner
-        .split(',')
-        .map(|x| x.trim().parse().unwrap())
-        .collect();
-    [v[0], v[1], v[2], v[3]]
-}
-
-/// The ways with a segment whose lat/lon box overlaps the bbox, and their nodes, as OSM XML
-/// (written here independently of the library's writer).
-fn cut_xml(ways: &[OsmWay], [s, w, n, e]: [f64; 4]) -> String {
-    let mut nodes = std::collections::BTreeMap::new();
-    let mut body = String::new();
-    for way in ways {
-        let hit = way.coords.windows(2).any(|p| {
-            let (la0, la1) = (
-                p[0].lat_deg.min(p[1].lat_deg),
-                p[0].lat_deg.max(p[1].lat_deg),
-            );
-            let (lo0, lo1) = (
-                p[0].lon_deg.min(p[1].lon_deg),
-                p[0].lon_deg.max(p[1].lon_deg),
-            );
-            la1 >= s && la0 <= n && lo1 >= w && lo0 <= e
-        });
-        if !hit {
-            continue;
-        }
-        body.push_str(&format!("<way id=\"{}\">", way.id));
-        for (id, c) in way.node_ids.iter().zip(&way.coords) {
-            nodes.insert(*id, *c);
-            body.push_str(&format!("<nd ref=\"{id}\"/>"));
-        }
-        body.push_str(&format!(
-            "<tag k=\"highway\" v=\"{}\"/></way>\n",
-            way.highway
-        ));
-    }
-    let mut xml = String::from(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<osm version=\"0.6\" generator=\"test\">\n",
-    );
-    for (id, c) in nodes {
-        xml.push_str(&format!(
-            "<node id=\"{id}\" lat=\"{:.7}\" lon=\"{:.7}\"/>\n",
-            c.lat_deg, c.lon_deg
-        ));
-    }
-    xml.push_str(&body);
-    xml.push_str("</osm>\n");
-    xml
-}
-
-fn respond(mut s: TcpStream, status: &str, ctype: &str, body: &[u8]) {
-    let head = format!(
-        "HTTP/1.1 {status}\r\nContent-Type: {ctype}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    let _ = s.write_all(head.as_bytes());
-    let _ = s.write_all(body);
-}
-
-fn handle(mut s: TcpStream, ways: &[OsmWay], mode: Mode, agents: &Mutex<Vec<String>>) {
-    let mut buf = Vec::new();
-    let mut chunk = [0u8; 4096];
-    let head_end = loop {
-        let n = s.read(&mut chunk).unwrap_or(0);
-        if n == 0 {
-            return;
-        }
-        buf.extend_from_slice(&chunk[..n]);
-        if let Some(p) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-            break p + 4;
-        }
-    };
-    let head = String::from_utf8_lossy(&buf[..head_end]).into_owned();
-    let header = |name: &str| {
-        head.lines()
-            .find(|l| l.to_ascii_lowercase().starts_with(&format!("{name}:")))
-            .map(|l| l[name.len() + 1..].trim().to_owned())
-    };
-    let len: usize = header("content-length").map_or(0, |v| v.parse().unwrap());
-    while buf.len() < head_end + len {
-        let n = s.read(&mut chunk).unwrap_or(0);
-        if n == 0 {
-            break;
-        }
-        buf.extend_from_slice(&chunk[..n]);
-    }
-    agents
-        .lock()
-        .unwrap()
-        .push(header("user-agent").unwrap_or_default());
-    let request_line = head.lines().next().unwrap_or_default();
-    let form = if request_line.starts_with("POST") {
-        String::from_utf8_lossy(&buf[head_end..]).into_owned()
-    } else {
-        request_line
-            .split_whitespace()
-            .nth(1)
-            .and_then(|p| p.split_once('?'))
-            .map(|(_, q)| q.to_owned())
-            .unwrap_or_default()
-    };
-    let data = form
-        .split('&')
-        .find_map(|kv| kv.strip_prefix("data="))
-        .map(percent_decode)
-        .unwrap_or_default();
-    match mode {
-        Mode::Ok => {
-            let xml = cut_xml(ways, query_bbox(&data));
-            respond(s, "200 OK", "application/osm3s+xml", xml.as_bytes());
-        }
-        Mode::Sleep(d) => {
-            std::thread::sleep(d);
-            respond(s, "200 OK", "application/osm3s+xml", b"<osm></osm>");
-        }
-        Mode::Status500 => respond(s, "500 Internal Server Error", "text/plain", b"oops"),
-        Mode::Truncated => {
-            let xml = cut_xml(ways, query_bbox(&data));
-            respond(
-                s,
-                "200 OK",
-                "application/osm3s+xml",
-                &xml.as_bytes()[..xml.len() / 2],
-            );
-        }
-        Mode::Html => respond(
-            s,
-            "200 OK",
-            "text/html",
-            b"<html><body><h1>429 Too Many Requests</h1></body></html>",
-        ),
-        Mode::NotOsm => respond(
-            s,
-            "200 OK",
-            "application/xml",
-            b"<?xml version=\"1.0\"?><gpx version=\"1.1\"><trk/></gpx>",
-        ),
-    }
-}
-
 fn start_server() -> Server {
-    let ways = Arc::new(
-        OsmMap::load(extract_path(), &OsmPriorConfig::default().highways)
-            .unwrap()
-            .ways()
-            .to_vec(),
-    );
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!(
-        "http://127.0.0.1:{}/api/interpreter",
-        listener.local_addr().unwrap().port()
-    );
-    let mode = Arc::new(Mutex::new(Mode::Ok));
-    let requests = Arc::new(AtomicUsize::new(0));
-    let agents = Arc::new(Mutex::new(Vec::new()));
-    let (m, r, a) = (mode.clone(), requests.clone(), agents.clone());
-    std::thread::spawn(move || {
-        for s in listener.incoming() {
-            let Ok(s) = s else { continue };
-            r.fetch_add(1, Ordering::SeqCst);
-            let (ways, mode, agents) = (ways.clone(), *m.lock().unwrap(), a.clone());
-            std::thread::spawn(move || handle(s, &ways, mode, &agents));
-        }
-    });
-    Server {
-        url,
-        mode,
-        requests,
-        agents,
-    }
+    Server::start(single().ways().to_vec())
 }
 
 fn online(url: &str, cache: &Path, lookahead_m: f64) -> TileSourceConfig {
@@ -420,6 +206,26 @@ fn faults_are_diagnosed_and_leave_the_cache_intact() {
         );
         assert!(err.contains("15/18655/9484"), "{err}");
         assert_eq!(m.tile_status(a).state, TileState::Present);
+        // The Overpass source's own report names the failure; the cache served tile A.
+        let sources = m.sources();
+        let online = sources
+            .iter()
+            .find(|s| s.kind == SourceKind::Overpass)
+            .unwrap();
+        assert!(online.failures >= 1, "{mode:?}: {online:?}");
+        assert!(
+            online
+                .last_error
+                .as_deref()
+                .unwrap_or_default()
+                .contains("15/18655/9484"),
+            "{online:?}"
+        );
+        let cache = sources
+            .iter()
+            .find(|s| s.kind == SourceKind::Cache)
+            .unwrap();
+        assert_eq!(cache.present, 1, "{cache:?}");
         // Rasters go on from the cached tile, flagged partial.
         let t = m.rasterize(&pose, &grid).unwrap();
         assert!(t.partial);
@@ -432,6 +238,44 @@ fn faults_are_diagnosed_and_leave_the_cache_intact() {
             "{mode:?} changed the cache"
         );
     }
+}
+
+#[test]
+fn a_cache_that_cannot_be_written_is_reported_and_the_tiles_still_serve() {
+    let server = start_server();
+    let grid = BevGrid::default();
+    let pose = EgoPose::new(60.1699, 24.9480, 0.0);
+    let tmp = tempfile::tempdir().unwrap();
+    // A regular file where the cache folder should be: every write fails, as on a full disk.
+    let blocked = tmp.path().join("cache");
+    std::fs::write(&blocked, "not a folder").unwrap();
+    let m = TileManager::new(
+        online(&server.url, &blocked, 0.0),
+        OsmPriorConfig::default(),
+    )
+    .unwrap();
+    assert!(m.wait_for_patch(&pose, &grid, Duration::from_secs(20)));
+    let t = m.rasterize(&pose, &grid).unwrap();
+    assert!(!t.partial, "{:?}", t.missing);
+    assert_eq!(
+        t.raster.data,
+        single().rasterize(&pose, &grid, 5).unwrap().data
+    );
+    let sources = m.sources();
+    let cache = sources
+        .iter()
+        .find(|s| s.kind == SourceKind::Cache)
+        .unwrap();
+    assert!(cache.failures >= 1, "{cache:?}");
+    assert!(
+        cache
+            .last_error
+            .as_deref()
+            .unwrap_or_default()
+            .contains(&blocked.display().to_string()),
+        "{cache:?}"
+    );
+    assert_eq!(std::fs::read(&blocked).unwrap(), b"not a folder");
 }
 
 #[test]

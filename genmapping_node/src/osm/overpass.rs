@@ -103,6 +103,20 @@ pub(crate) struct Fetched {
     pub extract: Extract,
 }
 
+/// Whether `url` may be used as an Overpass endpoint: https, or http to a loopback host (to
+/// any host with `allow_plain_http`); the error says why not.
+pub fn check_url(url: &str, allow_plain_http: bool) -> Result<(), &'static str> {
+    let (scheme, host) = url_host(url).ok_or("not an http(s) URL")?;
+    match scheme.to_ascii_lowercase().as_str() {
+        "https" => Ok(()),
+        "http" if is_loopback(host) || allow_plain_http => Ok(()),
+        "http" => {
+            Err("plain http to a remote host; use https (or allow plain http for a depot server)")
+        }
+        _ => Err("scheme is neither https nor http"),
+    }
+}
+
 impl OverpassClient {
     /// A client for `config`; refuses a URL that is not https (or allowed plain http).
     pub fn new(config: OverpassConfig) -> Result<Self, TileError> {
@@ -110,17 +124,8 @@ impl OverpassClient {
             url: config.url.clone(),
             reason: reason.to_owned(),
         };
-        let (scheme, host) = url_host(&config.url).ok_or_else(|| bad("not an http(s) URL"))?;
-        match scheme.to_ascii_lowercase().as_str() {
-            "https" => {}
-            "http" if is_loopback(host) || config.allow_plain_http => {}
-            "http" => {
-                return Err(bad(
-                    "plain http to a remote host; use https (or allow plain http for a depot server)",
-                ));
-            }
-            _ => return Err(bad("scheme is neither https nor http")),
-        }
+        check_url(&config.url, config.allow_plain_http).map_err(bad)?;
+        let (scheme, _) = url_host(&config.url).ok_or_else(|| bad("not an http(s) URL"))?;
         if config.timeout.is_zero() {
             return Err(bad("the timeout is zero"));
         }

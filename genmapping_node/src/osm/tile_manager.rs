@@ -105,7 +105,8 @@ pub struct TileSourceConfig {
     pub lookahead_m: f64,
     /// Worker threads reading and fetching tiles.
     pub fetch_threads: usize,
-    /// A failed (or missing) tile is tried again when wanted after this long.
+    /// A missing tile is tried again when wanted after this long; a failed one after this long
+    /// doubled for each failed attempt (up to 16 times as long).
     pub retry_failed_after: Duration,
     /// Tiles kept in memory (besides the extract's); far ones that are no longer wanted go first.
     pub max_tiles_in_memory: usize,
@@ -196,6 +197,58 @@ pub struct TiledRaster {
     pub tiles: Vec<TileId>,
     /// Status of those of them that were not present.
     pub missing: Vec<TileStatus>,
+    /// Per cell (raster layout), whether it lies in a tile that was not present; `None` when
+    /// every tile of the patch was.
+    pub unknown: Option<Vec<bool>>,
+}
+
+/// A tile source, as the diagnostics name them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SourceKind {
+    /// The local extract.
+    Extract,
+    /// The local tile folder.
+    TileDir,
+    /// The disk cache.
+    Cache,
+    /// The Overpass API.
+    Overpass,
+}
+
+impl SourceKind {
+    /// The name used in diagnostics and logs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SourceKind::Extract => "extract",
+            SourceKind::TileDir => "tile folder",
+            SourceKind::Cache => "cache",
+            SourceKind::Overpass => "overpass",
+        }
+    }
+}
+
+/// What one configured source has done (for diagnostics).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SourceReport {
+    /// Which source.
+    pub kind: SourceKind,
+    /// Its file, folder or URL.
+    pub location: String,
+    /// Tiles in memory that came from it.
+    pub present: usize,
+    /// Reads or fetches of it that failed.
+    pub failures: u64,
+    /// The last of those failures.
+    pub last_error: Option<String>,
+    /// When it happened.
+    pub last_failure_at: Option<Instant>,
+}
+
+#[derive(Debug, Default, Clone)]
+struct SourceCounters {
+    failures: u64,
+    last_error: Option<String>,
+    last_failure_at: Option<Instant>,
 }
 
 #[derive(Debug)]
@@ -249,6 +302,8 @@ struct Shared {
     state: Mutex<State>,
     cv: Condvar,
     stop: Arc<AtomicBool>,
+    /// Failures per source: tile folder, cache, Overpass.
+    counters: Mutex<[SourceCounters; 3]>,
 }
 
 type UnionKey = Vec<(TileId, usize)>;
@@ -309,7 +364,13 @@ impl Shared {
                     false
                 }
                 Slot::InFlight | Slot::Present(_) => false,
-                Slot::Failed | Slot::Missing => e.settled_at.is_none_or(|t| t.elapsed() >= retry),
+                // A failing source is asked again ever less often (doubling up to 16×), so a
+                // server that is down is not hammered by every frame.
+                Slot::Failed => {
+                    let backoff = retry.saturating_mul(1 << e.attempts.saturating_sub(1).min(4));
+                    e.settled_at.is_none_or(|t| t.elapsed() >= backoff)
+                }
+                Slot::Missing => e.settled_at.is_none_or(|t| t.elapsed() >= retry),
             },
         };
         if requeue {
@@ -326,6 +387,16 @@ impl Shared {
                 st.queue.push_back(tile);
             }
             self.cv.notify_all();
+        }
+    }
+
+    /// Counts a failure of the tile folder (0), the cache (1) or Overpass (2).
+    fn failed(&self, source: usize, error: &str) {
+        let mut c = self.counters.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(c) = c.get_mut(source) {
+            c.failures = c.failures.saturating_add(1);
+            c.last_error = Some(error.to_owned());
+            c.last_failure_at = Some(Instant::now());
         }
     }
 
@@ -351,6 +422,7 @@ impl Shared {
                     }
                     Err(e) => {
                         tracing::warn!(%tile, error = %e, "unusable tile file");
+                        self.failed(0, &e.to_string());
                         notes.push(e.to_string());
                     }
                 }
@@ -371,6 +443,7 @@ impl Shared {
                         // or a change of reader: drop the file and fetch again.
                         Err(e) => {
                             tracing::warn!(%tile, error = %e, "discarding an unreadable cached tile");
+                            self.failed(1, &e.to_string());
                             if let Err(e) = cache.discard(&hit.path) {
                                 notes.push(e.to_string());
                             }
@@ -378,8 +451,16 @@ impl Shared {
                     }
                 }
                 Ok(CacheLookup::Miss) => {}
-                Ok(CacheLookup::Discarded { .. }) => {}
-                Err(e) => notes.push(e.to_string()),
+                Ok(CacheLookup::Discarded { reason, .. }) => {
+                    self.failed(
+                        1,
+                        &format!("tile {tile}: discarded a damaged entry: {reason}"),
+                    );
+                }
+                Err(e) => {
+                    self.failed(1, &e.to_string());
+                    notes.push(e.to_string());
+                }
             }
         }
         if let Some(client) = &self.client {
@@ -391,6 +472,7 @@ impl Shared {
                     {
                         // The tile is still good for this run; only the next run refetches.
                         tracing::warn!(%tile, error = %e, "cannot write the tile cache");
+                        self.failed(1, &e.to_string());
                     }
                     return Ok(TileData {
                         ways: f.extract.ways,
@@ -399,6 +481,7 @@ impl Shared {
                 }
                 Err(e) => {
                     tracing::warn!(%tile, error = %e, "tile fetch failed");
+                    self.failed(2, &e.to_string());
                     notes.push(e.to_string());
                     return Err((TileState::Failed, notes.join("; ")));
                 }
@@ -561,6 +644,7 @@ impl TileManager {
             state: Mutex::new(State::default()),
             cv: Condvar::new(),
             stop: Arc::new(AtomicBool::new(false)),
+            counters: Mutex::new(Default::default()),
         });
         let mut workers = Vec::with_capacity(threads);
         for i in 0..threads {
@@ -753,6 +837,73 @@ impl TileManager {
         s
     }
 
+    /// What each configured source has done, in the order they are asked.
+    pub fn sources(&self) -> Vec<SourceReport> {
+        let sh = &self.shared;
+        let mut present = [0usize; 4];
+        {
+            let st = sh.lock();
+            for e in st.entries.values() {
+                if let Slot::Present(d) = &e.slot {
+                    let k = match d.origin {
+                        TileOrigin::Extract(_) => 0,
+                        TileOrigin::TileDir(_) => 1,
+                        TileOrigin::Cache(_) => 2,
+                        TileOrigin::Online(_) => 3,
+                    };
+                    present[k] += 1;
+                }
+            }
+        }
+        let counters = sh
+            .counters
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        let report = |kind, location: String, k: usize, c: Option<&SourceCounters>| SourceReport {
+            kind,
+            location,
+            present: present[k],
+            failures: c.map_or(0, |c| c.failures),
+            last_error: c.and_then(|c| c.last_error.clone()),
+            last_failure_at: c.and_then(|c| c.last_failure_at),
+        };
+        let mut out = Vec::new();
+        if let Some(p) = &sh.config.extract {
+            out.push(report(
+                SourceKind::Extract,
+                p.display().to_string(),
+                0,
+                None,
+            ));
+        }
+        if let Some(d) = &sh.config.tile_dir {
+            out.push(report(
+                SourceKind::TileDir,
+                d.display().to_string(),
+                1,
+                Some(&counters[0]),
+            ));
+        }
+        if let Some(c) = &sh.cache {
+            out.push(report(
+                SourceKind::Cache,
+                c.root().display().to_string(),
+                2,
+                Some(&counters[1]),
+            ));
+        }
+        if let Some(c) = &sh.client {
+            out.push(report(
+                SourceKind::Overpass,
+                c.config().url.clone(),
+                3,
+                Some(&counters[2]),
+            ));
+        }
+        out
+    }
+
     /// The prior raster around `pose` from the tiles present now (asking for the others);
     /// flagged partial when a tile of the patch is not present. Never waits on a source.
     pub fn rasterize(&self, pose: &EgoPose, grid: &BevGrid) -> Result<TiledRaster, TileError> {
@@ -774,11 +925,16 @@ impl TileManager {
         let raster = map
             .rasterize(pose, grid, self.prior.thickness_cells)
             .map_err(TileError::Raster)?;
+        let unknown = (!missing.is_empty()).then(|| {
+            let gone: HashSet<TileId> = missing.iter().map(|s| s.tile).collect();
+            cells_in_tiles(pose, grid, self.shared.config.zoom, &gone)
+        });
         Ok(TiledRaster {
             raster,
             partial: !missing.is_empty(),
             tiles,
             missing,
+            unknown,
         })
     }
 
@@ -823,6 +979,43 @@ impl Drop for TileManager {
             let _ = h.join();
         }
     }
+}
+
+/// Per cell of `grid` around `pose` (raster layout), whether its centre lies in one of `tiles`.
+///
+/// Tile coordinates are affine in the ego plane to well under a millimetre over a grid's
+/// extent (Mercator's scale changes by ~1e-5 per 60 m), so one Jacobian at the fix maps every
+/// cell centre to its tile.
+fn cells_in_tiles(pose: &EgoPose, grid: &BevGrid, z: u8, tiles: &HashSet<TileId>) -> Vec<bool> {
+    let fix = LatLon::new(pose.lat_deg, pose.lon_deg);
+    let frame = EnuFrame::at(fix);
+    let at = |x: f64, y: f64| {
+        let (e, n) = super::geodesy::ego_to_enu(x, y, pose.yaw_rad);
+        let (lat, lon, _) = frame.to_geodetic(&Vector3::new(e, n, 0.0));
+        tiles::tile_xy(LatLon::new(lat, lon), z)
+    };
+    // Central differences over ±10 m.
+    let (t0, px, mx, py, my) = (
+        at(0.0, 0.0),
+        at(10.0, 0.0),
+        at(-10.0, 0.0),
+        at(0.0, 10.0),
+        at(0.0, -10.0),
+    );
+    let dx = ((px.0 - mx.0) / 20.0, (px.1 - mx.1) / 20.0);
+    let dy = ((py.0 - my.0) / 20.0, (py.1 - my.1) / 20.0);
+    let n = i64::from(tiles::tiles_per_axis(z));
+    let mut out = Vec::with_capacity(grid.len());
+    for r in 0..grid.rows {
+        for c in 0..grid.cols {
+            let (x, y) = grid.cell_center(r, c);
+            let tx = (t0.0 + dx.0 * x + dy.0 * y).floor() as i64;
+            let ty = (t0.1 + dx.1 * x + dy.1 * y).floor() as i64;
+            let tile = TileId::new(z, tx.rem_euclid(n) as u32, ty.clamp(0, n - 1) as u32);
+            out.push(tile.is_some_and(|t| tiles.contains(&t)));
+        }
+    }
+    out
 }
 
 /// Cuts the extract's ways into tiles and notes the tile range its bounding box spans.
@@ -906,5 +1099,107 @@ mod tests {
         }
         assert_eq!(touched.len(), 4);
         assert_eq!(m.summary().present, 4);
+    }
+
+    /// A tile folder holding the Helsinki extract's tiles except `skip`.
+    fn folder_without(dir: &std::path::Path, skip: TileId) -> OsmMap {
+        let path = PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../params/osm/helsinki.osm.pbf"
+        ));
+        let map = OsmMap::load(&path, &OsmPriorConfig::default().highways).unwrap();
+        for (t, ways) in tiles::cut_into_tiles(map.ways(), 15, 100_000).unwrap() {
+            if t == skip {
+                continue;
+            }
+            let file = dir.join(format!("{}/{}/{}.osm", t.z, t.x, t.y));
+            std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+            std::fs::write(&file, tiles::ways_to_osm_xml(&ways)).unwrap();
+        }
+        map
+    }
+
+    #[test]
+    fn cells_of_a_missing_tile_are_unknown_and_only_those() {
+        let tmp = tempfile::tempdir().unwrap();
+        // Next to the corner where four tiles meet (see the test above), heading north-east.
+        let pose = EgoPose::new(60.16886, 24.94993, 0.9);
+        let gone = TileId::containing(LatLon::new(60.1692, 24.9490), 15);
+        folder_without(tmp.path(), gone);
+        let m = TileManager::new(
+            TileSourceConfig {
+                tile_dir: Some(tmp.path().to_path_buf()),
+                ..TileSourceConfig::default()
+            },
+            OsmPriorConfig::default(),
+        )
+        .unwrap();
+        let grid = BevGrid::default();
+        assert!(m.wait_for_patch(&pose, &grid, Duration::from_secs(20)));
+        let t = m.rasterize(&pose, &grid).unwrap();
+        assert!(t.partial);
+        assert_eq!(t.missing.iter().map(|s| s.tile).collect::<Vec<_>>(), [gone]);
+        assert_eq!(t.missing[0].state, TileState::Missing);
+        let unknown = t.unknown.expect("a partial raster has its unknown cells");
+        // Every cell's own geodetic position, exactly, against the mask.
+        let frame = EnuFrame::at(LatLon::new(pose.lat_deg, pose.lon_deg));
+        let mut inside = 0;
+        for r in 0..grid.rows {
+            for c in 0..grid.cols {
+                let (x, y) = grid.cell_center(r, c);
+                let (e, n) = super::super::geodesy::ego_to_enu(x, y, pose.yaw_rad);
+                let (lat, lon, _) = frame.to_geodetic(&Vector3::new(e, n, 0.0));
+                let want = TileId::containing(LatLon::new(lat, lon), 15) == gone;
+                assert_eq!(unknown[r * grid.cols + c], want, "cell ({r}, {c})");
+                inside += usize::from(want);
+            }
+        }
+        assert!(
+            inside > 1000 && inside < grid.len() / 2,
+            "{inside} cells in the tile"
+        );
+    }
+
+    #[test]
+    fn a_failing_source_is_asked_ever_less_often() {
+        let tmp = tempfile::tempdir().unwrap();
+        let tile = TileId::containing(LatLon::new(60.17, 24.94), 15);
+        let file = tmp.path().join(format!("15/{}/{}.osm", tile.x, tile.y));
+        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+        std::fs::write(&file, "<osm><way id=").unwrap();
+        let retry = Duration::from_millis(40);
+        let m = TileManager::new(
+            TileSourceConfig {
+                tile_dir: Some(tmp.path().to_path_buf()),
+                retry_failed_after: retry,
+                ..TileSourceConfig::default()
+            },
+            OsmPriorConfig::default(),
+        )
+        .unwrap();
+        // Asked for every 5 ms for 600 ms: a fixed 40 ms wait would try it about 15 times;
+        // waits of 40, 80, 160, 320 ms give at most 5 tries.
+        let end = Instant::now() + Duration::from_millis(600);
+        while Instant::now() < end {
+            m.request(&[tile]);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(m.wait_for(&[tile], Duration::from_secs(5)));
+        let s = m.tile_status(tile);
+        assert_eq!(s.state, TileState::Failed);
+        // One more try may start while waiting for the last to settle.
+        assert!((2..=6).contains(&s.attempts), "{} attempts", s.attempts);
+        let folder = &m.sources()[0];
+        assert_eq!(folder.kind, SourceKind::TileDir);
+        assert_eq!(u64::from(s.attempts), folder.failures);
+        assert!(
+            folder
+                .last_error
+                .as_deref()
+                .unwrap_or_default()
+                .contains(&file.display().to_string()),
+            "{:?}",
+            folder.last_error
+        );
     }
 }

@@ -24,7 +24,16 @@ genmapping_node:
     ipm:
       plane_height: 0.0             # ground plane z in base_link, metres
     osm:
-      map_file: ""                  # .osm.pbf or .osm ("" = no prior)
+      # Sources of the prior, asked in this order; all off by default. A source answers only
+      # inside its coverage (the extract's bounds, the tiles in the folder).
+      map_file: ""                  # .osm.pbf or .osm, e.g. params/osm/helsinki.osm.pbf
+      tiles_dir: ""                 # <dir>/<z>/<x>/<y>.osm as `genmapping osm-tiles` writes
+      overpass_url: ""              # e.g. https://overpass-api.de/api/interpreter (opt-in)
+      allow_http: false             # plain http to a non-loopback overpass_url
+      cache_dir: ""                 # "" = $XDG_CACHE_HOME/genmapping (~/.cache/genmapping)
+      zoom: 15                      # slippy tile zoom, 12..17
+      timeout: 30.0                 # seconds per Overpass request
+      prefetch_ahead: 300.0         # metres ahead of the car fetched before it gets there
       highways: [motorway, trunk, primary, secondary, tertiary, unclassified, residential,
                  living_street, service, road, motorway_link, trunk_link, primary_link,
                  secondary_link, tertiary_link]
@@ -39,6 +48,7 @@ genmapping_node:
       weights: ""                   # "" = the embedded lite weights
     publish:
       debug_ipm: true
+      debug_osm_prior: true         # ~/debug/osm_prior, with an OSM source
     dds:
       interfaces: []                # [] = all interfaces; tests use [lo]
     use_sim_time: false

@@ -34,6 +34,16 @@ pub use crate::osm::DEFAULT_HIGHWAYS;
 /// Largest OSM line thickness accepted, in cells; beyond it the prior is a blob, not a road.
 pub const MAX_THICKNESS_CELLS: i64 = 50;
 
+/// Tile zoom levels accepted for `osm.zoom`: below 12 one Overpass answer covers a city
+/// (~10 km a side), above 17 a grid needs dozens of tiles (~300 m a side).
+pub const OSM_ZOOMS: std::ops::RangeInclusive<i64> = 12..=17;
+
+/// Longest `osm.timeout` accepted, seconds.
+pub const MAX_OSM_TIMEOUT_S: f64 = 600.0;
+
+/// Longest `osm.prefetch_ahead` accepted, metres.
+pub const MAX_PREFETCH_AHEAD_M: f64 = 5000.0;
+
 /// How camera images arrive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ImageTransport {
@@ -140,8 +150,22 @@ pub struct IpmParams {
 /// OSM prior (`osm.*`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct OsmParams {
-    /// Extract to draw the prior from; `None` (parameter `""`): no prior.
+    /// Extract to draw the prior from; `None` (parameter `""`): none.
     pub map_file: Option<PathBuf>,
+    /// Slippy tile folder (`<dir>/<z>/<x>/<y>.osm[.pbf]`); `None` (parameter `""`): off.
+    pub tiles_dir: Option<PathBuf>,
+    /// Overpass API endpoint for tiles no local source has; `None` (parameter `""`): off.
+    pub overpass_url: Option<String>,
+    /// Allow plain http to a non-loopback `overpass_url`.
+    pub allow_http: bool,
+    /// Tile cache folder; `None` (parameter `""`): `$XDG_CACHE_HOME/genmapping`.
+    pub cache_dir: Option<PathBuf>,
+    /// Zoom level of the tiles.
+    pub zoom: u8,
+    /// Limit of one tile request, seconds.
+    pub timeout: f64,
+    /// Tiles this far ahead of the car are fetched before it gets there, metres.
+    pub prefetch_ahead: f64,
     /// `highway` values drawn.
     pub highways: Vec<String>,
     /// Line thickness in cells.
@@ -200,6 +224,21 @@ pub struct ModelParams {
 pub struct PublishParams {
     /// Publish `~/debug/ipm`.
     pub debug_ipm: bool,
+    /// Publish `~/debug/osm_prior` (with an OSM source).
+    pub debug_osm_prior: bool,
+}
+
+impl OsmParams {
+    /// Whether any source of the prior is configured.
+    pub fn has_source(&self) -> bool {
+        self.map_file.is_some() || self.uses_tiles()
+    }
+
+    /// Whether the prior comes from tiles (a tile folder, a cache set by name, or Overpass)
+    /// rather than from one extract alone.
+    pub fn uses_tiles(&self) -> bool {
+        self.tiles_dir.is_some() || self.overpass_url.is_some() || self.cache_dir.is_some()
+    }
 }
 
 /// DDS participant (`dds.*`).
@@ -266,6 +305,13 @@ impl Default for NodeParams {
             ipm: IpmParams { plane_height: 0.0 },
             osm: OsmParams {
                 map_file: None,
+                tiles_dir: None,
+                overpass_url: None,
+                allow_http: false,
+                cache_dir: None,
+                zoom: crate::osm::tiles::DEFAULT_ZOOM,
+                timeout: 30.0,
+                prefetch_ahead: 300.0,
                 highways: DEFAULT_HIGHWAYS.iter().map(|s| s.to_string()).collect(),
                 thickness_cells: 5,
             },
@@ -280,7 +326,10 @@ impl Default for NodeParams {
                 config: ModelConfig::Lite,
                 weights: None,
             },
-            publish: PublishParams { debug_ipm: true },
+            publish: PublishParams {
+                debug_ipm: true,
+                debug_osm_prior: true,
+            },
             dds: DdsParams {
                 interfaces: Vec::new(),
             },
@@ -456,8 +505,50 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
     (
         "osm.map_file",
         ParamType::String,
-        "OpenStreetMap extract (.osm.pbf or .osm) for the prior (\"\" = no prior)",
+        "OpenStreetMap extract (.osm.pbf or .osm) for the prior, asked first (\"\" = none)",
         "path or \"\"",
+    ),
+    (
+        "osm.tiles_dir",
+        ParamType::String,
+        "Slippy tile folder <z>/<x>/<y>.osm[.pbf] (genmapping osm-tiles), asked after the extract (\"\" = off)",
+        "path or \"\"",
+    ),
+    (
+        "osm.overpass_url",
+        ParamType::String,
+        "Overpass API endpoint for tiles no local source has, cached on disk (\"\" = off)",
+        "\"\", https://…, or http:// to a loopback host (any host with osm.allow_http)",
+    ),
+    (
+        "osm.allow_http",
+        ParamType::Bool,
+        "Allow plain http to a non-loopback osm.overpass_url (a depot server)",
+        "",
+    ),
+    (
+        "osm.cache_dir",
+        ParamType::String,
+        "Tile cache folder (\"\" = $XDG_CACHE_HOME/genmapping, else ~/.cache/genmapping)",
+        "path or \"\"",
+    ),
+    (
+        "osm.zoom",
+        ParamType::Integer,
+        "Zoom level of the slippy tiles",
+        "12 to 17",
+    ),
+    (
+        "osm.timeout",
+        ParamType::Double,
+        "Limit of one Overpass request, seconds",
+        "finite, > 0, at most 600",
+    ),
+    (
+        "osm.prefetch_ahead",
+        ParamType::Double,
+        "Tiles this far ahead along the heading are fetched before the car gets there, metres",
+        "finite, >= 0, at most 5000",
     ),
     (
         "osm.highways",
@@ -505,6 +596,12 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
         "publish.debug_ipm",
         ParamType::Bool,
         "Publish the IPM image on ~/debug/ipm",
+        "",
+    ),
+    (
+        "publish.debug_osm_prior",
+        ParamType::Bool,
+        "Publish the rasterized OSM prior on ~/debug/osm_prior (with an OSM source)",
         "",
     ),
     (
@@ -914,8 +1011,48 @@ impl NodeParams {
             ),
         };
 
+        let allow_http = r.bool("osm.allow_http").unwrap_or(d.osm.allow_http);
+        let overpass_url = match r.string("osm.overpass_url") {
+            Some(u) if u.is_empty() => None,
+            Some(u) => match crate::osm::overpass::check_url(&u, allow_http) {
+                Ok(()) => Some(u),
+                Err(reason) => {
+                    r.invalid("osm.overpass_url", ParamValue::String(u), reason);
+                    d.osm.overpass_url.clone()
+                }
+            },
+            None => d.osm.overpass_url.clone(),
+        };
         let osm = OsmParams {
             map_file: r.path("osm.map_file", &d.osm.map_file),
+            tiles_dir: r.path("osm.tiles_dir", &d.osm.tiles_dir),
+            overpass_url,
+            allow_http,
+            cache_dir: r.path("osm.cache_dir", &d.osm.cache_dir),
+            zoom: match r.int("osm.zoom") {
+                Some(z) if OSM_ZOOMS.contains(&z) => z as u8,
+                Some(z) => {
+                    r.invalid(
+                        "osm.zoom",
+                        ParamValue::Integer(z),
+                        format!("must be {} to {}", OSM_ZOOMS.start(), OSM_ZOOMS.end()),
+                    );
+                    d.osm.zoom
+                }
+                None => d.osm.zoom,
+            },
+            timeout: r.checked_double(
+                "osm.timeout",
+                d.osm.timeout,
+                |x| x > 0.0 && x <= MAX_OSM_TIMEOUT_S,
+                "must be finite, > 0 and at most 600 s",
+            ),
+            prefetch_ahead: r.checked_double(
+                "osm.prefetch_ahead",
+                d.osm.prefetch_ahead,
+                |x| (0.0..=MAX_PREFETCH_AHEAD_M).contains(&x),
+                "must be finite, >= 0 and at most 5000 m",
+            ),
             highways: r.names("osm.highways", &d.osm.highways, false),
             thickness_cells: match r.int("osm.thickness_cells") {
                 Some(t) if (1..=MAX_THICKNESS_CELLS).contains(&t) => t as u32,
@@ -972,6 +1109,9 @@ impl NodeParams {
 
         let publish = PublishParams {
             debug_ipm: r.bool("publish.debug_ipm").unwrap_or(d.publish.debug_ipm),
+            debug_osm_prior: r
+                .bool("publish.debug_osm_prior")
+                .unwrap_or(d.publish.debug_osm_prior),
         };
         let dds = DdsParams {
             interfaces: r.names("dds.interfaces", &d.dds.interfaces, true),
@@ -1042,6 +1182,19 @@ impl NodeParams {
                 ParamValue::Double(self.ipm.plane_height),
             ),
             ("osm.map_file", path(&self.osm.map_file)),
+            ("osm.tiles_dir", path(&self.osm.tiles_dir)),
+            (
+                "osm.overpass_url",
+                s(self.osm.overpass_url.as_deref().unwrap_or_default()),
+            ),
+            ("osm.allow_http", ParamValue::Bool(self.osm.allow_http)),
+            ("osm.cache_dir", path(&self.osm.cache_dir)),
+            ("osm.zoom", ParamValue::Integer(i64::from(self.osm.zoom))),
+            ("osm.timeout", ParamValue::Double(self.osm.timeout)),
+            (
+                "osm.prefetch_ahead",
+                ParamValue::Double(self.osm.prefetch_ahead),
+            ),
             ("osm.highways", list(&self.osm.highways)),
             (
                 "osm.thickness_cells",
@@ -1061,6 +1214,10 @@ impl NodeParams {
             (
                 "publish.debug_ipm",
                 ParamValue::Bool(self.publish.debug_ipm),
+            ),
+            (
+                "publish.debug_osm_prior",
+                ParamValue::Bool(self.publish.debug_osm_prior),
             ),
             ("dds.interfaces", list(&self.dds.interfaces)),
             ("use_sim_time", ParamValue::Bool(self.use_sim_time)),

@@ -45,6 +45,77 @@ fn shipped_file_is_the_defaults_and_has_every_parameter() {
 }
 
 #[test]
+fn the_online_params_file_turns_on_overpass_and_the_cache_only() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params");
+    let base = ParamsFile::load(dir.join("genmapping.yaml")).unwrap();
+    let online = ParamsFile::load(dir.join("genmapping_online.yaml")).unwrap();
+    let mut values = base.values_for("/genmapping_node");
+    values.extend(online.values_for("/genmapping_node"));
+    let p = NodeParams::from_values(&values).unwrap();
+    let url = p.osm.overpass_url.clone().unwrap();
+    assert!(url.starts_with("https://"), "{url}");
+    assert!(p.osm.uses_tiles());
+    let mut want = NodeParams::default();
+    want.osm.overpass_url = Some(url);
+    assert_eq!(p, want, "only the online source differs from the defaults");
+}
+
+#[test]
+fn osm_source_parameters_are_checked() {
+    let bad = [
+        (
+            "osm.overpass_url",
+            s("ftp://example.org/api"),
+            "neither https nor http",
+        ),
+        (
+            "osm.overpass_url",
+            s("http://overpass.example.org/api"),
+            "plain http",
+        ),
+        ("osm.overpass_url", s("not a url"), "not an http(s) URL"),
+        ("osm.zoom", ParamValue::Integer(11), "12 to 17"),
+        ("osm.zoom", ParamValue::Integer(18), "12 to 17"),
+        ("osm.timeout", ParamValue::Double(0.0), "> 0"),
+        ("osm.timeout", ParamValue::Double(1e9), "at most 600"),
+        ("osm.prefetch_ahead", ParamValue::Double(-1.0), ">= 0"),
+        ("osm.prefetch_ahead", ParamValue::Double(f64::NAN), "finite"),
+    ];
+    for (key, value, reason) in bad {
+        let e = NodeParams::from_values(&map(&[(key, value.clone())])).unwrap_err();
+        let text = e.to_string();
+        assert!(
+            text.contains(key) && text.contains(reason),
+            "{key} {value}: {text}"
+        );
+    }
+    // Loopback http is a test server; any host with allow_http is a depot server.
+    let p = NodeParams::from_values(&map(&[(
+        "osm.overpass_url",
+        s("http://127.0.0.1:8080/api/interpreter"),
+    )]))
+    .unwrap();
+    assert!(p.osm.uses_tiles() && p.osm.has_source());
+    let p = NodeParams::from_values(&map(&[
+        ("osm.overpass_url", s("http://depot.lan/api/interpreter")),
+        ("osm.allow_http", ParamValue::Bool(true)),
+    ]))
+    .unwrap();
+    assert_eq!(
+        p.osm.overpass_url.as_deref(),
+        Some("http://depot.lan/api/interpreter")
+    );
+    // "" is off for the folder and the server, the default folder for the cache.
+    let p = NodeParams::from_values(&map(&[
+        ("osm.tiles_dir", s("")),
+        ("osm.overpass_url", s("")),
+        ("osm.cache_dir", s("")),
+    ]))
+    .unwrap();
+    assert!(!p.osm.has_source());
+}
+
+#[test]
 fn defaults_are_the_documented_values() {
     let p = NodeParams::default();
     assert_eq!(
@@ -244,6 +315,26 @@ fn every_bad_value_names_its_key() {
         ("ipm.plane_height", V::Double(f64::INFINITY), "finite"),
         ("ipm.plane_height", V::Bool(false), "expected double"),
         ("osm.map_file", V::StringArray(vec![]), "expected string"),
+        ("osm.tiles_dir", V::Integer(1), "expected string"),
+        (
+            "osm.overpass_url",
+            s("ftp://example.org/api"),
+            "neither https nor http",
+        ),
+        (
+            "osm.overpass_url",
+            s("http://overpass.example.org/api/interpreter"),
+            "plain http to a remote host",
+        ),
+        ("osm.overpass_url", V::Bool(true), "expected string"),
+        ("osm.allow_http", s("yes"), "expected bool"),
+        ("osm.cache_dir", V::Double(1.0), "expected string"),
+        ("osm.zoom", V::Integer(11), "12 to 17"),
+        ("osm.zoom", V::Double(15.0), "expected integer"),
+        ("osm.timeout", V::Double(0.0), "> 0"),
+        ("osm.timeout", V::Double(601.0), "at most 600"),
+        ("osm.prefetch_ahead", V::Double(-1.0), ">= 0"),
+        ("osm.prefetch_ahead", V::Double(1e6), "at most 5000"),
         ("osm.highways", strs(&[]), "empty"),
         (
             "osm.highways",
@@ -265,6 +356,7 @@ fn every_bad_value_names_its_key() {
         ("model.weights", V::Bool(true), "expected string"),
         ("publish.debug_ipm", s("true"), "expected bool"),
         ("publish.debug_ipm", V::Integer(1), "expected bool"),
+        ("publish.debug_osm_prior", s("false"), "expected bool"),
         ("dds.interfaces", strs(&["lo", "lo"]), "more than once"),
         ("dds.interfaces", s("lo"), "expected string[]"),
         ("use_sim_time", V::Integer(0), "expected bool"),

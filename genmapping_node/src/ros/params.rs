@@ -40,11 +40,12 @@ pub fn from_ros(v: &ParameterValue) -> Option<ParamValue> {
 }
 
 /// Parameters whose change takes effect while running; the others need a restart.
-pub const LIVE_PARAMS: [&str; 4] = [
+pub const LIVE_PARAMS: [&str; 5] = [
     "sync.slop",
     "sync.camera_timeout",
     "heading.min_course_distance",
     "publish.debug_ipm",
+    "publish.debug_osm_prior",
 ];
 
 /// Checks `key := value` against the current configuration.

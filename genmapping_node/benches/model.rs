@@ -92,7 +92,7 @@ fn model(c: &mut Criterion) {
     let mut pipeline = Pipeline::with_model(
         Box::new(model),
         PipelineConfig {
-            osm: Some(osm),
+            osm: Some(osm.into()),
             vectorize: VectorizeConfig::default(),
         },
     );

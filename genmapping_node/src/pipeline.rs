@@ -2,7 +2,7 @@
 //! node, replay, the demo and evaluation (DESIGN.md), so that what a test computes offline is
 //! what the node publishes.
 //!
-//! One frame: the OSM prior around the fix (when a map, a fix and a heading are there), the
+//! One frame: the OSM prior around the fix (when a source, a fix and a heading are there), the
 //! network's prediction (its IPM included), per-cell argmax over the four classes (background
 //! where no camera sees), and the vectorized elements with their confidences.
 
@@ -14,7 +14,7 @@ use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::{IpmImage, RgbView};
 use crate::model::MapModel;
-use crate::osm::{EgoPose, LatLon, OsmPrior, OsmRaster};
+use crate::osm::{Coverage, EgoPose, LatLon, OsmRaster, PriorSource};
 use crate::params::ModelParams;
 use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
 
@@ -109,8 +109,10 @@ pub enum PriorState {
         road_cells: usize,
         /// Ways found near the fix.
         ways_near: usize,
+        /// Whether every tile of the patch was there.
+        coverage: Coverage,
     },
-    /// No OSM map is configured.
+    /// No OSM source is configured.
     NoMap,
     /// No usable GPS fix.
     NoFix,
@@ -126,14 +128,41 @@ impl PriorState {
         matches!(self, PriorState::Used { .. })
     }
 
+    /// `complete`, `partial` or `absent`: what the frame's diagnostics say of its prior.
+    pub fn completeness(&self) -> &'static str {
+        match self {
+            PriorState::Used {
+                coverage: Coverage::Complete,
+                ..
+            } => "complete",
+            PriorState::Used { .. } => "partial",
+            _ => "absent",
+        }
+    }
+
     /// A short description for diagnostics.
     pub fn describe(&self) -> String {
         match self {
             PriorState::Used {
                 road_cells,
                 ways_near,
+                coverage: Coverage::Complete,
             } => format!("prior drawn: {road_cells} road cells from {ways_near} ways"),
-            PriorState::NoMap => "no OSM map configured (osm.map_file): empty prior".into(),
+            PriorState::Used {
+                road_cells,
+                ways_near,
+                coverage:
+                    Coverage::Partial {
+                        missing_tiles,
+                        tiles,
+                    },
+            } => format!(
+                "partial prior: {road_cells} road cells from {ways_near} ways, \
+                 {missing_tiles} of {tiles} tiles not there yet"
+            ),
+            PriorState::NoMap => "no OSM source configured (osm.map_file, osm.tiles_dir, \
+                 osm.overpass_url): empty prior"
+                .into(),
             PriorState::NoFix => "no GPS fix: empty prior".into(),
             PriorState::NoHeading => {
                 "no heading yet (no heading-frame TF, GPS has not moved far enough): empty prior"
@@ -180,6 +209,8 @@ pub struct MapOutput {
     pub prior: PriorState,
     /// The OSM raster the network saw (grid layout, 0–255), when the prior was used.
     pub prior_raster: Option<Vec<u8>>,
+    /// Cells of the prior in tiles that were not there (grid layout), when it was partial.
+    pub prior_unknown: Option<Vec<bool>>,
     /// Cameras of the rig with no image in this frame, by name.
     pub missing_cameras: Vec<String>,
     /// Per-stage times.
@@ -204,8 +235,8 @@ impl MapOutput {
 /// Settings of the pipeline besides the model.
 #[derive(Debug, Clone, Default)]
 pub struct PipelineConfig {
-    /// The OSM prior's map; `None`: no prior.
-    pub osm: Option<OsmPrior>,
+    /// Where the OSM prior comes from; `None`: no prior.
+    pub osm: Option<PriorSource>,
     /// The vectorizer's settings.
     pub vectorize: VectorizeConfig,
 }
@@ -309,14 +340,19 @@ impl Pipeline {
         self.model.set_grid(grid, plane_height);
     }
 
-    /// Replaces the OSM prior's map (`None`: no prior).
-    pub fn set_osm(&mut self, osm: Option<OsmPrior>) {
+    /// Replaces the OSM prior's source (`None`: no prior).
+    pub fn set_osm(&mut self, osm: Option<PriorSource>) {
         self.config.osm = osm;
     }
 
-    /// Whether an OSM map is loaded.
+    /// Whether an OSM source is set up.
     pub fn has_osm(&self) -> bool {
         self.config.osm.is_some()
+    }
+
+    /// The OSM prior's source, if any.
+    pub fn osm(&self) -> Option<&PriorSource> {
+        self.config.osm.as_ref()
     }
 
     /// Frames run so far.
@@ -324,27 +360,32 @@ impl Pipeline {
         self.frames
     }
 
-    /// The OSM raster for a frame, and what became of it.
-    fn prior(&self, frame: &Frame<'_>, grid: &BevGrid) -> (Option<OsmRaster>, PriorState) {
+    /// The OSM raster for a frame, the cells it could not know, and what became of it.
+    fn prior(
+        &self,
+        frame: &Frame<'_>,
+        grid: &BevGrid,
+    ) -> (Option<OsmRaster>, Option<Vec<bool>>, PriorState) {
         let Some(osm) = &self.config.osm else {
-            return (None, PriorState::NoMap);
+            return (None, None, PriorState::NoMap);
         };
         let Some(fix) = frame.fix else {
-            return (None, PriorState::NoFix);
+            return (None, None, PriorState::NoFix);
         };
         let Some(yaw) = frame.yaw else {
-            return (None, PriorState::NoHeading);
+            return (None, None, PriorState::NoHeading);
         };
         let pose = EgoPose::new(fix.lat_deg, fix.lon_deg, yaw);
         match osm.rasterize(&pose, grid) {
             Ok(r) => {
                 let state = PriorState::Used {
-                    road_cells: r.road_cells(),
-                    ways_near: r.ways_near,
+                    road_cells: r.raster.road_cells(),
+                    ways_near: r.raster.ways_near,
+                    coverage: r.coverage,
                 };
-                (Some(r), state)
+                (Some(r.raster), r.unknown, state)
             }
-            Err(e) => (None, PriorState::Failed(e.to_string())),
+            Err(e) => (None, None, PriorState::Failed(e.to_string())),
         }
     }
 
@@ -362,7 +403,7 @@ impl Pipeline {
         }
         let grid = self.model.grid();
         let t = Instant::now();
-        let (raster, prior) = self.prior(frame, &grid);
+        let (raster, prior_unknown, prior) = self.prior(frame, &grid);
         let osm_ms = ms(t);
 
         let t = Instant::now();
@@ -405,6 +446,7 @@ impl Pipeline {
             ipm: pred.ipm,
             prior,
             prior_raster: raster.map(|r| r.data),
+            prior_unknown,
             missing_cameras,
             times: StageTimes {
                 osm_ms,

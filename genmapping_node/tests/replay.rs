@@ -293,6 +293,8 @@ fn the_demo_runs_on_nothing_but_the_repository() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("demo.json")).unwrap()).unwrap();
     assert_eq!(json["frames"], 3);
+    // The first frame's heading comes just after its images; it still has its prior.
+    assert_eq!(json["frames_without_prior"], 0);
     let miou = json["scores"]["miou"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&miou), "mIoU {miou}");
     assert!(json["latency_ms"]["median"].as_f64().unwrap() > 0.0);
@@ -309,6 +311,12 @@ fn the_demo_runs_on_nothing_but_the_repository() {
             .message_count,
         3
     );
+    assert_eq!(
+        map.topic("/genmapping_node/debug/osm_prior")
+            .unwrap()
+            .message_count,
+        3
+    );
     assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 3);
 
     // A folder with something else in it is not the demo's to empty.
@@ -318,4 +326,77 @@ fn the_demo_runs_on_nothing_but_the_repository() {
     let out = genmapping(&[os("demo"), os("--out"), other.as_os_str()]);
     assert!(!out.status.success());
     assert!(other.join("notes.txt").exists());
+}
+
+#[test]
+fn replay_from_tiles_gives_the_extracts_grids_and_every_frame_its_prior() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, bag) = drive(tmp.path());
+    let weights = untrained_weights(tmp.path());
+    let tiles = tmp.path().join("tiles");
+    let out = genmapping(&[
+        os("osm-tiles"),
+        os("--map"),
+        data.join("osm.osm").as_os_str(),
+        os("--out"),
+        tiles.as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "osm-tiles: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let replay = |name: &str, source: &[&std::ffi::OsStr]| {
+        let out_bag = tmp.path().join(name);
+        let mut args = vec![
+            os("replay"),
+            bag.as_os_str(),
+            os("--out"),
+            out_bag.as_os_str(),
+            os("--weights"),
+            weights.as_os_str(),
+            os("--fast"),
+        ];
+        args.extend_from_slice(source);
+        let out = genmapping(&args);
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "replay {name}: {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        // The first frame's heading comes just after its images: it waits for it.
+        assert!(!stdout.contains("without the OSM prior"), "{stdout}");
+        Bag::open(&out_bag).unwrap()
+    };
+    let osm_file = data.join("osm.osm");
+    let from_extract = replay("map_from_extract", &[os("--osm"), osm_file.as_os_str()]);
+    let from_tiles = replay("map_from_tiles", &[os("--osm-tiles"), tiles.as_os_str()]);
+    for topic in [
+        "/genmapping_node/debug/osm_prior",
+        "/genmapping_node/map/divider",
+        "/genmapping_node/map/ped_crossing",
+        "/genmapping_node/map/boundary",
+    ] {
+        let read = |b: &Bag| -> Vec<OccupancyGrid> {
+            b.typed::<OccupancyGrid>(topic)
+                .unwrap()
+                .map(|m| m.unwrap().message)
+                .collect()
+        };
+        let (a, t) = (read(&from_extract), read(&from_tiles));
+        assert_eq!(a.len(), FRAMES, "{topic}");
+        assert_eq!(
+            a, t,
+            "{topic}: the grids from tiles differ from the extract's"
+        );
+        if topic.ends_with("osm_prior") {
+            for g in &a {
+                assert!(!g.data.contains(&-1), "unknown cells in a complete prior");
+                let road = g.data.iter().filter(|&&v| v == 100).count();
+                assert!(road > 100, "{road} road cells");
+                assert!(g.data.iter().all(|&v| v == 0 || v == 100));
+            }
+        }
+    }
 }

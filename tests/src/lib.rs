@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 pub mod msgdef;
 pub mod netns;
 pub mod node;
+// The Overpass stand-in is shared with the library's own tile tests.
+#[path = "../../genmapping_node/tests/common/overpass.rs"]
+pub mod overpass;
 pub mod registry;
 pub mod schema;
 

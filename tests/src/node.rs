@@ -206,6 +206,7 @@ pub fn offline_jobs(bag: &Path, params: &NodeParams) -> Vec<Job> {
                 ing.image_msg(i, ImageMsg::Raw(&msg), now)
             };
             jobs.extend(r.expect("bag images are well-formed"));
+            continue;
         } else if let Some(i) = topics.iter().position(|(_, info)| info == topic) {
             let msg: CameraInfo = m.decode().expect("camera_info");
             ing.camera_info(i, &msg, now)
@@ -217,7 +218,10 @@ pub fn offline_jobs(bag: &Path, params: &NodeParams) -> Vec<Job> {
             let msg: NavSatFix = m.decode().expect("fix");
             ing.fix(&msg, now);
         }
+        // As the node: a frame that waited for its heading goes out once it has it.
+        jobs.extend(ing.poll(now));
     }
+    jobs.extend(ing.flush());
     jobs
 }
 
@@ -238,7 +242,7 @@ pub fn pipeline(params: &NodeParams) -> Pipeline {
         params.grid.bev_grid().expect("grid"),
         params.ipm.plane_height,
         PipelineConfig {
-            osm,
+            osm: osm.map(Into::into),
             vectorize: VectorizeConfig::default(),
         },
     )

@@ -93,9 +93,14 @@ fn rviz_config_parses_and_shows_the_node_topics_transient_local() {
             .collect()
     };
     let maps = topic_of("rviz_default_plugins/Map");
-    for class in ["divider", "ped_crossing", "boundary"] {
+    for topic in [
+        "map/divider",
+        "map/ped_crossing",
+        "map/boundary",
+        "debug/osm_prior",
+    ] {
         let want = (
-            format!("/genmapping_node/map/{class}"),
+            format!("/genmapping_node/{topic}"),
             "Transient Local".to_string(),
         );
         assert!(maps.contains(&want), "{want:?} not in {maps:?}");

@@ -152,7 +152,7 @@ pub fn evaluate(
         ),
         _ => None,
     };
-    pipeline.set_osm(prior);
+    pipeline.set_osm(prior.map(Into::into));
     let fog = opts
         .corruption
         .is_some_and(|c| c.kind == crate::sim::CorruptionKind::Fog);

@@ -1,7 +1,8 @@
 //! OpenStreetMap prior: extracts, spatial index, GPS → ego frame, rasterizing.
 //!
-//! Load an extract once ([`OsmPrior::load`] or [`OsmMap::load`]), then per GPS fix and heading
-//! ask for the raster of drivable centrelines in the BEV grid ([`OsmPrior::rasterize`]). The
+//! Load an extract once ([`OsmPrior::load`] or [`OsmMap::load`]), or set up tile sources
+//! ([`TileManager`]: extract, tile folder, cache, Overpass), then per GPS fix and heading ask
+//! for the raster of drivable centrelines in the BEV grid ([`PriorSource::rasterize`]). The
 //! data is © OpenStreetMap contributors, ODbL: whoever ships an extract ships its attribution.
 
 mod extract;
@@ -9,6 +10,7 @@ pub mod geodesy;
 mod map;
 pub mod overpass;
 mod raster;
+mod source;
 pub mod tile_cache;
 pub mod tile_manager;
 pub mod tiles;
@@ -21,9 +23,10 @@ pub use extract::{LoadStats, MapFormat, OsmWay};
 pub use geodesy::LatLon;
 pub use map::OsmMap;
 pub use raster::{OsmRaster, ROAD};
+pub use source::{Coverage, PriorRaster, PriorSource};
 pub use tile_manager::{
-    TileError, TileManager, TileOrigin, TileSourceConfig, TileState, TileStatus, TileSummary,
-    TiledRaster,
+    SourceKind, SourceReport, TileError, TileManager, TileOrigin, TileSourceConfig, TileState,
+    TileStatus, TileSummary, TiledRaster,
 };
 pub use tiles::{TileBbox, TileId};
 

@@ -2,7 +2,7 @@ use std::path::Path;
 
 use super::*;
 use crate::ipm::IpmCache;
-use crate::osm::{OsmPriorConfig, ROAD};
+use crate::osm::{OsmPrior, OsmPriorConfig, ROAD};
 
 fn nuscenes_small() -> Rig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml");
@@ -67,7 +67,7 @@ fn pipeline(osm: Option<OsmPrior>) -> Pipeline {
             saw_prior: None,
         }),
         PipelineConfig {
-            osm,
+            osm: osm.map(Into::into),
             vectorize: VectorizeConfig::default(),
         },
     )

@@ -1,5 +1,6 @@
 //! A [`MapOutput`] as the node's output messages: the class grids, the element and marker
-//! arrays, the IPM debug image and the timing record (DESIGN.md "Interfaces of the node").
+//! arrays, the IPM and OSM-prior debug images and the timing record (DESIGN.md "Interfaces of
+//! the node").
 
 use genmapping_msgs::builtin_interfaces::Time;
 use genmapping_msgs::genmapping::{MapElement, MapElementArray, Timing};
@@ -59,6 +60,36 @@ pub fn map_info(grid: &BevGrid, plane_height: f64) -> MapMetaData {
             },
             ..Pose::default()
         },
+    }
+}
+
+/// Cell values of the frame's OSM prior: 100 on road, 0 elsewhere, −1 where it is unknown (a
+/// tile of the patch was not there, or there was no prior: no fix or no heading).
+pub fn prior_cells(out: &MapOutput) -> Vec<i8> {
+    let n = out.grid.len();
+    let Some(raster) = out.prior_raster.as_ref().filter(|r| r.len() == n) else {
+        return vec![-1; n];
+    };
+    let unknown = out.prior_unknown.as_ref().filter(|u| u.len() == n);
+    (0..n)
+        .map(|i| {
+            if unknown.is_some_and(|u| u[i]) {
+                -1
+            } else if raster[i] == crate::osm::ROAD {
+                100
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+/// `~/debug/osm_prior`: the rasterized prior of the frame on the map layers' grid.
+pub fn prior_grid(out: &MapOutput, frame_id: &str, plane_height: f64) -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(out.stamp_ns, frame_id),
+        info: map_info(&out.grid, plane_height),
+        data: prior_cells(out),
     }
 }
 
@@ -238,6 +269,7 @@ mod tests {
             },
             prior: PriorState::NoMap,
             prior_raster: None,
+            prior_unknown: None,
             missing_cameras: vec![],
             times: StageTimes {
                 model_ms: 30.0,
@@ -247,6 +279,22 @@ mod tests {
                 ..StageTimes::default()
             },
         }
+    }
+
+    #[test]
+    fn the_prior_grid_is_road_not_road_and_unknown() {
+        let mut out = output();
+        // No prior (no fix or heading): every cell unknown.
+        let g = prior_grid(&out, "base_link", 0.0);
+        assert_eq!(g.data, [-1, -1]);
+        assert_eq!(g.info, map_info(&out.grid, 0.0));
+        out.prior_raster = Some(vec![crate::osm::ROAD, 0]);
+        assert_eq!(prior_cells(&out), [100, 0]);
+        // A tile that was not there: its cells are unknown, whatever the raster says.
+        out.prior_unknown = Some(vec![false, true]);
+        assert_eq!(prior_cells(&out), [100, -1]);
+        out.prior_unknown = Some(vec![true, false]);
+        assert_eq!(prior_cells(&out), [-1, 0]);
     }
 
     #[test]

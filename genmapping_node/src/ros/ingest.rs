@@ -4,6 +4,7 @@
 //! (and the offline comparison of the end-to-end test) feed the same messages from a bag.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use genmapping_msgs::builtin_interfaces::Time;
@@ -17,7 +18,7 @@ use super::image::{Rgb, decode_compressed_at_least, decode_image};
 use super::sync::{SyncedSet, Synchronizer};
 use super::tf::{TfBuffer, TfError};
 use crate::geometry::{CameraModel, Rig, RigCamera};
-use crate::osm::LatLon;
+use crate::osm::{LatLon, SourceKind, TileManager};
 use crate::params::NodeParams;
 use crate::pipeline::MapOutput;
 
@@ -225,10 +226,14 @@ pub struct WorkerStatus {
     pub prior: String,
     /// Whether the latest frame used the prior.
     pub prior_used: bool,
-    /// Whether an OSM map is loaded.
+    /// `complete`, `partial` or `absent`: the latest frame's prior.
+    pub prior_coverage: &'static str,
+    /// Whether an OSM source is set up.
     pub osm_loaded: bool,
-    /// Why the OSM map could not be loaded, if it could not.
+    /// Why the OSM source could not be set up, if it could not.
     pub osm_error: Option<String>,
+    /// The tile sources, when the prior comes from tiles.
+    pub tiles: Option<Arc<TileManager>>,
 }
 
 impl WorkerStatus {
@@ -239,6 +244,7 @@ impl WorkerStatus {
         self.total_ms = out.times.total_ms;
         self.prior = out.prior.describe();
         self.prior_used = out.prior.is_used();
+        self.prior_coverage = out.prior.completeness();
         self.last_error = None;
     }
 }
@@ -258,6 +264,12 @@ pub struct Ingest {
     tf_state: TfState,
     frames: u64,
     last_frame_missing: Vec<String>,
+    /// Whether a frame without a fix or heading waits for them (an OSM source is set up).
+    hold_for_prior: bool,
+    /// How long it waits: the sync slop.
+    hold_for: Duration,
+    /// The frame waiting, with its deadline.
+    held: Option<(Job, Instant)>,
     /// Focal length, pixels, at which one pixel still covers at most one grid cell at the
     /// grid's farthest corner: images are not decoded finer than that.
     min_focal_px: f64,
@@ -308,6 +320,9 @@ impl Ingest {
             tf_state: TfState::default(),
             frames: 0,
             last_frame_missing: Vec::new(),
+            hold_for_prior: params.osm.has_source(),
+            hold_for: params.sync.slop_duration(),
+            held: None,
             min_focal_px: {
                 let g = &params.grid;
                 let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
@@ -350,6 +365,7 @@ impl Ingest {
         );
         self.course
             .set_min_distance(params.heading.min_course_distance);
+        self.hold_for = params.sync.slop_duration();
     }
 
     /// The cameras.
@@ -372,17 +388,18 @@ impl Ingest {
         self.frames
     }
 
-    /// An image of camera `cam`: decoded result in, a frame out when this completes a set.
-    /// A rejected image returns its diagnostic text as the error.
+    /// An image of camera `cam`: decoded result in, the frames now ready out (in stamp order:
+    /// one that waited for its heading, then the one this image completes). A rejected image
+    /// returns its diagnostic text as the error.
     pub fn image(
         &mut self,
         cam: usize,
         stamp_ns: i64,
         decoded: Result<Decoded, String>,
         now: Instant,
-    ) -> Result<Option<Job>, String> {
+    ) -> Result<Vec<Job>, String> {
         let Some(slot) = self.cameras.get_mut(cam) else {
-            return Ok(None);
+            return Ok(Vec::new());
         };
         // A stamp the stream refuses is rejected like an undecodable image, by name.
         let decoded = match decoded.and_then(|d| self.sync.refuses(stamp_ns).map_or(Ok(d), Err)) {
@@ -398,10 +415,58 @@ impl Ingest {
         if slot.arrivals.len() > RATE_WINDOW {
             slot.arrivals.pop_front();
         }
-        Ok(self
+        let mut ready: Vec<Job> = self.poll(now).into_iter().collect();
+        if let Some(job) = self
             .sync
             .push(cam, stamp_ns, decoded)
-            .and_then(|set| self.make_job(set)))
+            .and_then(|set| self.make_job(set))
+        {
+            // A newer frame ends the wait of the one before it.
+            ready.extend(self.flush());
+            if self.hold_for_prior && (job.yaw.is_none() || job.fix.is_none()) {
+                self.held = Some((job, now + self.hold_for));
+            } else {
+                ready.push(job);
+            }
+        }
+        Ok(ready)
+    }
+
+    /// The frame that waited for its heading or fix, once it has them or its wait (the sync
+    /// slop, from when its set completed) is over. Callers ask after every `/tf` and fix
+    /// message, and now and then besides.
+    pub fn poll(&mut self, now: Instant) -> Option<Job> {
+        let (stamp, needs_heading) = self
+            .held
+            .as_ref()
+            .map(|(j, _)| (j.stamp_ns, j.yaw.is_none()))?;
+        let heading = needs_heading.then(|| self.heading(stamp));
+        let fix = self.gps.fix.map(|(_, f)| f);
+        let (job, deadline) = self.held.as_mut()?;
+        if let Some((yaw, source)) = heading {
+            job.yaw = yaw;
+            job.heading_source = source;
+        }
+        if job.fix.is_none() {
+            job.fix = fix;
+        }
+        if (job.yaw.is_some() && job.fix.is_some()) || now >= *deadline {
+            return self.held.take().map(|(j, _)| j);
+        }
+        None
+    }
+
+    /// Where the car is now: the newest fix with the heading at its stamp, when both are known.
+    pub fn latest_pose(&self) -> Option<crate::osm::EgoPose> {
+        let (stamp, fix) = self.gps.fix?;
+        let (yaw, _) = self.heading(stamp);
+        Some(crate::osm::EgoPose::new(fix.lat_deg, fix.lon_deg, yaw?))
+    }
+
+    /// The waiting frame, if any, as it is (at the end of a bag).
+    pub fn flush(&mut self) -> Option<Job> {
+        self.poll(Instant::now());
+        self.held.take().map(|(j, _)| j)
     }
 
     /// Decodes and adds an image message (what the node and the offline replay both call).
@@ -410,7 +475,7 @@ impl Ingest {
         cam: usize,
         msg: ImageMsg<'_>,
         now: Instant,
-    ) -> Result<Option<Job>, String> {
+    ) -> Result<Vec<Job>, String> {
         let t = Instant::now();
         let decoded = msg
             .decode_at_least(self.decode_width(cam))
@@ -763,22 +828,7 @@ impl Ingest {
                 kv("rejected", self.tf_state.rejected.to_string()),
             ],
         });
-        let (osm_level, osm_msg) = match (&worker.osm_error, worker.osm_loaded, worker.prior_used) {
-            (Some(e), _, _) => (DiagnosticStatus::WARN, format!("{e}: empty prior")),
-            (None, false, _) => (
-                DiagnosticStatus::WARN,
-                "no OSM map configured (osm.map_file): empty prior".to_string(),
-            ),
-            (None, true, true) => (DiagnosticStatus::OK, worker.prior.clone()),
-            (None, true, false) => (DiagnosticStatus::WARN, worker.prior.clone()),
-        };
-        status.push(DiagnosticStatus {
-            level: osm_level,
-            name: format!("{node}: osm"),
-            message: osm_msg,
-            hardware_id: String::new(),
-            values: vec![kv("loaded", worker.osm_loaded.to_string())],
-        });
+        status.extend(osm_statuses(node, worker, now));
         let mut model_problems = Vec::new();
         if let Some(e) = &worker.last_error {
             model_problems.push(e.clone());
@@ -820,6 +870,98 @@ impl Ingest {
             status,
         }
     }
+}
+
+/// The `osm` status (the latest frame's prior: complete, partial or absent, and the tiles by
+/// state), then one status per configured tile source.
+fn osm_statuses(node: &str, worker: &WorkerStatus, now: Instant) -> Vec<DiagnosticStatus> {
+    let kv = |k: &str, v: String| KeyValue {
+        key: k.to_string(),
+        value: v,
+    };
+    let (level, message) = match (&worker.osm_error, worker.osm_loaded) {
+        (Some(e), _) => (DiagnosticStatus::WARN, format!("{e}: empty prior")),
+        (None, false) => (
+            DiagnosticStatus::WARN,
+            "no OSM source configured (osm.map_file, osm.tiles_dir, osm.overpass_url): \
+             empty prior"
+                .to_string(),
+        ),
+        (None, true) if worker.prior_coverage == "complete" => {
+            (DiagnosticStatus::OK, worker.prior.clone())
+        }
+        // Before the first frame there is nothing to say yet.
+        (None, true) if worker.frames == 0 => {
+            (DiagnosticStatus::OK, "no frame mapped yet".to_string())
+        }
+        (None, true) => (DiagnosticStatus::WARN, worker.prior.clone()),
+    };
+    let mut values = vec![
+        kv("loaded", worker.osm_loaded.to_string()),
+        kv("prior", worker.prior_coverage.to_string()),
+    ];
+    let mut out = Vec::new();
+    if let Some(m) = &worker.tiles {
+        let t = m.summary();
+        values.extend([
+            kv("tiles_present", t.present.to_string()),
+            kv("tiles_pending", t.pending.to_string()),
+            kv("tiles_missing", t.missing.to_string()),
+            kv("tiles_failed", t.failed.to_string()),
+        ]);
+        for src in m.sources() {
+            let recent = src
+                .last_failure_at
+                .is_some_and(|at| now.saturating_duration_since(at) < REJECT_WARN_FOR);
+            let mut v = vec![
+                kv("location", src.location.clone()),
+                kv("tiles_present", src.present.to_string()),
+                kv("failures", src.failures.to_string()),
+                kv("last_error", src.last_error.clone().unwrap_or_default()),
+            ];
+            match src.kind {
+                SourceKind::Cache => {
+                    if let Some(c) = m.cache() {
+                        let bytes = c
+                            .total_bytes()
+                            .map_or_else(|e| format!("unreadable: {e}"), |b| b.to_string());
+                        v.push(kv("cache_bytes", bytes));
+                        v.push(kv("cache_limit_bytes", c.max_bytes().to_string()));
+                    }
+                }
+                SourceKind::Overpass => {
+                    v.push(kv("tiles_pending", t.pending.to_string()));
+                    v.push(kv("tiles_failed", t.failed.to_string()));
+                }
+                SourceKind::Extract | SourceKind::TileDir => {}
+            }
+            out.push(DiagnosticStatus {
+                level: if recent {
+                    DiagnosticStatus::WARN
+                } else {
+                    DiagnosticStatus::OK
+                },
+                name: format!("{node}: osm {}", src.kind.as_str()),
+                message: match (&src.last_error, recent) {
+                    (Some(e), true) => e.clone(),
+                    _ => format!("{} tiles present", src.present),
+                },
+                hardware_id: src.location,
+                values: v,
+            });
+        }
+    }
+    out.insert(
+        0,
+        DiagnosticStatus {
+            level,
+            name: format!("{node}: osm"),
+            message,
+            hardware_id: String::new(),
+            values,
+        },
+    );
+    out
 }
 
 #[cfg(test)]

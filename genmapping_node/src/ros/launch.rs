@@ -3,6 +3,8 @@
 //! binary is this function and a logger.
 
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
 
 use thiserror::Error;
 
@@ -10,7 +12,8 @@ use super::dds::{self, DdsError};
 use super::ingest::WorkerStatus;
 use super::node::{self, NodeError, NodeSetup};
 use crate::grid::GridError;
-use crate::osm::{OsmPrior, OsmPriorConfig};
+use crate::osm::overpass::OverpassConfig;
+use crate::osm::{OsmPrior, OsmPriorConfig, PriorSource, TileManager, TileSourceConfig};
 use crate::params::{
     LoadError, LogLevel, NODE_NAME, NameError, NodeParams, ParsedArgs, RosArgsError, parse_args,
 };
@@ -86,37 +89,92 @@ pub fn log_level(args: &ParsedArgs) -> LogLevel {
         .map_or(LogLevel::Info, |l| l.level)
 }
 
-/// The OSM prior of the parameters; a map that fails to load degrades to no prior, said so.
-pub fn load_osm(params: &NodeParams, status: &mut WorkerStatus) -> Option<OsmPrior> {
-    let path = params.osm.map_file.as_ref()?;
+/// The tile sources the `osm.*` parameters describe (extract, tile folder, cache, Overpass).
+pub fn tile_sources(params: &NodeParams) -> TileSourceConfig {
+    let o = &params.osm;
+    let timeout = Duration::try_from_secs_f64(o.timeout).unwrap_or(Duration::from_secs(30));
+    TileSourceConfig {
+        zoom: o.zoom,
+        extract: o.map_file.clone(),
+        tile_dir: o.tiles_dir.clone(),
+        cache_dir: o.cache_dir.clone(),
+        online: o.overpass_url.as_ref().map(|url| OverpassConfig {
+            timeout,
+            allow_plain_http: o.allow_http,
+            ..OverpassConfig::new(url.clone())
+        }),
+        lookahead_m: o.prefetch_ahead,
+        ..TileSourceConfig::default()
+    }
+}
+
+/// The OSM prior of the parameters; a source that cannot be set up degrades to no prior, said
+/// so. `wait` bounds how long a frame waits for its tiles (`None`: never, as the node).
+pub fn load_osm(
+    params: &NodeParams,
+    status: &mut WorkerStatus,
+    wait: Option<Duration>,
+) -> Option<PriorSource> {
     let config = OsmPriorConfig {
         highways: params.osm.highways.clone(),
         thickness_cells: params.osm.thickness_cells,
     };
-    match OsmPrior::load(path, &config) {
+    let loaded = if params.osm.uses_tiles() {
+        TileManager::new(tile_sources(params), config)
+            .map(|m| {
+                let m = Arc::new(m);
+                tracing::info!(
+                    "OSM prior from tiles: {}",
+                    m.sources()
+                        .iter()
+                        .map(|s| format!("{} {}", s.kind.as_str(), s.location))
+                        .collect::<Vec<_>>()
+                        .join(", then ")
+                );
+                status.tiles = Some(Arc::clone(&m));
+                PriorSource::Tiles { manager: m, wait }
+            })
+            .map_err(|e| e.to_string())
+    } else {
+        let path = params.osm.map_file.as_ref()?;
+        OsmPrior::load(path, &config)
+            .map(|p| {
+                tracing::info!(
+                    "OSM prior: {} ways from {}",
+                    p.map().ways().len(),
+                    path.display()
+                );
+                PriorSource::from(p)
+            })
+            .map_err(|e| e.to_string())
+    };
+    match loaded {
         Ok(p) => {
             status.osm_loaded = true;
-            tracing::info!(
-                "OSM prior: {} ways from {}",
-                p.map().ways().len(),
-                path.display()
-            );
             Some(p)
         }
         Err(e) => {
             tracing::warn!("OSM prior off: {e}");
-            status.osm_error = Some(e.to_string());
+            status.osm_error = Some(e);
             None
         }
     }
 }
 
 /// The pipeline the parameters describe (grid, OSM prior, model), and the worker status that
-/// says which model and prior it has.
+/// says which model and prior it has. Frames never wait for tiles (the live node).
 pub fn pipeline_for(params: &NodeParams) -> Result<(Pipeline, WorkerStatus), LaunchError> {
+    pipeline_waiting(params, None)
+}
+
+/// [`pipeline_for`] whose frames wait up to `wait` for the tiles of their patch (replay).
+pub fn pipeline_waiting(
+    params: &NodeParams,
+    wait: Option<Duration>,
+) -> Result<(Pipeline, WorkerStatus), LaunchError> {
     let grid = params.grid.bev_grid()?;
     let mut status = WorkerStatus::default();
-    let osm = load_osm(params, &mut status);
+    let osm = load_osm(params, &mut status, wait);
     let pipeline = Pipeline::load(
         &params.model,
         grid,

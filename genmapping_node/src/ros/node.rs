@@ -146,6 +146,7 @@ struct DdsSink {
     elements: Publisher<MapElementArray>,
     markers: Publisher<MarkerArray>,
     ipm: Publisher<Image>,
+    osm_prior: Publisher<OccupancyGrid>,
     timing: Publisher<Timing>,
     log: Arc<Log>,
 }
@@ -176,6 +177,10 @@ impl OutputSink for DdsSink {
         if let Some(img) = msgs.ipm {
             let r = self.ipm.publish(img);
             self.check(topics::IPM_TOPIC, r);
+        }
+        if let Some(g) = msgs.osm_prior {
+            let r = self.osm_prior.publish(g);
+            self.check(topics::OSM_PRIOR_TOPIC, r);
         }
     }
 
@@ -266,8 +271,8 @@ struct Shared {
 }
 
 impl Shared {
-    fn deliver(&self, job: Option<Job>) {
-        if let Some(job) = job {
+    fn deliver(&self, jobs: impl IntoIterator<Item = Job>) {
+        for job in jobs {
             self.slot.put(job);
         }
     }
@@ -383,13 +388,26 @@ async fn run_async(
     }
     {
         let s = shared.clone();
+        // Fixes drive prefetch too, so tiles ahead are asked for between frames.
+        let tiles = pipeline.osm().and_then(|o| o.tiles()).cloned();
+        let grid = pipeline.grid();
         let (sub, topic) = b.subscribe::<NavSatFix>(&params.topics.gps, QosKind::Sensor)?;
         readers.push(spawn_reader(
             &rt,
             sub,
             Arc::clone(&log),
             topic,
-            move |m: NavSatFix| lock(&s.ingest).fix(&m, Instant::now()),
+            move |m: NavSatFix| {
+                let mut ing = lock(&s.ingest);
+                ing.fix(&m, Instant::now());
+                let ready = ing.poll(Instant::now());
+                let pose = ing.latest_pose();
+                drop(ing);
+                s.deliver(ready);
+                if let (Some(t), Some(pose)) = (&tiles, pose) {
+                    t.update_fix(&pose, &grid);
+                }
+            },
         ));
     }
     for (name, kind, is_static) in [
@@ -405,7 +423,12 @@ async fn run_async(
             Arc::clone(&log),
             topic,
             move |m: TFMessage| {
-                let errors = lock(&s.ingest).tf(&m, is_static);
+                let mut ing = lock(&s.ingest);
+                let errors = ing.tf(&m, is_static);
+                // A frame that waited for its heading may have it now.
+                let ready = ing.poll(Instant::now());
+                drop(ing);
+                s.deliver(ready);
                 for e in errors {
                     s.log.warn_throttled(&t, &e);
                 }
@@ -423,6 +446,7 @@ async fn run_async(
         elements: b.publish(topics::ELEMENTS_TOPIC, QosKind::Map)?,
         markers: b.publish(topics::MARKERS_TOPIC, QosKind::Map)?,
         ipm: b.publish(topics::IPM_TOPIC, QosKind::Map)?,
+        osm_prior: b.publish(topics::OSM_PRIOR_TOPIC, QosKind::Map)?,
         timing: b.publish(topics::TIMING_TOPIC, QosKind::Map)?,
         log: Arc::clone(&log),
     };
@@ -431,6 +455,8 @@ async fn run_async(
 
     let worker_status = Arc::new(Mutex::new(status));
     let debug_ipm = Arc::new(AtomicBool::new(params.publish.debug_ipm));
+    let debug_osm_prior = Arc::new(AtomicBool::new(params.publish.debug_osm_prior));
+    let has_osm = pipeline.has_osm();
     // ROS time − wall time, refreshed by the main loop, so the worker can stamp latency in
     // simulated time without holding the node.
     let clock_offset = Arc::new(AtomicI64::new(0));
@@ -441,6 +467,8 @@ async fn run_async(
             frame_id: params.frames.base_link.clone(),
             plane_height: params.ipm.plane_height,
             debug_ipm: Arc::clone(&debug_ipm),
+            debug_osm_prior: Arc::clone(&debug_osm_prior),
+            has_osm,
         };
         let offset = Arc::clone(&clock_offset);
         std::thread::Builder::new()
@@ -470,7 +498,10 @@ async fn run_async(
             _ = tick.tick() => {
                 let ros_now = node.time_now().to_nanos();
                 clock_offset.store(ros_now - wall_ns(), Ordering::Relaxed);
-                apply_changes(&live, &shared, &debug_ipm);
+                apply_changes(&live, &shared, [&debug_ipm, &debug_osm_prior]);
+                // A frame whose heading never came goes out once its wait is over.
+                let ready = lock(&shared.ingest).poll(Instant::now());
+                shared.deliver(ready);
                 let report = {
                     let ws = lock(&worker_status).clone();
                     lock(&shared.ingest).diagnostics(
@@ -526,7 +557,11 @@ fn image(s: &Shared, cam: usize, topic: &str, msg: ImageMsg<'_>) {
 }
 
 /// Applies `ros2 param set` changes: the live ones now, the others named as needing a restart.
-fn apply_changes(live: &LiveParams, shared: &Shared, debug_ipm: &AtomicBool) {
+fn apply_changes(
+    live: &LiveParams,
+    shared: &Shared,
+    [debug_ipm, debug_osm_prior]: [&AtomicBool; 2],
+) {
     let changed = live.take_changes();
     if changed.is_empty() {
         return;
@@ -534,6 +569,7 @@ fn apply_changes(live: &LiveParams, shared: &Shared, debug_ipm: &AtomicBool) {
     let current = lock(&live.current).clone();
     lock(&shared.ingest).update_params(&current);
     debug_ipm.store(current.publish.debug_ipm, Ordering::Relaxed);
+    debug_osm_prior.store(current.publish.debug_osm_prior, Ordering::Relaxed);
     for key in changed {
         if LIVE_PARAMS.contains(&key.as_str()) || key == "use_sim_time" {
             shared

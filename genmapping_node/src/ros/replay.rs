@@ -22,6 +22,7 @@ use thiserror::Error;
 
 use super::convert;
 use super::ingest::{ImageMsg, Ingest, Job, WorkerStatus};
+use super::topics::OSM_PRIOR_TOPIC;
 use super::topics::{DIAGNOSTICS_TOPIC, ELEMENTS_TOPIC, GRID_TOPICS, IPM_TOPIC, MARKERS_TOPIC};
 use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
@@ -173,6 +174,7 @@ struct Outputs {
     elements: Topic<MapElementArray>,
     markers: Topic<MarkerArray>,
     ipm: Option<Topic<Image>>,
+    osm_prior: Option<Topic<OccupancyGrid>>,
     timing: Topic<Timing>,
     diagnostics: Topic<DiagnosticArray>,
     tf: Option<RawTopic>,
@@ -344,7 +346,7 @@ pub fn replay(
     in_bag: &Path,
     out_dir: &Path,
     params: &NodeParams,
-    mut pipeline: Pipeline,
+    pipeline: Pipeline,
     opts: &ReplayOptions,
     on_frame: &mut dyn FnMut(&FrameRecord<'_>),
     progress: &mut dyn FnMut(u64, u64),
@@ -405,6 +407,11 @@ pub fn replay(
         } else {
             None
         },
+        osm_prior: if pipeline.has_osm() && params.publish.debug_osm_prior {
+            Some(w.add_topic(&resolve(OSM_PRIOR_TOPIC)?, map_qos)?)
+        } else {
+            None
+        },
         timing: w.add_topic(&resolve(TIMING_TOPIC)?, Qos::RELIABLE_VOLATILE)?,
         diagnostics: w.add_topic(DIAGNOSTICS_TOPIC, Qos::RELIABLE_VOLATILE)?,
         tf: match bag.topic(TF_TOPIC) {
@@ -417,20 +424,25 @@ pub fn replay(
         },
     };
 
+    let has_osm = pipeline.has_osm();
     let cfg = OutputConfig {
         frame_id: params.frames.base_link.clone(),
         plane_height: params.ipm.plane_height,
         debug_ipm: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.debug_ipm)),
+        debug_osm_prior: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(
+            params.publish.debug_osm_prior,
+        )),
+        has_osm,
     };
-    let mut tracker = ElementTracker::default();
     // The bag's clock stands in for the wall clock of the node's rate and age figures.
     let clock0 = Instant::now();
-    let mut status = WorkerStatus {
+    let status = WorkerStatus {
         model: "replay".into(),
-        osm_loaded: pipeline.has_osm(),
+        osm_loaded: has_osm,
+        tiles: pipeline.osm().and_then(|o| o.tiles()).cloned(),
         ..WorkerStatus::default()
     };
-    let mut report = ReplayReport {
+    let report = ReplayReport {
         out: out_dir.to_path_buf(),
         frames: 0,
         failed: 0,
@@ -446,12 +458,23 @@ pub fn replay(
         forward: Latency::default(),
         scores: None,
     };
-    let mut totals = Vec::new();
-    let mut forwards = Vec::new();
-    let mut iou = IouAccumulator::with_labelled(truth.labelled);
-    let mut ap = ApEvaluator::with_labelled(truth.labelled);
-    let slop_ns = (params.sync.slop * 1e9).round() as i64;
-    let mut scored = 0u64;
+    let mut ctx = Ctx {
+        pipeline,
+        report,
+        status,
+        tracker: ElementTracker::default(),
+        cfg,
+        w,
+        outputs,
+        slop_ns: (params.sync.slop * 1e9).round() as i64,
+        totals: Vec::new(),
+        forwards: Vec::new(),
+        iou: IouAccumulator::with_labelled(truth.labelled),
+        ap: ApEvaluator::with_labelled(truth.labelled),
+        truth,
+        scored: 0,
+        on_frame,
+    };
     let total = bag.message_count();
     let mut done = 0u64;
     let mut first_log: Option<u64> = None;
@@ -483,7 +506,16 @@ pub fn replay(
         }
     }
 
-    for m in bag.messages() {
+    let mut messages = bag.messages();
+    let mut last = (0u64, clock0);
+    loop {
+        let Some(m) = messages.next() else {
+            // The end of the bag ends the wait of a frame still waiting for its heading.
+            let Some(job) = ingest.flush() else { break };
+            let (log_ns, now) = last;
+            map_frame(&mut ctx, &ingest, job, log_ns, now)?;
+            continue;
+        };
         let m = m?;
         done += 1;
         progress(done, total);
@@ -493,13 +525,14 @@ pub fn replay(
         let t0 = *first_log.get_or_insert(m.log_time_ns);
         let bag_elapsed = Duration::from_nanos(m.log_time_ns.saturating_sub(t0));
         let now = clock0 + bag_elapsed;
+        last = (m.log_time_ns, now);
         if let Some(rate) = opts.rate.filter(|r| *r > 0.0 && r.is_finite()) {
             let due = bag_elapsed.div_f64(rate);
             if let Some(wait) = due.checked_sub(play_start.elapsed()) {
                 std::thread::sleep(wait);
             }
         }
-        let job = match *input {
+        let jobs: Vec<Job> = match *input {
             Input::Image(cam, compressed) => {
                 let decoded = if compressed {
                     m.decode::<CompressedImage>()
@@ -509,14 +542,14 @@ pub fn replay(
                         .map(|msg| ingest.image_msg(cam, ImageMsg::Raw(&msg), now))
                 };
                 match decoded {
-                    Ok(Ok(job)) => job,
+                    Ok(Ok(jobs)) => jobs,
                     Ok(Err(text)) => {
-                        reject(&mut report, text);
-                        None
+                        reject(&mut ctx.report, text);
+                        Vec::new()
                     }
                     Err(e) => {
-                        reject(&mut report, format!("rejected {}: {e}", m.topic));
-                        None
+                        reject(&mut ctx.report, format!("rejected {}: {e}", m.topic));
+                        Vec::new()
                     }
                 }
             }
@@ -524,44 +557,106 @@ pub fn replay(
                 match m.decode::<CameraInfo>() {
                     Ok(info) => {
                         if let Err(text) = ingest.camera_info(cam, &info, now) {
-                            reject(&mut report, text);
+                            reject(&mut ctx.report, text);
                         }
                     }
-                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
                 }
-                None
+                Vec::new()
             }
             Input::Fix => {
                 match m.decode::<NavSatFix>() {
                     Ok(fix) => ingest.fix(&fix, now),
-                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
                 }
-                None
+                ingest.poll(now).into_iter().collect()
             }
             Input::Tf(is_static) => {
                 match m.decode::<TFMessage>() {
                     Ok(tf) => {
                         for text in ingest.tf(&tf, is_static) {
-                            reject(&mut report, text);
+                            reject(&mut ctx.report, text);
                         }
                     }
-                    Err(e) => reject(&mut report, format!("rejected {}: {e}", m.topic)),
+                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
                 }
                 let topic = if is_static {
-                    outputs.tf_static
+                    ctx.outputs.tf_static
                 } else {
-                    outputs.tf
+                    ctx.outputs.tf
                 };
                 if let Some(topic) = topic {
-                    w.write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
+                    ctx.w
+                        .write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
                 }
-                None
+                ingest.poll(now).into_iter().collect()
             }
         };
-        let Some(job) = job else {
-            continue;
-        };
-        let out = match run_job(&mut pipeline, &job) {
+        for job in jobs {
+            map_frame(&mut ctx, &ingest, job, m.log_time_ns, now)?;
+        }
+    }
+    ctx.report.sync_dropped = ingest.sync_dropped();
+    ctx.w.finish()?;
+    let mut report = ctx.report;
+    report.latency = Latency::of(&ctx.totals);
+    report.forward = Latency::of(&ctx.forwards);
+    report.scores = (ctx.scored > 0).then(|| Scores {
+        frames: ctx.scored,
+        iou: ctx.iou.report(),
+        ap: ctx.ap.report(),
+    });
+    report.wall_s = started.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// What mapping a frame of a replay needs and adds to.
+struct Ctx<'a> {
+    pipeline: Pipeline,
+    report: ReplayReport,
+    status: WorkerStatus,
+    tracker: ElementTracker,
+    cfg: OutputConfig,
+    w: BagWriter,
+    outputs: Outputs,
+    truth: Truth,
+    slop_ns: i64,
+    totals: Vec<f64>,
+    forwards: Vec<f64>,
+    iou: IouAccumulator,
+    ap: ApEvaluator,
+    scored: u64,
+    on_frame: &'a mut dyn FnMut(&FrameRecord<'_>),
+}
+
+/// Maps one frame, writes its outputs at `log_ns` and scores it against the ground truth.
+fn map_frame(
+    ctx: &mut Ctx<'_>,
+    ingest: &Ingest,
+    job: Job,
+    log_ns: u64,
+    now: Instant,
+) -> Result<(), ReplayError> {
+    let Ctx {
+        pipeline,
+        report,
+        status,
+        tracker,
+        cfg,
+        w,
+        outputs,
+        truth,
+        slop_ns,
+        totals,
+        forwards,
+        iou,
+        ap,
+        scored,
+        on_frame,
+    } = ctx;
+    let slop_ns = *slop_ns;
+    {
+        let out = match run_job(pipeline, &job) {
             Ok(out) => out,
             Err(e) => {
                 let text = format!("frame at {} ns not mapped: {e}", job.stamp_ns);
@@ -569,7 +664,7 @@ pub fn replay(
                 report.failed += 1;
                 report.first_failure.get_or_insert(text.clone());
                 status.last_error = Some(text);
-                continue;
+                return Ok(());
             }
         };
         report.frames += 1;
@@ -577,9 +672,8 @@ pub fn replay(
         report.without_prior += u64::from(!out.prior.is_used());
         totals.push(out.times.total_ms);
         forwards.push(out.times.forward_ms);
-        let log_ns = m.log_time_ns;
         let publish_start = Instant::now();
-        let msgs = frame_messages(&out, &mut tracker, &cfg);
+        let msgs = frame_messages(&out, tracker, cfg);
         for (topic, grid) in outputs.grids.iter().zip(&msgs.grids) {
             w.write(topic, log_ns, grid)?;
         }
@@ -587,6 +681,9 @@ pub fn replay(
         w.write(&outputs.markers, log_ns, &msgs.markers)?;
         if let (Some(topic), Some(img)) = (&outputs.ipm, &msgs.ipm) {
             w.write(topic, log_ns, img)?;
+        }
+        if let (Some(topic), Some(g)) = (&outputs.osm_prior, &msgs.osm_prior) {
+            w.write(topic, log_ns, g)?;
         }
         let publish_ms = publish_start.elapsed().as_secs_f64() * 1e3;
         let stamp = job.stamp_ns;
@@ -596,7 +693,7 @@ pub fn replay(
         w.write(&outputs.timing, log_ns, &timing)?;
         status.mapped(&out);
         let node = format!("/{NODE_NAME}");
-        let diag = ingest.diagnostics(&node, timing.header.stamp, now, &status);
+        let diag = ingest.diagnostics(&node, timing.header.stamp, now, status);
         w.write(&outputs.diagnostics, log_ns, &diag)?;
 
         // Every ground-truth grid was checked against the node's before the first frame.
@@ -608,7 +705,7 @@ pub fn replay(
         if let Some(gt) = gt {
             iou.add(&out.classes, gt, None);
             ap.add(&out.elements, gt_elements.unwrap_or_default());
-            scored += 1;
+            *scored += 1;
         }
         on_frame(&FrameRecord {
             job: &job,
@@ -617,17 +714,7 @@ pub fn replay(
             gt_elements,
         });
     }
-    report.sync_dropped = ingest.sync_dropped();
-    w.finish()?;
-    report.latency = Latency::of(&totals);
-    report.forward = Latency::of(&forwards);
-    report.scores = (scored > 0).then(|| Scores {
-        frames: scored,
-        iou: iou.report(),
-        ap: ap.report(),
-    });
-    report.wall_s = started.elapsed().as_secs_f64();
-    Ok(report)
+    Ok(())
 }
 
 #[cfg(test)]

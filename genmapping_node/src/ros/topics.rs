@@ -73,6 +73,8 @@ pub const ELEMENTS_TOPIC: &str = "~/map/elements";
 pub const MARKERS_TOPIC: &str = "~/map/markers";
 /// IPM debug image topic.
 pub const IPM_TOPIC: &str = "~/debug/ipm";
+/// OSM prior debug grid topic.
+pub const OSM_PRIOR_TOPIC: &str = "~/debug/osm_prior";
 /// Timing topic.
 pub const TIMING_TOPIC: &str = "~/debug/timing";
 /// Diagnostics topic.
@@ -179,6 +181,14 @@ pub fn all_topics() -> Vec<TopicSpec> {
             "the IPM image (rgb8, grid layout), publish.debug_ipm",
         ),
         t(
+            OSM_PRIOR_TOPIC,
+            OccupancyGrid::TYPE_NAME,
+            QosKind::Map,
+            Out,
+            "the OSM prior the network saw: 100 road, 0 not, −1 where a tile is missing \
+             (or no fix/heading); publish.debug_osm_prior, with an OSM source",
+        ),
+        t(
             TIMING_TOPIC,
             Timing::TYPE_NAME,
             QosKind::Map,
@@ -190,7 +200,7 @@ pub fn all_topics() -> Vec<TopicSpec> {
             DiagnosticArray::TYPE_NAME,
             QosKind::Diagnostics,
             Out,
-            "per camera rate/age/calibration, GPS, TF, OSM, model; once a second",
+            "per camera rate/age/calibration, GPS, TF, OSM and each tile source, model; once a second",
         ),
     ]
 }

@@ -100,6 +100,8 @@ pub struct FrameMessages {
     pub markers: MarkerArray,
     /// `~/debug/ipm`, when enabled.
     pub ipm: Option<Image>,
+    /// `~/debug/osm_prior`, when enabled and an OSM source is set up.
+    pub osm_prior: Option<OccupancyGrid>,
 }
 
 /// Where the worker's messages go (the node's publishers; a recorder in tests).
@@ -119,6 +121,10 @@ pub struct OutputConfig {
     pub plane_height: f64,
     /// Whether to publish `~/debug/ipm` (a live parameter).
     pub debug_ipm: Arc<AtomicBool>,
+    /// Whether to publish `~/debug/osm_prior` (a live parameter; only with an OSM source).
+    pub debug_osm_prior: Arc<AtomicBool>,
+    /// Whether an OSM source is set up.
+    pub has_osm: bool,
 }
 
 /// Turns a mapped frame into its messages, giving elements their tracked ids.
@@ -135,11 +141,14 @@ pub fn frame_messages(
         .debug_ipm
         .load(Ordering::Relaxed)
         .then(|| convert::ipm_image(&out.ipm, out.stamp_ns, &cfg.frame_id));
+    let osm_prior = (cfg.has_osm && cfg.debug_osm_prior.load(Ordering::Relaxed))
+        .then(|| convert::prior_grid(out, &cfg.frame_id, cfg.plane_height));
     FrameMessages {
         grids,
         elements,
         markers,
         ipm,
+        osm_prior,
     }
 }
 

@@ -103,6 +103,7 @@ fn summary(r: &ReplayReport, seed: u64) -> serde_json::Value {
     json!({
         "seed": seed,
         "frames": r.frames,
+        "frames_without_prior": r.without_prior,
         "latency_ms": {"median": r.latency.median_ms, "p95": r.latency.p95_ms},
         "forward_ms": {"median": r.forward.median_ms, "p95": r.forward.p95_ms},
         "speed_vs_real_time": r.speed(),

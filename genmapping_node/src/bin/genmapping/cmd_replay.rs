@@ -7,7 +7,7 @@ use clap::Args;
 use genmapping::eval::score_cell;
 use genmapping::params::{ModelConfig, NODE_NAME, NodeParams, ParamsFile};
 use genmapping::pipeline::CLASS_NAMES;
-use genmapping::ros::launch::pipeline_for;
+use genmapping::ros::launch::pipeline_waiting;
 use genmapping::ros::replay::{ReplayOptions, ReplayReport, replay};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -35,6 +35,21 @@ pub struct ReplayArgs {
     /// OSM map for the prior, overriding `osm.map_file`.
     #[arg(long, value_name = "FILE")]
     osm: Option<PathBuf>,
+    /// Slippy tile folder for the prior (`<dir>/<z>/<x>/<y>.osm[.pbf]`, e.g. made by
+    /// `genmapping osm-tiles`), overriding `osm.tiles_dir`; asked after --osm.
+    #[arg(long, value_name = "DIR")]
+    osm_tiles: Option<PathBuf>,
+    /// Overpass API endpoint for tiles no local source has, overriding `osm.overpass_url`
+    /// (https; http only on loopback unless --osm-allow-http). Data © OpenStreetMap
+    /// contributors, ODbL.
+    #[arg(long, value_name = "URL")]
+    osm_online: Option<String>,
+    /// Allow plain http to a non-loopback --osm-online host.
+    #[arg(long)]
+    osm_allow_http: bool,
+    /// Tile cache folder, overriding `osm.cache_dir` [default: $XDG_CACHE_HOME/genmapping].
+    #[arg(long, value_name = "DIR")]
+    osm_cache: Option<PathBuf>,
     /// Also write one PNG per frame here (IPM, prior, prediction, ground truth, polylines).
     #[arg(long, value_name = "DIR")]
     png: Option<PathBuf>,
@@ -84,7 +99,10 @@ pub fn run_with(bag: &Path, out: &Path, setup: ReplaySetup) -> Result<ReplayRepo
     }
     // The bag first: a wrong path is named before the model loads.
     genmapping::bag::Bag::open(bag).with_context(|| format!("opening {}", bag.display()))?;
-    let (pipeline, status) = pipeline_for(&params).context("setting up the pipeline")?;
+    // Offline, every frame waits (up to osm.timeout) for the tiles of its patch: the replay
+    // shows the prior a fast enough source gives, not how fast this machine's disk was.
+    let wait = std::time::Duration::try_from_secs_f64(params.osm.timeout).ok();
+    let (pipeline, status) = pipeline_waiting(&params, wait).context("setting up the pipeline")?;
     // The node degrades to no prior; a replay asked for one is better refused.
     if let Some(e) = &status.osm_error {
         bail!("OSM map: {e}");
@@ -193,6 +211,18 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     }
     if let Some(m) = args.osm {
         params.osm.map_file = Some(m);
+    }
+    if let Some(d) = args.osm_tiles {
+        params.osm.tiles_dir = Some(d);
+    }
+    if let Some(d) = args.osm_cache {
+        params.osm.cache_dir = Some(d);
+    }
+    params.osm.allow_http |= args.osm_allow_http;
+    if let Some(url) = args.osm_online {
+        genmapping::osm::overpass::check_url(&url, params.osm.allow_http)
+            .map_err(|why| anyhow::anyhow!("--osm-online {url}: {why}"))?;
+        params.osm.overpass_url = Some(url);
     }
     let setup = ReplaySetup {
         params,

@@ -82,7 +82,7 @@ fn round(ing: &mut Ingest, stamp: i64, skip: &[usize]) -> Vec<Job> {
     let now = Instant::now();
     (0..ing.cameras().len())
         .filter(|i| !skip.contains(i))
-        .filter_map(|i| {
+        .flat_map(|i| {
             ing.image_msg(i, ImageMsg::Raw(&image(stamp + i as i64 * MS, 64, 36)), now)
                 .unwrap()
         })
@@ -389,4 +389,138 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
     assert!(quarters >= 5, "the five narrow cameras decode at 1/4");
     // Without calibration there is nothing to go by: full size.
     assert_eq!(ingest(&p).decode_width(0), None);
+}
+
+/// `/tf` map → base_link at `stamp` with heading `yaw`.
+fn heading_tf(stamp: i64, yaw: f64) -> TFMessage {
+    let mut t = tf_static().transforms[0].clone();
+    t.header.frame_id = "map".into();
+    t.child_frame_id = "base_link".into();
+    t.header.stamp = Time::from_nanos(stamp);
+    t.transform.rotation = genmapping_msgs::geometry_msgs::Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (yaw / 2.0).sin(),
+        w: (yaw / 2.0).cos(),
+    };
+    TFMessage {
+        transforms: vec![t],
+    }
+}
+
+#[test]
+fn with_an_osm_source_a_frame_waits_up_to_the_slop_for_its_heading() {
+    let mut p = params();
+    p.osm.map_file = Some("params/osm/helsinki.osm.pbf".into());
+    // A wide slop, so that a slow machine does not end a wait the test expects to go on.
+    p.sync.slop = 1.0;
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, info) in infos().iter().enumerate() {
+        ing.camera_info(i, info, now).unwrap();
+    }
+    assert!(ing.tf(&tf_static(), true).is_empty());
+    let fix = NavSatFix {
+        latitude: 60.17,
+        longitude: 24.94,
+        status: NavSatStatus {
+            status: NavSatStatus::STATUS_FIX,
+            service: 1,
+        },
+        ..NavSatFix::default()
+    };
+    ing.fix(&fix, now);
+    // The set completes before its heading: it waits.
+    assert!(round(&mut ing, T0, &[]).is_empty());
+    assert!(ing.poll(Instant::now()).is_none());
+    // The transform of its stamp arrives just after the images.
+    assert!(ing.tf(&heading_tf(T0, 0.3), false).is_empty());
+    let job = ing
+        .poll(Instant::now())
+        .expect("the frame, now with its heading");
+    let second = |j: &Job| (j.stamp_ns - T0) / (1000 * MS);
+    assert_eq!(second(&job), 0);
+    assert_eq!(job.heading_source, HeadingSource::Tf);
+    assert!((job.yaw.unwrap() - 0.3).abs() < 1e-9);
+    assert!(job.fix.is_some());
+
+    // A heading that never comes: the frame goes out once the slop is over, without it.
+    let mut late = ingest(&p);
+    for (i, info) in infos().iter().enumerate() {
+        late.camera_info(i, info, now).unwrap();
+    }
+    assert!(late.tf(&tf_static(), true).is_empty());
+    assert!(round(&mut late, T0, &[]).is_empty());
+    let slop = p.sync.slop_duration();
+    assert!(late.poll(Instant::now() + slop / 2).is_none());
+    let job = late
+        .poll(Instant::now() + slop + Duration::from_millis(10))
+        .expect("released after the slop");
+    assert_eq!(job.yaw, None);
+    // The next set ends the wait of one still waiting, in stamp order.
+    assert!(round(&mut late, T0 + 2000 * MS, &[]).is_empty());
+    let jobs = round(&mut late, T0 + 4000 * MS, &[]);
+    assert_eq!(jobs.iter().map(second).collect::<Vec<_>>(), [2]);
+    assert_eq!(late.flush().as_ref().map(second), Some(4));
+
+    // Without an OSM source nothing waits.
+    let mut plain = calibrated();
+    assert_eq!(round(&mut plain, T0, &[]).len(), 1);
+}
+
+#[test]
+fn the_osm_diagnostics_name_each_tile_source_and_its_failures() {
+    use crate::osm::{OsmPriorConfig, TileManager, TileSourceConfig};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("tiles");
+    let tile = crate::osm::TileId::containing(crate::osm::LatLon::new(60.17, 24.94), 15);
+    let bad = dir.join(format!("15/{}/{}.osm", tile.x, tile.y));
+    std::fs::create_dir_all(bad.parent().unwrap()).unwrap();
+    std::fs::write(&bad, "<html>not OSM</html>").unwrap();
+    let m = Arc::new(
+        TileManager::new(
+            TileSourceConfig {
+                tile_dir: Some(dir.clone()),
+                cache_dir: Some(tmp.path().join("cache")),
+                ..TileSourceConfig::default()
+            },
+            OsmPriorConfig::default(),
+        )
+        .unwrap(),
+    );
+    assert!(m.wait_for(&[tile], Duration::from_secs(10)));
+    let worker = WorkerStatus {
+        osm_loaded: true,
+        frames: 1,
+        prior: "partial prior: 0 road cells from 0 ways, 1 of 1 tiles not there yet".into(),
+        prior_used: true,
+        prior_coverage: "partial",
+        tiles: Some(Arc::clone(&m)),
+        ..WorkerStatus::default()
+    };
+    let ing = ingest(&params());
+    let d = ing.diagnostics("n", Time::default(), Instant::now(), &worker);
+    let osm = status(&d, "osm");
+    assert_eq!(osm.level, DiagnosticStatus::WARN);
+    let value = |s: &DiagnosticStatus, k: &str| {
+        s.values
+            .iter()
+            .find(|kv| kv.key == k)
+            .map(|kv| kv.value.clone())
+            .unwrap_or_default()
+    };
+    assert_eq!(value(osm, "prior"), "partial");
+    assert_eq!(value(osm, "tiles_failed"), "1");
+    let folder = status(&d, "osm tile folder");
+    assert_eq!(folder.level, DiagnosticStatus::WARN);
+    assert_eq!(value(folder, "failures"), "1");
+    assert!(
+        folder.message.contains(&bad.display().to_string()),
+        "{}",
+        folder.message
+    );
+    let cache = status(&d, "osm cache");
+    assert_eq!(cache.level, DiagnosticStatus::OK);
+    assert_eq!(value(cache, "cache_bytes"), "0");
+    assert!(d.status.iter().all(|s| s.name != "n: osm overpass"));
 }

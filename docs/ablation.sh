@@ -48,7 +48,7 @@ sim argoverse2 "$work/av2-proc"
 ev() { # name config weights
   for set in nusc-proc av2-proc; do
     "$gm" eval --config "$2" --weights "$3" --data "$work/$set" \
-      --json "$work/$1-$set.json" > /dev/null
+      --json "$work/$1-$set.json" --force > /dev/null
   done
 }
 ev principal params/models/lite_principal.yaml "$work/principal.bpk"

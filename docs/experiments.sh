@@ -27,7 +27,7 @@ sim argoverse2 lanelet2 9102 "$work/av2-karl"
 
 ev() { # name data [eval args…]
   local name=$1 data=$2; shift 2
-  "$gm" eval --data "$data" "${weights[@]}" --json "$work/$name.json" "$@" > /dev/null
+  "$gm" eval --data "$data" "${weights[@]}" --json "$work/$name.json" --force "$@" > /dev/null
 }
 for set in nusc-proc av2-proc nusc-karl av2-karl; do
   ev "$set" "$work/$set"
@@ -35,9 +35,9 @@ for set in nusc-proc av2-proc nusc-karl av2-karl; do
 done
 for set in nusc-proc av2-proc nusc-karl av2-karl; do
   "$gm" eval --config baseline --weights "$baseline" --data "$work/$set" \
-    --json "$work/base-$set.json" > /dev/null
+    --json "$work/base-$set.json" --force > /dev/null
   "$gm" eval --config baseline --weights "$baseline" --data "$work/$set" --no-osm \
-    --json "$work/base-$set-noosm.json" > /dev/null
+    --json "$work/base-$set-noosm.json" --force > /dev/null
 done
 for c in brightness camera_crash fog frame_lost color_quant snow motion_blur; do
   for level in easy hard; do

@@ -39,7 +39,7 @@ row() { # name look config [train args…]
   local name=$1 look=$2 config=$3; shift 3
   if [ ! -f "$work/$name.csv" ]; then
     "$gm" train --config "$config" --data "$(sets "$look")" --val-data "$val" --epochs 1 \
-      --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --init "$init" --out "$work/$name.bpk" "$@" \
+      --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --init "$init" --out "$work/$name.bpk" --force "$@" \
       > "$work/$name.log" 2>&1
   fi
   score "$name" "$config" "$work/$name.bpk"
@@ -48,10 +48,10 @@ score() { # name config weights
   local name=$1 w=(--config "$2" --weights "$3") cells=()
   for spec in "$nusc 0..20 2" "$nusc 20..40 2" "$ol 0..1 0" "$ol 1..2 0"; do
     set -- $spec
-    "$gm" eval --data "$1" --frames "$2" --no-osm "${w[@]}" --json "$work/$name.json" > /dev/null
+    "$gm" eval --data "$1" --frames "$2" --no-osm "${w[@]}" --json "$work/$name.json" --force > /dev/null
     cells+=("$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["iou"]; f=lambda v: "n/a" if v is None else "%.3f" % v; print(f(d["boundary"]) if sys.argv[2]=="2" else f(d["divider"])+" / "+f(d["boundary"]))' "$work/$name.json" "$3")")
   done
-  "$gm" eval --data "$floor" "${w[@]}" --json "$work/$name-floor.json" > /dev/null
+  "$gm" eval --data "$floor" "${w[@]}" --json "$work/$name-floor.json" --force > /dev/null
   cells+=("$(python3 -c 'import json,sys; print("%.3f" % json.load(open(sys.argv[1]))["miou"])' "$work/$name-floor.json")")
   echo "| $name | ${cells[0]} | ${cells[1]} | ${cells[2]} | ${cells[3]} | ${cells[4]} |"
 }

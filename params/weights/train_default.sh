@@ -52,12 +52,13 @@ all=$(IFS=,; echo "${sets[*]}")
 resume=0
 if [ "${1:-}" = "--resume" ]; then resume=1; shift; fi
 if [ "$stage" != 2 ]; then
-  r=(); if [ $resume = 1 ]; then r=(--resume "$stage1"); fi
+  # A fresh run replaces the weights it rebuilds; --resume continues them instead.
+  r=(--force); if [ $resume = 1 ]; then r=(--resume "$stage1"); fi
   "$gm" train --config "$config" --data "$all" --val-data "$val" \
     --epochs 6 --stop-after 5 --batch 2 --seed 1 --out "$stage1" "${r[@]}" "$@"
 fi
 if [ "$stage" != 1 ]; then
-  r=(--init "$stage1")
+  r=(--init "$stage1" --force)
   if [ $resume = 1 ] && [ -f "${out%.bpk}.state.json" ]; then r=(--resume "$out"); fi
   "$gm" train --config "$config" --data "$all" --val-data "$val" \
     --epochs 2 --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --photometric --osm-dropout 0.5 \

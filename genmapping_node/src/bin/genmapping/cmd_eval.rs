@@ -26,6 +26,9 @@ pub struct EvalArgs {
     /// Write the result as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Replace the --json file if it exists (otherwise an existing one is refused).
+    #[arg(long)]
+    force: bool,
     /// Evaluate with an empty OSM prior.
     #[arg(long)]
     no_osm: bool,
@@ -82,6 +85,11 @@ fn print(name: &str, r: &EvalReport) {
 
 /// Runs `genmapping eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
+    // Before the model loads and the frames run: a run that cannot write its figures is
+    // refused at once.
+    if let Some(j) = &args.json {
+        crate::out::refuse_existing(j, args.force)?;
+    }
     let model = MapModel::load(&args.config, args.weights.as_deref())?;
     let mut model = Pipeline::with_model(Box::new(model), PipelineConfig::default());
     let corruption = args

@@ -26,6 +26,9 @@ pub struct IpmArgs {
     /// Optional PNG: 255 where at least one camera sees the cell, 0 elsewhere.
     #[arg(long)]
     mask_out: Option<PathBuf>,
+    /// Replace --out and --mask-out if they exist (otherwise an existing one is refused).
+    #[arg(long)]
+    force: bool,
     /// Height of the road plane in base_link, metres.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     plane_height: f64,
@@ -35,6 +38,10 @@ pub struct IpmArgs {
 
 /// Runs `genmapping ipm`.
 pub fn run(args: IpmArgs) -> Result<()> {
+    crate::out::refuse_existing(&args.out, args.force)?;
+    if let Some(m) = &args.mask_out {
+        crate::out::refuse_existing(m, args.force)?;
+    }
     let grid = args.grid.grid()?;
     let rig = Rig::load(&args.rig)?;
     if !args.plane_height.is_finite() {

@@ -51,6 +51,9 @@ pub struct OsmArgs {
     /// Output PNG: grayscale, cols wide × rows tall, row 0 at y_min (unflipped), 255 = road.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// Replace the output if it exists (otherwise an existing one is refused).
+    #[arg(long)]
+    force: bool,
     /// Centreline width in cells.
     #[arg(long, default_value_t = genmapping::osm::DEFAULT_THICKNESS_CELLS)]
     thickness: u32,
@@ -63,6 +66,7 @@ pub struct OsmArgs {
 
 /// Runs `genmapping osm`.
 pub fn run(args: OsmArgs) -> Result<()> {
+    crate::out::refuse_existing(&args.out, args.force)?;
     let grid = args.grid.grid()?;
     let mut config = OsmPriorConfig {
         thickness_cells: args.thickness,

@@ -27,6 +27,9 @@ pub struct OsmTilesArgs {
     /// Most tiles to write (a way spanning the world would otherwise make a billion).
     #[arg(long, default_value_t = DEFAULT_MAX_TILES)]
     max_tiles: usize,
+    /// Write into a non-empty --out, replacing tiles of the same name (otherwise refused).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Writes `bytes` to `path` (creating its folder) by way of a temporary file and a rename.
@@ -41,6 +44,13 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Runs `genmapping osm-tiles`.
 pub fn run(args: OsmTilesArgs) -> Result<()> {
     anyhow::ensure!(args.z <= MAX_ZOOM, "--z {} is above {MAX_ZOOM}", args.z);
+    let non_empty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    anyhow::ensure!(
+        args.force || !non_empty,
+        "{} is not empty: pass --force to write the tiles into it (replacing tiles of the same \
+         name)",
+        args.out.display()
+    );
     let highways = args
         .highways
         .unwrap_or_else(|| DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect());

@@ -28,6 +28,9 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// Replace the output if it exists (otherwise an existing one is refused).
+    #[arg(long)]
+    force: bool,
     /// Width of one camera tile, pixels (16–4096).
     #[arg(long, default_value_t = 400, value_parser = clap::value_parser!(u32).range(16..=4096))]
     tile: u32,
@@ -35,6 +38,7 @@ pub struct RenderArgs {
 
 /// Runs `genmapping render`.
 pub fn run(args: RenderArgs) -> Result<()> {
+    crate::out::refuse_existing(&args.out, args.force)?;
     let ds = Dataset::open(&args.dir).with_context(|| format!("opening {}", args.dir.display()))?;
     let loaded = ds.load(args.frame)?;
     let (frame, rig) = (&loaded.frame, &loaded.rig);

@@ -29,6 +29,9 @@ pub struct TrainArgs {
     /// Weights file written every epoch; `.csv`, `.state.json` and `.optim.bpk` go beside it.
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing --out and its log (`--resume W --out W` continues W without it).
+    #[arg(long)]
+    force: bool,
     /// Continue from a checkpoint written by an earlier run (its weights file).
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -85,6 +88,12 @@ fn parse_probability(s: &str) -> Result<f64, String> {
 
 /// Runs `genmapping train`.
 pub fn run(args: TrainArgs) -> Result<()> {
+    // Continuing a run into its own weights is what --resume is for; anything else that
+    // would replace weights or their log needs --force.
+    if args.resume.as_deref() != Some(args.out.as_path()) {
+        crate::out::refuse_existing(&args.out, args.force)?;
+        crate::out::refuse_existing(&genmapping::train::sidecar(&args.out, ".csv"), args.force)?;
+    }
     let mut opts = TrainOptions::new(args.data.clone(), args.out.clone());
     opts.val_data = args.val_data;
     opts.config = args.config;

@@ -3,7 +3,15 @@
 use std::io::Cursor;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
+
+/// Refuses an existing `path` unless `force`: no tool replaces a file the user has silently.
+pub fn refuse_existing(path: &Path, force: bool) -> Result<()> {
+    if !force && (path.exists() || path.is_symlink()) {
+        bail!("{} exists: pass --force to replace it", path.display());
+    }
+    Ok(())
+}
 
 /// Writes a PNG (`Rgb8` or `L8`), creating its folder, by way of a temporary file and a rename,
 /// so an interrupted run never leaves a truncated picture under the final name.

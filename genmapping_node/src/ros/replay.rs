@@ -342,7 +342,32 @@ enum Input {
 
 /// Replays `in_bag` through `pipeline` into a new bag at `out_dir` (which must not exist).
 /// `on_frame` sees every mapped frame; `progress(done, total)` counts input messages.
+///
+/// A replay that fails removes the `OUT.partial` it was writing, so that a rerun works; one
+/// found there from before (a replay that was killed) is left alone and named by the error.
 pub fn replay(
+    in_bag: &Path,
+    out_dir: &Path,
+    params: &NodeParams,
+    pipeline: Pipeline,
+    opts: &ReplayOptions,
+    on_frame: &mut dyn FnMut(&FrameRecord<'_>),
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    let partial = crate::real::writer::partial_of(out_dir);
+    let there_before = partial.exists();
+    let r = replay_into(in_bag, out_dir, params, pipeline, opts, on_frame, progress);
+    if r.is_err()
+        && !there_before
+        && partial.exists()
+        && let Err(e) = std::fs::remove_dir_all(&partial)
+    {
+        tracing::warn!("cannot remove {}: {e}", partial.display());
+    }
+    r
+}
+
+fn replay_into(
     in_bag: &Path,
     out_dir: &Path,
     params: &NodeParams,

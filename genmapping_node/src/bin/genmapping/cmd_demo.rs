@@ -50,27 +50,54 @@ struct SimCommand {
     sim: SimArgs,
 }
 
-/// Empties `out` of a previous demo; refuses a folder with anything else in it.
+/// The file that marks a folder as the demo's: it lists what the demo writes there, one name
+/// a line, and is written before any of it, so an interrupted demo is cleaned up next time.
+const MARKER: &str = ".genmapping-demo";
+
+/// Whether `name` is one of `written` or the `.partial` of one (an interrupted write).
+fn is_ours(name: &str, written: &[String]) -> bool {
+    let base = name.strip_suffix(".partial").unwrap_or(name);
+    written.iter().any(|w| w == base)
+}
+
+/// Empties `out` of a previous demo, removing only what that demo wrote; refuses a folder
+/// with anything else in it, and one no demo wrote.
 fn prepare(out: &Path) -> Result<()> {
     if out.exists() {
-        let entries =
-            std::fs::read_dir(out).with_context(|| format!("reading {}", out.display()))?;
-        for e in entries {
-            let name = e?.file_name();
-            let known = name
-                .to_str()
-                .is_some_and(|n| ENTRIES.contains(&n) || n.ends_with(".partial"));
-            if !known {
-                bail!(
-                    "{} holds {:?}, which the demo did not write: pass another --out",
-                    out.display(),
-                    name
-                );
-            }
+        let marker = out.join(MARKER);
+        let names: Vec<String> = std::fs::read_dir(out)
+            .with_context(|| format!("reading {}", out.display()))?
+            .map(|e| e.map(|e| e.file_name().to_string_lossy().into_owned()))
+            .collect::<std::io::Result<_>>()
+            .with_context(|| format!("reading {}", out.display()))?;
+        let written: Vec<String> = if marker.is_file() {
+            genmapping::files::read_text(&marker)
+                .with_context(|| format!("reading {}", marker.display()))?
+                .lines()
+                .map(str::trim)
+                // A name with a separator could point outside the folder: never one of ours.
+                .filter(|l| !l.is_empty() && !l.contains('/') && *l != "." && *l != "..")
+                .map(str::to_owned)
+                .collect()
+        } else if names.is_empty() || names.iter().any(|n| n == "demo.json") {
+            // A demo folder from before the marker: its demo.json says a demo wrote it.
+            ENTRIES.iter().map(|e| (*e).to_owned()).collect()
+        } else {
+            bail!(
+                "{} is not empty and no demo wrote it (no {MARKER}, no demo.json): pass another \
+                 --out",
+                out.display()
+            );
+        };
+        if let Some(other) = names.iter().find(|n| *n != MARKER && !is_ours(n, &written)) {
+            bail!(
+                "{} holds {other:?}, which the demo did not write: pass another --out",
+                out.display()
+            );
         }
-        for name in std::fs::read_dir(out)? {
-            let path = name?.path();
-            if path.is_dir() {
+        for name in names.iter().filter(|n| *n != MARKER) {
+            let path = out.join(name);
+            if path.is_dir() && !path.is_symlink() {
                 std::fs::remove_dir_all(&path)
             } else {
                 std::fs::remove_file(&path)
@@ -78,7 +105,10 @@ fn prepare(out: &Path) -> Result<()> {
             .with_context(|| format!("removing {}", path.display()))?;
         }
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let list: String = ENTRIES.iter().map(|e| format!("{e}\n")).collect();
+    genmapping::atomic::write_atomic(&out.join(MARKER), list.as_bytes())
+        .with_context(|| format!("writing {}", out.join(MARKER).display()))
 }
 
 /// The report as `demo.json`.

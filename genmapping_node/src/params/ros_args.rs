@@ -3,7 +3,7 @@
 //! Supported inside a ROS section (several sections allowed; `--` ends one):
 //! `--params-file FILE`, `-p`/`--param [NODE:]NAME:=VALUE`, `-r`/`--remap [NODE:]FROM:=TO`
 //! (with `__node:=NAME`, `__name:=NAME`, `__ns:=/NS`), `--log-level [LOGGER:=]LEVEL`,
-//! `-e`/`--enclave ENCLAVE` (kept, not used). The logging switches rcl knows
+//! `-e`/`--enclave ENCLAVE` (parsed; the node refuses to start with it, having no SROS2). The logging switches rcl knows
 //! (`--enable-/--disable-{rosout,stdout,external-lib}-logs`, `--log-config-file F`,
 //! `--log-file-name N`) are accepted and ignored so launch files that pass them still start the
 //! node. Anything else is an error.
@@ -124,7 +124,7 @@ pub struct RosArgs {
     pub remaps: Vec<RemapRule>,
     /// `--log-level` settings, in order.
     pub log_levels: Vec<LogLevelRule>,
-    /// `-e` / `--enclave` (SROS2; accepted, not used).
+    /// `-e` / `--enclave` (SROS2; parsed so the node can refuse it by name).
     pub enclave: Option<String>,
     /// Accepted-and-ignored rcl flags, with their values, as given.
     pub ignored: Vec<String>,

@@ -52,6 +52,12 @@ pub enum LaunchError {
     /// The node failed.
     #[error(transparent)]
     Node(#[from] NodeError),
+    /// SROS2 security was asked for (`--enclave`, `ROS_SECURITY_ENABLE=true`).
+    #[error(
+        "{0}: SROS2 security is not supported (ros2-client speaks plain DDS), and a node asked \
+         to run secured must not run unsecured; start it without, on a network you trust"
+    )]
+    Security(String),
 }
 
 /// What the command line asks for.
@@ -65,7 +71,21 @@ pub enum Request {
 
 /// Parses the command line (`argv[0]` first).
 pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Request, LaunchError> {
+    parse_with_env(argv, std::env::var("ROS_SECURITY_ENABLE").ok().as_deref())
+}
+
+/// [`parse`] with the value of `ROS_SECURITY_ENABLE` given.
+pub fn parse_with_env(
+    argv: impl IntoIterator<Item = String>,
+    security_enable: Option<&str>,
+) -> Result<Request, LaunchError> {
     let parsed = parse_args(argv)?;
+    if let Some(e) = &parsed.ros.enclave {
+        return Err(LaunchError::Security(format!("--enclave {e}")));
+    }
+    if security_enable.is_some_and(|v| v.trim().eq_ignore_ascii_case("true")) {
+        return Err(LaunchError::Security("ROS_SECURITY_ENABLE=true".into()));
+    }
     if let Some(a) = parsed.user_args.get(1) {
         return match a.as_str() {
             "-h" | "--help" => Ok(Request::Print(USAGE.to_string())),
@@ -249,6 +269,42 @@ pub fn main_with(argv: impl IntoIterator<Item = String>) -> ExitCode {
             tracing::error!("{e}");
             eprintln!("genmapping_node: {e}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn argv(extra: &[&str]) -> Vec<String> {
+        std::iter::once("genmapping_node")
+            .chain(extra.iter().copied())
+            .map(String::from)
+            .collect()
+    }
+
+    #[test]
+    fn sros2_is_refused_by_name_rather_than_ignored() {
+        for args in [
+            &["--ros-args", "--enclave", "/cars/a"][..],
+            &["--ros-args", "-e", "/cars/a"][..],
+        ] {
+            let e = parse_with_env(argv(args), None).unwrap_err();
+            let text = e.to_string();
+            assert!(
+                text.contains("--enclave /cars/a") && text.contains("SROS2"),
+                "{text}"
+            );
+        }
+        let e = parse_with_env(argv(&["--ros-args"]), Some("true")).unwrap_err();
+        assert!(e.to_string().contains("ROS_SECURITY_ENABLE=true"), "{e}");
+        // Security off (or unset) starts as always.
+        for env in [None, Some("false")] {
+            assert!(matches!(
+                parse_with_env(argv(&["--ros-args", "-p", "sync.slop:=0.2"]), env),
+                Ok(Request::Run(_))
+            ));
         }
     }
 }

@@ -428,3 +428,221 @@ fn sim_checks_its_bag_folder_before_writing_the_dataset() {
         "the dataset was written before the bag was checked"
     );
 }
+
+/// Runs `genmapping ARGS` to success (for setting up a case).
+fn ok(args: &[&str]) {
+    let o = run(args);
+    assert_eq!(o.code, Some(0), "{args:?}:\n{}", o.stderr);
+}
+
+#[test]
+fn no_tool_replaces_an_existing_output_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = b"the user's file";
+    let taken = |name: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, keep).unwrap();
+        p
+    };
+    let map = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../params/osm/helsinki.osm.pbf"
+    );
+    let png = taken("osm.png");
+    let osm = [
+        "osm",
+        "--map",
+        map,
+        "--lat",
+        "60.17",
+        "--lon",
+        "24.94",
+        "--yaw-deg",
+        "0",
+        "--out",
+        s(&png),
+    ];
+    assert_refused(&osm, &["osm.png", "exists", "--force"]);
+    assert_eq!(std::fs::read(&png).unwrap(), keep);
+    // With --force it is replaced.
+    let mut forced = osm.to_vec();
+    forced.push("--force");
+    ok(&forced);
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+
+    let json = taken("eval.json");
+    assert_refused(
+        &["eval", "--data", "nowhere", "--json", s(&json)],
+        &["eval.json", "exists", "--force"],
+    );
+    let render = taken("render.png");
+    assert_refused(
+        &["render", "nowhere", "--out", s(&render)],
+        &["render.png", "exists"],
+    );
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    let ipm = taken("ipm.png");
+    assert_refused(
+        &[
+            "ipm",
+            "--rig",
+            rig,
+            "--image",
+            "CAM_FRONT=x.jpg",
+            "--out",
+            s(&ipm),
+        ],
+        &["ipm.png", "exists"],
+    );
+    let weights = taken("w.bpk");
+    assert_refused(
+        &["train", "--data", "nowhere", "--out", s(&weights)],
+        &["w.bpk", "exists", "--force"],
+    );
+    // The log beside new weights is protected too.
+    let log = taken("v.csv");
+    let v = dir.path().join("v.bpk");
+    assert_refused(
+        &["train", "--data", "nowhere", "--out", s(&v)],
+        &[s(&log), "exists"],
+    );
+    // Resuming into the same weights is what --resume is for: it gets past the check (and
+    // fails on the missing data instead).
+    assert_refused(
+        &[
+            "train",
+            "--data",
+            "nowhere",
+            "--resume",
+            s(&weights),
+            "--out",
+            s(&weights),
+        ],
+        &["nowhere"],
+    );
+    for f in [&png, &json, &render, &ipm, &log] {
+        assert!(f.exists());
+    }
+    assert_eq!(std::fs::read(&weights).unwrap(), keep);
+
+    let tiles = dir.path().join("tiles");
+    std::fs::create_dir(&tiles).unwrap();
+    std::fs::write(tiles.join("notes.txt"), keep).unwrap();
+    assert_refused(
+        &["osm-tiles", "--map", map, "--out", s(&tiles)],
+        &["not empty", "--force"],
+    );
+    ok(&["osm-tiles", "--map", map, "--out", s(&tiles), "--force"]);
+    assert_eq!(std::fs::read(tiles.join("notes.txt")).unwrap(), keep);
+}
+
+#[test]
+fn a_failed_replay_leaves_no_partial_and_a_rerun_says_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    let (data, bag) = (dir.path().join("drive"), dir.path().join("bag"));
+    ok(&[
+        "sim",
+        "--rig",
+        rig,
+        "--frames",
+        "3",
+        "--image-size",
+        "160x90",
+        "--out",
+        s(&data),
+        "--bag",
+        s(&bag),
+    ]);
+    // The vehicle topics only (no ground truth, which replay reads before it starts writing),
+    // so that the cut below is met while the output is being written.
+    let good = dir.path().join("good");
+    {
+        let input = genmapping::bag::Bag::open(&bag).unwrap();
+        let mut w = genmapping::bag::BagWriter::create(&good).unwrap();
+        let mut topics = std::collections::HashMap::new();
+        for t in input
+            .topics()
+            .iter()
+            .filter(|t| !t.name.starts_with("/ground_truth"))
+        {
+            let qos = t
+                .offered_qos_profiles
+                .first()
+                .copied()
+                .unwrap_or(genmapping::bag::Qos::SENSOR);
+            topics.insert(
+                t.name.clone(),
+                w.add_topic_raw(&t.name, &t.type_name, qos, None).unwrap(),
+            );
+        }
+        for m in input.messages() {
+            let m = m.unwrap();
+            if let Some(t) = topics.get(&*m.topic) {
+                w.write_raw(*t, m.log_time_ns, m.publish_time_ns, &m.data)
+                    .unwrap();
+            }
+        }
+        w.finish().unwrap();
+    }
+    // A copy cut short, as a full disk or a crash of the recorder would leave it.
+    let bag = dir.path().join("cut");
+    std::fs::create_dir(&bag).unwrap();
+    for e in std::fs::read_dir(&good).unwrap() {
+        let p = e.unwrap().path();
+        let to = bag.join(p.file_name().unwrap());
+        if p.extension().is_some_and(|e| e == "mcap") {
+            let bytes = std::fs::read(&p).unwrap();
+            std::fs::write(&to, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        } else {
+            std::fs::copy(&p, &to).unwrap();
+        }
+    }
+    let out = dir.path().join("map_bag");
+    let partial = dir.path().join("map_bag.partial");
+    for _ in 0..2 {
+        assert_refused(
+            &["replay", s(&bag), "--out", s(&out), "--fast"],
+            &["replaying", "mcap"],
+        );
+        assert!(!out.exists(), "a failed replay left {}", out.display());
+        assert!(
+            !partial.exists(),
+            "a failed replay left {}",
+            partial.display()
+        );
+    }
+    // A partial bag from a replay that was killed (no clean-up ran) is named, and kept.
+    std::fs::create_dir(&partial).unwrap();
+    assert_refused(
+        &["replay", s(&good), "--out", s(&out), "--fast"],
+        &["map_bag.partial", "remove or rename it first"],
+    );
+    assert!(partial.exists());
+}
+
+#[test]
+fn the_demo_never_empties_a_folder_it_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    // A folder of the user's with names the demo also uses, but no demo.json and no marker.
+    let mine = dir.path().join("mine");
+    std::fs::create_dir_all(mine.join("png")).unwrap();
+    std::fs::write(mine.join("png/holiday.png"), b"mine").unwrap();
+    assert_refused(
+        &["demo", "--out", s(&mine), "--frames", "1"],
+        &["no demo wrote it"],
+    );
+    assert!(mine.join("png/holiday.png").exists());
+    // A marker cannot name something outside the folder.
+    let marked = dir.path().join("marked");
+    std::fs::create_dir(&marked).unwrap();
+    std::fs::write(dir.path().join("victim"), b"keep").unwrap();
+    std::fs::write(marked.join(".genmapping-demo"), "png\n../victim\n/etc\n").unwrap();
+    std::fs::write(marked.join("notes.txt"), b"mine").unwrap();
+    assert_refused(
+        &["demo", "--out", s(&marked), "--frames", "1"],
+        &["notes.txt", "did not write"],
+    );
+    assert!(dir.path().join("victim").exists());
+    assert!(marked.join("notes.txt").exists());
+}

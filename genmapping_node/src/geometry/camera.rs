@@ -6,6 +6,10 @@ use nalgebra::Vector3;
 
 use super::GeometryError;
 
+/// Largest whole divisor of the `camera_info` size an image may arrive at (JPEG's DCT scaling
+/// goes to 8; 16 leaves room for drivers that decimate further).
+pub const MAX_SIZE_DIVISOR: u32 = 16;
+
 /// Lens distortion of a raw (unrectified) image, as `sensor_msgs/CameraInfo` names it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Distortion {
@@ -344,7 +348,23 @@ impl CameraModel {
             cropped.scaled(1.0 / bx as f64, 1.0 / by as f64, w, h)
         };
         match image_size {
-            Some((w, h)) if (w, h) != (binned.width, binned.height) => binned.resized(w, h),
+            Some((w, h)) if (w, h) != (binned.width, binned.height) => {
+                let (bw, bh) = (binned.width, binned.height);
+                // Decoders scale by whole divisors (JPEG's DCT scaling by 2, 4 or 8, image
+                // pipelines by any), rounding either way; any other size is a camera_info that
+                // does not describe these images, and intrinsics scaled to it would be wrong.
+                let fits = |got: u32, full: u32, k: u32| got == full / k || got == full.div_ceil(k);
+                if !(2..=MAX_SIZE_DIVISOR).any(|k| fits(w, bw, k) && fits(h, bh, k)) {
+                    return Err(GeometryError::Intrinsics {
+                        camera: name.to_string(),
+                        reason: format!(
+                            "the image is {w}×{h} but camera_info describes {bw}×{bh} (after ROI \
+                             and binning): neither that size nor a whole fraction of it"
+                        ),
+                    });
+                }
+                binned.resized(w, h)
+            }
             _ => Ok(binned),
         }
     }
@@ -593,6 +613,19 @@ mod tests {
         info.roi = RegionOfInterest::default();
         let s = CameraModel::from_camera_info("cam", &info, Some((800, 450))).unwrap();
         assert_eq!(s, b);
+        // A JPEG decoded at 1/8 rounds up (1600×900 → 200×113); both roundings are accepted.
+        for size in [(200, 113), (200, 112), (400, 225)] {
+            CameraModel::from_camera_info("cam", &info, Some(size)).unwrap();
+        }
+        // A size that is no whole fraction of the calibration's is refused, naming both.
+        for size in [(640, 480), (800, 451), (1601, 900), (3200, 1800)] {
+            let e = CameraModel::from_camera_info("cam", &info, Some(size)).unwrap_err();
+            let text = e.to_string();
+            assert!(
+                text.contains(&format!("{}×{}", size.0, size.1)) && text.contains("1600×900"),
+                "{text}"
+            );
+        }
     }
 
     #[test]

@@ -524,3 +524,32 @@ fn the_osm_diagnostics_name_each_tile_source_and_its_failures() {
     assert_eq!(value(cache, "cache_bytes"), "0");
     assert!(d.status.iter().all(|s| s.name != "n: osm overpass"));
 }
+
+#[test]
+fn an_image_that_its_camera_info_does_not_describe_leaves_the_camera_out_by_name() {
+    let mut ing = calibrated();
+    let now = Instant::now();
+    let mut jobs = Vec::new();
+    for i in 0..ing.cameras().len() {
+        // camera_info says 64×36; camera 0 sends 50×36 (another camera's resolution, say).
+        let (w, h) = if i == 0 { (50, 36) } else { (64, 36) };
+        jobs.extend(
+            ing.image_msg(i, ImageMsg::Raw(&image(T0 + i as i64 * MS, w, h)), now)
+                .unwrap(),
+        );
+    }
+    assert_eq!(jobs.len(), 1);
+    assert_eq!(jobs[0].missing, [ing.cameras()[0].name.clone()]);
+    assert_eq!(jobs[0].rig.cameras.len(), ing.cameras().len() - 1);
+    let d = ing.diagnostics("n", Time::default(), now, &WorkerStatus::default());
+    let s = status(&d, &format!("camera {}", ing.cameras()[0].name));
+    assert_eq!(s.level, DiagnosticStatus::WARN);
+    assert!(
+        s.message.contains("50×36") && s.message.contains("64×36"),
+        "{}",
+        s.message
+    );
+    // Back at the size its camera_info describes, the camera is back in the frame.
+    let jobs = round(&mut ing, T0 + 500 * MS, &[]);
+    assert!(jobs[0].missing.is_empty());
+}

@@ -93,14 +93,39 @@ pub fn node_pattern_matches(pattern: &str, fqn: &str) -> bool {
     tokens_match(&p, &n)
 }
 
+/// Whether pattern tokens `p` (`**`: any number of tokens, `*`: one) match name tokens `n`.
+///
+/// One pass over the pattern with the set of name prefixes matched so far, so the time is
+/// |p|·|n| whatever the pattern: trying the ways a `**` can split the name one by one takes
+/// exponential time for a key like `/**/**/…/**/x`, and a params file is input.
 fn tokens_match(p: &[&str], n: &[&str]) -> bool {
-    match p.split_first() {
-        None => n.is_empty(),
-        // `**` takes zero tokens, or one and stays.
-        Some((&"**", rest)) => tokens_match(rest, n) || (!n.is_empty() && tokens_match(p, &n[1..])),
-        Some((&"*", rest)) => !n.is_empty() && tokens_match(rest, &n[1..]),
-        Some((tok, rest)) => n.first() == Some(tok) && tokens_match(rest, &n[1..]),
+    // reach[j]: the pattern so far matches the first j name tokens.
+    let mut reach = vec![false; n.len() + 1];
+    reach[0] = true;
+    for tok in p {
+        let mut next = vec![false; n.len() + 1];
+        match *tok {
+            "**" => {
+                let mut any = false;
+                for (j, r) in reach.iter().enumerate() {
+                    any |= *r;
+                    next[j] = any;
+                }
+            }
+            "*" => {
+                for j in 1..=n.len() {
+                    next[j] = reach[j - 1];
+                }
+            }
+            t => {
+                for j in 1..=n.len() {
+                    next[j] = reach[j - 1] && n[j - 1] == t;
+                }
+            }
+        }
+        reach = next;
     }
+    reach[n.len()]
 }
 
 fn key_text(key: &Yaml) -> Option<String> {
@@ -292,6 +317,21 @@ mod tests {
         for (p, n) in no {
             assert!(!node_pattern_matches(p, n), "{p} should not match {n}");
         }
+    }
+
+    #[test]
+    fn a_key_of_many_double_wildcards_matches_in_linear_time() {
+        // Tried split by split, 60 `**` against a 60-token name that fails at the end is
+        // beyond any deadline (about 2^60 ways); one pass over the pattern is instant.
+        let name = format!("/{}", vec!["a"; 60].join("/"));
+        let mut key = "/**".repeat(60);
+        key.push_str("/b");
+        assert!(!node_pattern_matches(&key, &name));
+        key.truncate(key.len() - 2);
+        key.push_str("/a");
+        assert!(node_pattern_matches(&key, &name));
+        assert!(node_pattern_matches(&"/*".repeat(60), &name));
+        assert!(!node_pattern_matches(&"/*".repeat(61), &name));
     }
 
     #[test]

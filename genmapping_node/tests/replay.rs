@@ -319,6 +319,25 @@ fn the_demo_runs_on_nothing_but_the_repository() {
     );
     assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 3);
 
+    // A demo folder from before the marker file (only the demo's names, its demo.json) is
+    // still the demo's: the README's first command works over it.
+    let marker = dir.join(".genmapping-demo");
+    assert!(marker.is_file(), "the demo marks its folder");
+    std::fs::remove_file(&marker).unwrap();
+    let out = genmapping(&[
+        os("demo"),
+        os("--out"),
+        dir.as_os_str(),
+        os("--frames"),
+        os("1"),
+    ]);
+    assert!(
+        out.status.success(),
+        "demo over an unmarked demo folder: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(marker.is_file());
+
     // A folder with something else in it is not the demo's to empty.
     let other = tmp.path().join("other");
     std::fs::create_dir(&other).unwrap();

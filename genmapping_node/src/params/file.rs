@@ -112,11 +112,7 @@ fn tokens_match(p: &[&str], n: &[&str]) -> bool {
                     next[j] = any;
                 }
             }
-            "*" => {
-                for j in 1..=n.len() {
-                    next[j] = reach[j - 1];
-                }
-            }
+            "*" => next[1..].copy_from_slice(&reach[..n.len()]),
             t => {
                 for j in 1..=n.len() {
                     next[j] = reach[j - 1] && n[j - 1] == t;

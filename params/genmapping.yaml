@@ -49,6 +49,8 @@ genmapping_node:
     publish:
       debug_ipm: true
       debug_osm_prior: true         # ~/debug/osm_prior, with an OSM source
+    limits:
+      max_image_pixels: 67108864    # 8192 x 8192; larger images are refused from their header
     dds:
       interfaces: []                # [] = all interfaces; tests use [lo]
     use_sim_time: false

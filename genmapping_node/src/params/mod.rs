@@ -15,8 +15,8 @@ pub use file::{ParamsFile, ParamsFileError, ParamsSection, node_pattern_matches}
 pub use names::{NameError, NameProblem, NameResolver, NodeIdentity, expand_name};
 pub use node::{
     ConfigError, DdsParams, FrameParams, GridParams, HeadingParams, ImageTransport, IpmParams,
-    ModelConfig, ModelParams, NODE_NAME, NodeParams, OsmParams, ParamDescriptor, ParamError,
-    PublishParams, SyncParams, TopicParams,
+    LimitParams, ModelConfig, ModelParams, NODE_NAME, NodeParams, OsmParams, ParamDescriptor,
+    ParamError, PublishParams, SyncParams, TopicParams,
 };
 pub use ros_args::{
     LoadError, LogLevel, LogLevelRule, ParamOverride, ParamOverrides, ParamSource, ParsedArgs,

@@ -38,6 +38,9 @@ pub const MAX_THICKNESS_CELLS: i64 = 50;
 /// (~10 km a side), above 17 a grid needs dozens of tiles (~300 m a side).
 pub const OSM_ZOOMS: std::ops::RangeInclusive<i64> = 12..=17;
 
+/// Largest `limits.max_image_pixels` accepted (16384 × 16384).
+pub const MAX_IMAGE_PIXELS_LIMIT: i64 = 16384 * 16384;
+
 /// Longest `osm.timeout` accepted, seconds.
 pub const MAX_OSM_TIMEOUT_S: f64 = 600.0;
 
@@ -241,6 +244,13 @@ impl OsmParams {
     }
 }
 
+/// Input limits (`limits.*`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LimitParams {
+    /// Most pixels a camera image may declare; larger ones are refused from the header.
+    pub max_image_pixels: u64,
+}
+
 /// DDS participant (`dds.*`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DdsParams {
@@ -275,6 +285,8 @@ pub struct NodeParams {
     pub model: ModelParams,
     /// Optional outputs.
     pub publish: PublishParams,
+    /// Input limits.
+    pub limits: LimitParams,
     /// DDS.
     pub dds: DdsParams,
     /// Use `/clock` (handled by ros2-client; accepted so params files may set it).
@@ -329,6 +341,9 @@ impl Default for NodeParams {
             publish: PublishParams {
                 debug_ipm: true,
                 debug_osm_prior: true,
+            },
+            limits: LimitParams {
+                max_image_pixels: crate::ros::image::MAX_IMAGE_PIXELS,
             },
             dds: DdsParams {
                 interfaces: Vec::new(),
@@ -603,6 +618,12 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
         ParamType::Bool,
         "Publish the rasterized OSM prior on ~/debug/osm_prior (with an OSM source)",
         "",
+    ),
+    (
+        "limits.max_image_pixels",
+        ParamType::Integer,
+        "Most pixels a camera image may declare; larger ones are refused from their header, before decoding",
+        "1 to 268435456 (16384²)",
     ),
     (
         "dds.interfaces",
@@ -1113,6 +1134,20 @@ impl NodeParams {
                 .bool("publish.debug_osm_prior")
                 .unwrap_or(d.publish.debug_osm_prior),
         };
+        let limits = LimitParams {
+            max_image_pixels: match r.int("limits.max_image_pixels") {
+                Some(n) if (1..=MAX_IMAGE_PIXELS_LIMIT).contains(&n) => n as u64,
+                Some(n) => {
+                    r.invalid(
+                        "limits.max_image_pixels",
+                        ParamValue::Integer(n),
+                        "must be 1 to 268435456 (16384²) pixels",
+                    );
+                    d.limits.max_image_pixels
+                }
+                None => d.limits.max_image_pixels,
+            },
+        };
         let dds = DdsParams {
             interfaces: r.names("dds.interfaces", &d.dds.interfaces, true),
         };
@@ -1143,6 +1178,7 @@ impl NodeParams {
             sync,
             model,
             publish,
+            limits,
             dds,
             use_sim_time,
         })
@@ -1218,6 +1254,12 @@ impl NodeParams {
             (
                 "publish.debug_osm_prior",
                 ParamValue::Bool(self.publish.debug_osm_prior),
+            ),
+            (
+                "limits.max_image_pixels",
+                ParamValue::Integer(
+                    i64::try_from(self.limits.max_image_pixels).unwrap_or(i64::MAX),
+                ),
             ),
             ("dds.interfaces", list(&self.dds.interfaces)),
             ("use_sim_time", ParamValue::Bool(self.use_sim_time)),

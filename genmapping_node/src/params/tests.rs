@@ -357,6 +357,17 @@ fn every_bad_value_names_its_key() {
         ("publish.debug_ipm", s("true"), "expected bool"),
         ("publish.debug_ipm", V::Integer(1), "expected bool"),
         ("publish.debug_osm_prior", s("false"), "expected bool"),
+        ("limits.max_image_pixels", V::Integer(0), "1 to 268435456"),
+        (
+            "limits.max_image_pixels",
+            V::Integer(1 << 40),
+            "1 to 268435456",
+        ),
+        (
+            "limits.max_image_pixels",
+            V::Double(1e6),
+            "expected integer",
+        ),
         ("dds.interfaces", strs(&["lo", "lo"]), "more than once"),
         ("dds.interfaces", s("lo"), "expected string[]"),
         ("use_sim_time", V::Integer(0), "expected bool"),

@@ -49,19 +49,16 @@ pub enum ImageError {
     },
 }
 
-/// Most pixels a camera image may have (8192 × 8192): far above any automotive camera, far
-/// below what a crafted header can declare (a 200-byte JPEG can claim 65535 × 65535, whose
-/// decode buffers need gigabytes).
+/// Most pixels a camera image may have by default (8192 × 8192, parameter
+/// `limits.max_image_pixels`): far above any automotive camera, far below what a crafted
+/// header can declare (a 200-byte JPEG can claim 65535 × 65535, whose decode buffers need
+/// gigabytes).
 pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
 
-/// Refuses a declared size above [`MAX_IMAGE_PIXELS`].
-fn check_pixels(width: u64, height: u64) -> Result<(), ImageError> {
-    if width.saturating_mul(height) > MAX_IMAGE_PIXELS {
-        return Err(ImageError::TooLarge {
-            width,
-            height,
-            max: MAX_IMAGE_PIXELS,
-        });
+/// Refuses a declared size above `max` pixels.
+fn check_pixels(width: u64, height: u64, max: u64) -> Result<(), ImageError> {
+    if width.saturating_mul(height) > max {
+        return Err(ImageError::TooLarge { width, height, max });
     }
     Ok(())
 }
@@ -78,12 +75,12 @@ pub struct Rgb {
 }
 
 /// Converts a `sensor_msgs/Image` (rgb8, bgr8, rgba8, bgra8, mono8; any `step` ≥ a row) to RGB8.
-pub fn decode_image(msg: &Image) -> Result<Rgb, ImageError> {
+pub fn decode_image(msg: &Image, max_pixels: u64) -> Result<Rgb, ImageError> {
     let (w, h) = (msg.width, msg.height);
     if w == 0 || h == 0 {
         return Err(ImageError::Empty(w, h));
     }
-    check_pixels(u64::from(w), u64::from(h))?;
+    check_pixels(u64::from(w), u64::from(h), max_pixels)?;
     // (bytes per pixel, index of R, G, B within a pixel)
     let (bpp, idx): (u32, [usize; 3]) = match msg.encoding.as_str() {
         "rgb8" => (3, [0, 1, 2]),
@@ -130,16 +127,17 @@ pub fn decode_image(msg: &Image) -> Result<Rgb, ImageError> {
 pub fn decode_compressed_at_least(
     msg: &CompressedImage,
     min_width: Option<u32>,
+    max_pixels: u64,
 ) -> Result<Rgb, ImageError> {
     let Some(min_width) = min_width else {
-        return decode_compressed(msg);
+        return decode_compressed(msg, max_pixels);
     };
     let bad = |reason: String| ImageError::Compressed {
         format: msg.format.clone(),
         reason,
     };
     if image::guess_format(&msg.data).ok() != Some(image::ImageFormat::Jpeg) {
-        return decode_compressed(msg);
+        return decode_compressed(msg, max_pixels);
     }
     // jpeg-decoder is fuzzed, but a decoder panic must still not take the node down.
     let decoded = std::panic::catch_unwind(|| {
@@ -147,7 +145,7 @@ pub fn decode_compressed_at_least(
         d.read_info()?;
         let (full, full_h) = d.info().map_or((0, 0), |i| (i.width, i.height));
         // The decoder sizes its buffers by the declared frame, whatever the scale.
-        if u64::from(full) * u64::from(full_h) > MAX_IMAGE_PIXELS {
+        if u64::from(full) * u64::from(full_h) > max_pixels {
             return Ok(Err((u64::from(full), u64::from(full_h))));
         }
         // The decoder takes the smallest scale meeting either axis: an unreachable height
@@ -165,7 +163,7 @@ pub fn decode_compressed_at_least(
             return Err(ImageError::TooLarge {
                 width,
                 height,
-                max: MAX_IMAGE_PIXELS,
+                max: max_pixels,
             });
         }
     };
@@ -206,7 +204,7 @@ pub fn decode_compressed_at_least(
 }
 
 /// Decodes a `sensor_msgs/CompressedImage` (JPEG or PNG, by content) to RGB8.
-pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
+pub fn decode_compressed(msg: &CompressedImage, max_pixels: u64) -> Result<Rgb, ImageError> {
     let bad = |reason: String| ImageError::Compressed {
         format: msg.format.clone(),
         reason,
@@ -221,10 +219,10 @@ pub fn decode_compressed(msg: &CompressedImage) -> Result<Rgb, ImageError> {
     reader.no_limits();
     let mut decoder = reader.into_decoder().map_err(|e| bad(e.to_string()))?;
     let (w, h) = image::ImageDecoder::dimensions(&decoder);
-    check_pixels(u64::from(w), u64::from(h))?;
+    check_pixels(u64::from(w), u64::from(h), max_pixels)?;
     let mut limits = image::Limits::no_limits();
     // RGBA16 of the largest image accepted, the widest buffer a PNG decode makes.
-    limits.max_alloc = Some(MAX_IMAGE_PIXELS * 8);
+    limits.max_alloc = Some(max_pixels.saturating_mul(8));
     image::ImageDecoder::set_limits(&mut decoder, limits).map_err(|e| bad(e.to_string()))?;
     let img = image::DynamicImage::from_decoder(decoder)
         .map_err(|e| bad(e.to_string()))?
@@ -271,8 +269,8 @@ mod tests {
     fn a_jpeg_declaring_65535_squared_pixels_is_refused_from_its_header() {
         let msg = claiming(jpeg(16, 16, [90, 90, 90]), 65535, 65535);
         for r in [
-            decode_compressed(&msg),
-            decode_compressed_at_least(&msg, Some(200)),
+            decode_compressed(&msg, MAX_IMAGE_PIXELS),
+            decode_compressed_at_least(&msg, Some(200), MAX_IMAGE_PIXELS),
         ] {
             assert_eq!(
                 r.unwrap_err(),
@@ -291,7 +289,7 @@ mod tests {
             ..Default::default()
         };
         assert!(matches!(
-            decode_image(&raw),
+            decode_image(&raw, MAX_IMAGE_PIXELS),
             Err(ImageError::TooLarge { .. })
         ));
     }
@@ -308,7 +306,7 @@ mod tests {
             (Some(40), 64),
             (Some(500), 64),
         ] {
-            let rgb = decode_compressed_at_least(&msg, min).unwrap();
+            let rgb = decode_compressed_at_least(&msg, min, MAX_IMAGE_PIXELS).unwrap();
             assert_eq!(
                 (rgb.width, rgb.height),
                 (want, want / 2),
@@ -332,7 +330,7 @@ mod tests {
         let mut broken = msg.clone();
         broken.data.truncate(40);
         assert!(matches!(
-            decode_compressed_at_least(&broken, Some(16)),
+            decode_compressed_at_least(&broken, Some(16), MAX_IMAGE_PIXELS),
             Err(ImageError::Compressed { .. })
         ));
     }
@@ -350,41 +348,61 @@ mod tests {
 
     #[test]
     fn every_encoding_becomes_rgb() {
-        let rgb = decode_image(&msg("rgb8", 2, 1, 6, vec![1, 2, 3, 4, 5, 6])).unwrap();
+        let rgb = decode_image(
+            &msg("rgb8", 2, 1, 6, vec![1, 2, 3, 4, 5, 6]),
+            MAX_IMAGE_PIXELS,
+        )
+        .unwrap();
         assert_eq!(rgb.data, [1, 2, 3, 4, 5, 6]);
-        let bgr = decode_image(&msg("bgr8", 2, 1, 6, vec![3, 2, 1, 6, 5, 4])).unwrap();
+        let bgr = decode_image(
+            &msg("bgr8", 2, 1, 6, vec![3, 2, 1, 6, 5, 4]),
+            MAX_IMAGE_PIXELS,
+        )
+        .unwrap();
         assert_eq!(bgr.data, [1, 2, 3, 4, 5, 6]);
-        let rgba = decode_image(&msg("rgba8", 1, 1, 4, vec![1, 2, 3, 255])).unwrap();
+        let rgba =
+            decode_image(&msg("rgba8", 1, 1, 4, vec![1, 2, 3, 255]), MAX_IMAGE_PIXELS).unwrap();
         assert_eq!(rgba.data, [1, 2, 3]);
-        let bgra = decode_image(&msg("bgra8", 1, 1, 4, vec![3, 2, 1, 255])).unwrap();
+        let bgra =
+            decode_image(&msg("bgra8", 1, 1, 4, vec![3, 2, 1, 255]), MAX_IMAGE_PIXELS).unwrap();
         assert_eq!(bgra.data, [1, 2, 3]);
-        let mono = decode_image(&msg("mono8", 2, 1, 2, vec![7, 9])).unwrap();
+        let mono = decode_image(&msg("mono8", 2, 1, 2, vec![7, 9]), MAX_IMAGE_PIXELS).unwrap();
         assert_eq!(mono.data, [7, 7, 7, 9, 9, 9]);
         // Padded rows (step > width · bpp) are read row by row.
-        let padded = decode_image(&msg("rgb8", 1, 2, 4, vec![1, 2, 3, 0, 4, 5, 6, 0])).unwrap();
+        let padded = decode_image(
+            &msg("rgb8", 1, 2, 4, vec![1, 2, 3, 0, 4, 5, 6, 0]),
+            MAX_IMAGE_PIXELS,
+        )
+        .unwrap();
         assert_eq!(padded.data, [1, 2, 3, 4, 5, 6]);
     }
 
     #[test]
     fn malformed_images_are_rejected_with_the_reason() {
         assert_eq!(
-            decode_image(&msg("yuv422", 1, 1, 2, vec![0, 0])),
+            decode_image(&msg("yuv422", 1, 1, 2, vec![0, 0]), MAX_IMAGE_PIXELS),
             Err(ImageError::Encoding("yuv422".into()))
         );
         assert_eq!(
-            decode_image(&msg("rgb8", 0, 1, 0, vec![])),
+            decode_image(&msg("rgb8", 0, 1, 0, vec![]), MAX_IMAGE_PIXELS),
             Err(ImageError::Empty(0, 1))
         );
         assert!(matches!(
-            decode_image(&msg("rgb8", 2, 2, 6, vec![0; 11])),
+            decode_image(&msg("rgb8", 2, 2, 6, vec![0; 11]), MAX_IMAGE_PIXELS),
             Err(ImageError::Size { .. })
         ));
         assert!(matches!(
-            decode_image(&msg("rgb8", 2, 2, 5, vec![0; 12])),
+            decode_image(&msg("rgb8", 2, 2, 5, vec![0; 12]), MAX_IMAGE_PIXELS),
             Err(ImageError::Size { .. })
         ));
         // A huge claimed size with little data is an error, not an allocation.
-        assert!(decode_image(&msg("rgb8", 1 << 30, 1 << 30, u32::MAX, vec![0; 3])).is_err());
+        assert!(
+            decode_image(
+                &msg("rgb8", 1 << 30, 1 << 30, u32::MAX, vec![0; 3]),
+                MAX_IMAGE_PIXELS
+            )
+            .is_err()
+        );
     }
 
     #[test]
@@ -405,7 +423,7 @@ mod tests {
             data: png,
             ..Default::default()
         };
-        let out = decode_compressed(&m).unwrap();
+        let out = decode_compressed(&m, MAX_IMAGE_PIXELS).unwrap();
         assert_eq!((out.width, out.height), (16, 8));
         assert_eq!(out.data, pixels);
         let garbage = CompressedImage {
@@ -413,7 +431,7 @@ mod tests {
             data: vec![0xff, 0xd8, 0xff, 0x00, 1, 2, 3],
             ..Default::default()
         };
-        let e = decode_compressed(&garbage).unwrap_err();
+        let e = decode_compressed(&garbage, MAX_IMAGE_PIXELS).unwrap_err();
         assert!(e.to_string().contains("jpeg"), "{e}");
     }
 }

@@ -126,17 +126,19 @@ impl ImageMsg<'_> {
         }
     }
 
-    /// Decodes to RGB8 at full size; the error text names the reason.
+    /// Decodes to RGB8 at full size, up to the default pixel cap; the error text names the
+    /// reason.
     pub fn decode(&self) -> Result<Rgb, String> {
-        self.decode_at_least(None)
+        self.decode_at_least(None, super::image::MAX_IMAGE_PIXELS)
     }
 
     /// Decodes to RGB8; a JPEG at the smallest DCT scale with at least `min_width` columns
-    /// (see [`Ingest::decode_width`]).
-    pub fn decode_at_least(&self, min_width: Option<u32>) -> Result<Rgb, String> {
+    /// (see [`Ingest::decode_width`]). An image declaring more than `max_pixels` is refused
+    /// from its header.
+    pub fn decode_at_least(&self, min_width: Option<u32>, max_pixels: u64) -> Result<Rgb, String> {
         match self {
-            ImageMsg::Raw(m) => decode_image(m),
-            ImageMsg::Compressed(m) => decode_compressed_at_least(m, min_width),
+            ImageMsg::Raw(m) => decode_image(m, max_pixels),
+            ImageMsg::Compressed(m) => decode_compressed_at_least(m, min_width, max_pixels),
         }
         .map_err(|e| e.to_string())
     }
@@ -264,6 +266,8 @@ pub struct Ingest {
     tf_state: TfState,
     frames: u64,
     last_frame_missing: Vec<String>,
+    /// Most pixels an image may declare (`limits.max_image_pixels`).
+    max_image_pixels: u64,
     /// Whether a frame without a fix or heading waits for them (an OSM source is set up).
     hold_for_prior: bool,
     /// How long it waits: the sync slop.
@@ -320,6 +324,7 @@ impl Ingest {
             tf_state: TfState::default(),
             frames: 0,
             last_frame_missing: Vec::new(),
+            max_image_pixels: params.limits.max_image_pixels,
             hold_for_prior: params.osm.has_source(),
             hold_for: params.sync.slop_duration(),
             held: None,
@@ -354,6 +359,11 @@ impl Ingest {
         }
         let scale = (self.min_focal_px / fx).min(1.0);
         Some((width * scale).ceil().max(1.0) as u32)
+    }
+
+    /// Most pixels an image may declare before it is refused (`limits.max_image_pixels`).
+    pub fn max_image_pixels(&self) -> u64 {
+        self.max_image_pixels
     }
 
     /// Applies the parameters that can change while running (sync, heading distance).
@@ -478,7 +488,7 @@ impl Ingest {
     ) -> Result<Vec<Job>, String> {
         let t = Instant::now();
         let decoded = msg
-            .decode_at_least(self.decode_width(cam))
+            .decode_at_least(self.decode_width(cam), self.max_image_pixels)
             .map(|rgb| Decoded {
                 rgb,
                 decode_ms: t.elapsed().as_secs_f64() * 1e3,

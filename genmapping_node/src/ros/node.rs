@@ -540,11 +540,14 @@ async fn run_async(
 
 /// An image message: decode, add, hand a completed frame to the worker; rejections logged.
 fn image(s: &Shared, cam: usize, topic: &str, msg: ImageMsg<'_>) {
-    let min_width = lock(&s.ingest).decode_width(cam);
+    let (min_width, max_pixels) = {
+        let ing = lock(&s.ingest);
+        (ing.decode_width(cam), ing.max_image_pixels())
+    };
     let t = Instant::now();
     // Decoded outside the lock: the other cameras' tasks must not wait for a JPEG.
     let decoded = msg
-        .decode_at_least(min_width)
+        .decode_at_least(min_width, max_pixels)
         .map(|rgb| super::ingest::Decoded {
             rgb,
             decode_ms: t.elapsed().as_secs_f64() * 1e3,

@@ -553,3 +553,20 @@ fn an_image_that_its_camera_info_does_not_describe_leaves_the_camera_out_by_name
     let jobs = round(&mut ing, T0 + 500 * MS, &[]);
     assert!(jobs[0].missing.is_empty());
 }
+
+#[test]
+fn an_image_above_the_pixel_parameter_is_refused_naming_the_cap() {
+    let mut p = params();
+    p.limits.max_image_pixels = 2000;
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, info) in infos().iter().enumerate() {
+        ing.camera_info(i, info, now).unwrap();
+    }
+    // 64 × 36 = 2304 pixels.
+    let e = ing
+        .image_msg(0, ImageMsg::Raw(&image(T0, 64, 36)), now)
+        .unwrap_err();
+    assert!(e.contains("2000") && e.contains("64"), "{e}");
+    assert_eq!(ing.cameras()[0].rejected, 1);
+}

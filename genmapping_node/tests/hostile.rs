@@ -646,3 +646,37 @@ fn the_demo_never_empties_a_folder_it_did_not_write() {
     assert!(dir.path().join("victim").exists());
     assert!(marked.join("notes.txt").exists());
 }
+
+#[test]
+fn bag_metadata_naming_files_outside_the_bag_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // A real recording beside the crafted bag.
+    let real = dir.path().join("real");
+    let mut w = genmapping::bag::BagWriter::create(&real).unwrap();
+    let t = w
+        .add_topic::<genmapping_msgs::std_msgs::Header>("/chatter", genmapping::bag::Qos::SENSOR)
+        .unwrap();
+    w.write(&t, 1, &genmapping_msgs::std_msgs::Header::default())
+        .unwrap();
+    w.finish().unwrap();
+    let meta = std::fs::read_to_string(real.join("metadata.yaml")).unwrap();
+    let outside = real.join("real_0.mcap");
+    for entry in ["../real/real_0.mcap", outside.to_str().unwrap()] {
+        let evil = dir.path().join("evil");
+        let _ = std::fs::remove_dir_all(&evil);
+        std::fs::create_dir(&evil).unwrap();
+        std::fs::write(
+            evil.join("metadata.yaml"),
+            meta.replace("- real_0.mcap", &format!("- {entry}")),
+        )
+        .unwrap();
+        assert_refused(
+            &["bag-info", s(&evil)],
+            &[
+                "relative_file_paths",
+                entry,
+                "not a path inside the bag folder",
+            ],
+        );
+    }
+}

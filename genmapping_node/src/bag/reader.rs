@@ -162,6 +162,22 @@ impl Bag {
             let metadata = BagMetadata::read(&meta_path)?;
             let mut files = Vec::new();
             for rel in &metadata.relative_file_paths {
+                // The files of a bag are in its folder: a path that climbs out of it (or an
+                // absolute one) would read whatever file it names as a recording.
+                let inside = Path::new(rel).components().all(|c| {
+                    matches!(
+                        c,
+                        std::path::Component::Normal(_) | std::path::Component::CurDir
+                    )
+                });
+                if rel.is_empty() || !inside {
+                    return Err(BagError::Metadata {
+                        path: meta_path,
+                        reason: format!(
+                            "relative_file_paths entry {rel:?} is not a path inside the bag folder"
+                        ),
+                    });
+                }
                 let mut file = dir.join(rel);
                 // Bags of version < 4 list files without the storage extension.
                 if !file.exists() {

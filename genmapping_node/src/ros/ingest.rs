@@ -20,7 +20,7 @@ use super::tf::{TfBuffer, TfError};
 use crate::geometry::{CameraModel, Rig, RigCamera};
 use crate::osm::{LatLon, SourceKind, TileManager};
 use crate::params::NodeParams;
-use crate::pipeline::MapOutput;
+use crate::pipeline::{MapOutput, PriorState};
 
 /// Arrivals kept per camera to measure its rate.
 const RATE_WINDOW: usize = 20;
@@ -224,12 +224,8 @@ pub struct WorkerStatus {
     pub total_ms: f64,
     /// The latest pipeline error.
     pub last_error: Option<String>,
-    /// The OSM prior state of the latest frame.
-    pub prior: String,
-    /// Whether the latest frame used the prior.
-    pub prior_used: bool,
-    /// `complete`, `partial` or `absent`: the latest frame's prior.
-    pub prior_coverage: &'static str,
+    /// What became of the latest frame's OSM prior (`None` before the first frame).
+    pub prior: Option<PriorState>,
     /// Whether an OSM source is set up.
     pub osm_loaded: bool,
     /// Why the OSM source could not be set up, if it could not.
@@ -244,9 +240,7 @@ impl WorkerStatus {
         self.frames += 1;
         self.forward_ms = out.times.forward_ms;
         self.total_ms = out.times.total_ms;
-        self.prior = out.prior.describe();
-        self.prior_used = out.prior.is_used();
-        self.prior_coverage = out.prior.completeness();
+        self.prior = Some(out.prior.clone());
         self.last_error = None;
     }
 }
@@ -708,10 +702,6 @@ impl Ingest {
         now: Instant,
         worker: &WorkerStatus,
     ) -> DiagnosticArray {
-        let kv = |k: &str, v: String| KeyValue {
-            key: k.to_string(),
-            value: v,
-        };
         let recent = |r: &Option<(Instant, String)>| {
             r.as_ref()
                 .filter(|(t, _)| now.saturating_duration_since(*t) < REJECT_WARN_FOR)
@@ -882,13 +872,17 @@ impl Ingest {
     }
 }
 
+/// One `key: value` of a diagnostic status.
+fn kv(key: &str, value: String) -> KeyValue {
+    KeyValue {
+        key: key.to_string(),
+        value,
+    }
+}
+
 /// The `osm` status (the latest frame's prior: complete, partial or absent, and the tiles by
 /// state), then one status per configured tile source.
 fn osm_statuses(node: &str, worker: &WorkerStatus, now: Instant) -> Vec<DiagnosticStatus> {
-    let kv = |k: &str, v: String| KeyValue {
-        key: k.to_string(),
-        value: v,
-    };
     let (level, message) = match (&worker.osm_error, worker.osm_loaded) {
         (Some(e), _) => (DiagnosticStatus::WARN, format!("{e}: empty prior")),
         (None, false) => (
@@ -897,18 +891,23 @@ fn osm_statuses(node: &str, worker: &WorkerStatus, now: Instant) -> Vec<Diagnost
              empty prior"
                 .to_string(),
         ),
-        (None, true) if worker.prior_coverage == "complete" => {
-            (DiagnosticStatus::OK, worker.prior.clone())
-        }
         // Before the first frame there is nothing to say yet.
-        (None, true) if worker.frames == 0 => {
-            (DiagnosticStatus::OK, "no frame mapped yet".to_string())
-        }
-        (None, true) => (DiagnosticStatus::WARN, worker.prior.clone()),
+        (None, true) => match &worker.prior {
+            None => (DiagnosticStatus::OK, "no frame mapped yet".to_string()),
+            Some(p) if p.completeness() == "complete" => (DiagnosticStatus::OK, p.describe()),
+            Some(p) => (DiagnosticStatus::WARN, p.describe()),
+        },
     };
     let mut values = vec![
         kv("loaded", worker.osm_loaded.to_string()),
-        kv("prior", worker.prior_coverage.to_string()),
+        kv(
+            "prior",
+            worker
+                .prior
+                .as_ref()
+                .map_or("", PriorState::completeness)
+                .to_string(),
+        ),
     ];
     let mut out = Vec::new();
     if let Some(m) = &worker.tiles {

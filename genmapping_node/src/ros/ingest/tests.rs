@@ -492,9 +492,14 @@ fn the_osm_diagnostics_name_each_tile_source_and_its_failures() {
     let worker = WorkerStatus {
         osm_loaded: true,
         frames: 1,
-        prior: "partial prior: 0 road cells from 0 ways, 1 of 1 tiles not there yet".into(),
-        prior_used: true,
-        prior_coverage: "partial",
+        prior: Some(crate::pipeline::PriorState::Used {
+            road_cells: 0,
+            ways_near: 0,
+            coverage: crate::osm::Coverage::Partial {
+                missing_tiles: 1,
+                tiles: 1,
+            },
+        }),
         tiles: Some(Arc::clone(&m)),
         ..WorkerStatus::default()
     };

@@ -156,6 +156,18 @@ pub enum TileOrigin {
     Online(String),
 }
 
+impl TileOrigin {
+    /// The source it names.
+    pub fn kind(&self) -> SourceKind {
+        match self {
+            TileOrigin::Extract(_) => SourceKind::Extract,
+            TileOrigin::TileDir(_) => SourceKind::TileDir,
+            TileOrigin::Cache(_) => SourceKind::Cache,
+            TileOrigin::Online(_) => SourceKind::Overpass,
+        }
+    }
+}
+
 /// What the manager knows about one tile (for diagnostics).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TileStatus {
@@ -216,6 +228,14 @@ pub enum SourceKind {
 }
 
 impl SourceKind {
+    /// Every source, in the order they are asked.
+    const ALL: [SourceKind; 4] = [
+        SourceKind::Extract,
+        SourceKind::TileDir,
+        SourceKind::Cache,
+        SourceKind::Overpass,
+    ];
+
     /// The name used in diagnostics and logs.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -302,8 +322,8 @@ struct Shared {
     state: Mutex<State>,
     cv: Condvar,
     stop: Arc<AtomicBool>,
-    /// Failures per source: tile folder, cache, Overpass.
-    counters: Mutex<[SourceCounters; 3]>,
+    /// Failures per source, indexed by [`SourceKind`] (the extract, in memory, never fails).
+    counters: Mutex<[SourceCounters; 4]>,
 }
 
 type UnionKey = Vec<(TileId, usize)>;
@@ -390,14 +410,13 @@ impl Shared {
         }
     }
 
-    /// Counts a failure of the tile folder (0), the cache (1) or Overpass (2).
-    fn failed(&self, source: usize, error: &str) {
-        let mut c = self.counters.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(c) = c.get_mut(source) {
-            c.failures = c.failures.saturating_add(1);
-            c.last_error = Some(error.to_owned());
-            c.last_failure_at = Some(Instant::now());
-        }
+    /// Counts a failure of `source`.
+    fn failed(&self, source: SourceKind, error: &str) {
+        let mut all = self.counters.lock().unwrap_or_else(|p| p.into_inner());
+        let c = &mut all[source as usize];
+        c.failures = c.failures.saturating_add(1);
+        c.last_error = Some(error.to_owned());
+        c.last_failure_at = Some(Instant::now());
     }
 
     /// Reads or fetches `tile` from the sources after the extract; the error says why not.
@@ -422,7 +441,7 @@ impl Shared {
                     }
                     Err(e) => {
                         tracing::warn!(%tile, error = %e, "unusable tile file");
-                        self.failed(0, &e.to_string());
+                        self.failed(SourceKind::TileDir, &e.to_string());
                         notes.push(e.to_string());
                     }
                 }
@@ -443,7 +462,7 @@ impl Shared {
                         // or a change of reader: drop the file and fetch again.
                         Err(e) => {
                             tracing::warn!(%tile, error = %e, "discarding an unreadable cached tile");
-                            self.failed(1, &e.to_string());
+                            self.failed(SourceKind::Cache, &e.to_string());
                             if let Err(e) = cache.discard(&hit.path) {
                                 notes.push(e.to_string());
                             }
@@ -453,12 +472,12 @@ impl Shared {
                 Ok(CacheLookup::Miss) => {}
                 Ok(CacheLookup::Discarded { reason, .. }) => {
                     self.failed(
-                        1,
+                        SourceKind::Cache,
                         &format!("tile {tile}: discarded a damaged entry: {reason}"),
                     );
                 }
                 Err(e) => {
-                    self.failed(1, &e.to_string());
+                    self.failed(SourceKind::Cache, &e.to_string());
                     notes.push(e.to_string());
                 }
             }
@@ -472,7 +491,7 @@ impl Shared {
                     {
                         // The tile is still good for this run; only the next run refetches.
                         tracing::warn!(%tile, error = %e, "cannot write the tile cache");
-                        self.failed(1, &e.to_string());
+                        self.failed(SourceKind::Cache, &e.to_string());
                     }
                     return Ok(TileData {
                         ways: f.extract.ways,
@@ -481,7 +500,7 @@ impl Shared {
                 }
                 Err(e) => {
                     tracing::warn!(%tile, error = %e, "tile fetch failed");
-                    self.failed(2, &e.to_string());
+                    self.failed(SourceKind::Overpass, &e.to_string());
                     notes.push(e.to_string());
                     return Err((TileState::Failed, notes.join("; ")));
                 }
@@ -841,18 +860,9 @@ impl TileManager {
     pub fn sources(&self) -> Vec<SourceReport> {
         let sh = &self.shared;
         let mut present = [0usize; 4];
-        {
-            let st = sh.lock();
-            for e in st.entries.values() {
-                if let Slot::Present(d) = &e.slot {
-                    let k = match d.origin {
-                        TileOrigin::Extract(_) => 0,
-                        TileOrigin::TileDir(_) => 1,
-                        TileOrigin::Cache(_) => 2,
-                        TileOrigin::Online(_) => 3,
-                    };
-                    present[k] += 1;
-                }
+        for e in sh.lock().entries.values() {
+            if let Slot::Present(d) = &e.slot {
+                present[d.origin.kind() as usize] += 1;
             }
         }
         let counters = sh
@@ -860,48 +870,26 @@ impl TileManager {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        let report = |kind, location: String, k: usize, c: Option<&SourceCounters>| SourceReport {
-            kind,
-            location,
-            present: present[k],
-            failures: c.map_or(0, |c| c.failures),
-            last_error: c.and_then(|c| c.last_error.clone()),
-            last_failure_at: c.and_then(|c| c.last_failure_at),
-        };
-        let mut out = Vec::new();
-        if let Some(p) = &sh.config.extract {
-            out.push(report(
-                SourceKind::Extract,
-                p.display().to_string(),
-                0,
-                None,
-            ));
-        }
-        if let Some(d) = &sh.config.tile_dir {
-            out.push(report(
-                SourceKind::TileDir,
-                d.display().to_string(),
-                1,
-                Some(&counters[0]),
-            ));
-        }
-        if let Some(c) = &sh.cache {
-            out.push(report(
-                SourceKind::Cache,
-                c.root().display().to_string(),
-                2,
-                Some(&counters[1]),
-            ));
-        }
-        if let Some(c) = &sh.client {
-            out.push(report(
-                SourceKind::Overpass,
-                c.config().url.clone(),
-                3,
-                Some(&counters[2]),
-            ));
-        }
-        out
+        SourceKind::ALL
+            .into_iter()
+            .filter_map(|kind| {
+                let location = match kind {
+                    SourceKind::Extract => sh.config.extract.as_ref()?.display().to_string(),
+                    SourceKind::TileDir => sh.config.tile_dir.as_ref()?.display().to_string(),
+                    SourceKind::Cache => sh.cache.as_ref()?.root().display().to_string(),
+                    SourceKind::Overpass => sh.client.as_ref()?.config().url.clone(),
+                };
+                let c = &counters[kind as usize];
+                Some(SourceReport {
+                    kind,
+                    location,
+                    present: present[kind as usize],
+                    failures: c.failures,
+                    last_error: c.last_error.clone(),
+                    last_failure_at: c.last_failure_at,
+                })
+            })
+            .collect()
     }
 
     /// The prior raster around `pose` from the tiles present now (asking for the others);

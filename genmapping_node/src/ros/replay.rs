@@ -680,65 +680,63 @@ fn map_frame(
         on_frame,
     } = ctx;
     let slop_ns = *slop_ns;
-    {
-        let out = match run_job(pipeline, &job) {
-            Ok(out) => out,
-            Err(e) => {
-                let text = format!("frame at {} ns not mapped: {e}", job.stamp_ns);
-                tracing::warn!("{text}");
-                report.failed += 1;
-                report.first_failure.get_or_insert(text.clone());
-                status.last_error = Some(text);
-                return Ok(());
-            }
-        };
-        report.frames += 1;
-        report.degraded += u64::from(!job.missing.is_empty());
-        report.without_prior += u64::from(!out.prior.is_used());
-        totals.push(out.times.total_ms);
-        forwards.push(out.times.forward_ms);
-        let publish_start = Instant::now();
-        let msgs = frame_messages(&out, tracker, cfg);
-        for (topic, grid) in outputs.grids.iter().zip(&msgs.grids) {
-            w.write(topic, log_ns, grid)?;
+    let out = match run_job(pipeline, &job) {
+        Ok(out) => out,
+        Err(e) => {
+            let text = format!("frame at {} ns not mapped: {e}", job.stamp_ns);
+            tracing::warn!("{text}");
+            report.failed += 1;
+            report.first_failure.get_or_insert(text.clone());
+            status.last_error = Some(text);
+            return Ok(());
         }
-        w.write(&outputs.elements, log_ns, &msgs.elements)?;
-        w.write(&outputs.markers, log_ns, &msgs.markers)?;
-        if let (Some(topic), Some(img)) = (&outputs.ipm, &msgs.ipm) {
-            w.write(topic, log_ns, img)?;
-        }
-        if let (Some(topic), Some(g)) = (&outputs.osm_prior, &msgs.osm_prior) {
-            w.write(topic, log_ns, g)?;
-        }
-        let publish_ms = publish_start.elapsed().as_secs_f64() * 1e3;
-        let stamp = job.stamp_ns;
-        // The latency a live node would report: its processing time after the stamp.
-        let done_ns = stamp.saturating_add((out.times.total_ms * 1e6) as i64);
-        let timing = convert::timing(&out, &cfg.frame_id, job.decode_ms, publish_ms, done_ns);
-        w.write(&outputs.timing, log_ns, &timing)?;
-        status.mapped(&out);
-        let node = format!("/{NODE_NAME}");
-        let diag = ingest.diagnostics(&node, timing.header.stamp, now, status);
-        w.write(&outputs.diagnostics, log_ns, &diag)?;
-
-        // Every ground-truth grid was checked against the node's before the first frame.
-        let near = truth.nearest(stamp, slop_ns);
-        let gt = near.map(|(_, g)| g.cells.as_slice());
-        let gt_elements = near
-            .and_then(|(s, _)| truth.elements.get(&s))
-            .map(Vec::as_slice);
-        if let Some(gt) = gt {
-            iou.add(&out.classes, gt, None);
-            ap.add(&out.elements, gt_elements.unwrap_or_default());
-            *scored += 1;
-        }
-        on_frame(&FrameRecord {
-            job: &job,
-            out: &out,
-            gt,
-            gt_elements,
-        });
+    };
+    report.frames += 1;
+    report.degraded += u64::from(!job.missing.is_empty());
+    report.without_prior += u64::from(!out.prior.is_used());
+    totals.push(out.times.total_ms);
+    forwards.push(out.times.forward_ms);
+    let publish_start = Instant::now();
+    let msgs = frame_messages(&out, tracker, cfg);
+    for (topic, grid) in outputs.grids.iter().zip(&msgs.grids) {
+        w.write(topic, log_ns, grid)?;
     }
+    w.write(&outputs.elements, log_ns, &msgs.elements)?;
+    w.write(&outputs.markers, log_ns, &msgs.markers)?;
+    if let (Some(topic), Some(img)) = (&outputs.ipm, &msgs.ipm) {
+        w.write(topic, log_ns, img)?;
+    }
+    if let (Some(topic), Some(g)) = (&outputs.osm_prior, &msgs.osm_prior) {
+        w.write(topic, log_ns, g)?;
+    }
+    let publish_ms = publish_start.elapsed().as_secs_f64() * 1e3;
+    let stamp = job.stamp_ns;
+    // The latency a live node would report: its processing time after the stamp.
+    let done_ns = stamp.saturating_add((out.times.total_ms * 1e6) as i64);
+    let timing = convert::timing(&out, &cfg.frame_id, job.decode_ms, publish_ms, done_ns);
+    w.write(&outputs.timing, log_ns, &timing)?;
+    status.mapped(&out);
+    let node = format!("/{NODE_NAME}");
+    let diag = ingest.diagnostics(&node, timing.header.stamp, now, status);
+    w.write(&outputs.diagnostics, log_ns, &diag)?;
+
+    // Every ground-truth grid was checked against the node's before the first frame.
+    let near = truth.nearest(stamp, slop_ns);
+    let gt = near.map(|(_, g)| g.cells.as_slice());
+    let gt_elements = near
+        .and_then(|(s, _)| truth.elements.get(&s))
+        .map(Vec::as_slice);
+    if let Some(gt) = gt {
+        iou.add(&out.classes, gt, None);
+        ap.add(&out.elements, gt_elements.unwrap_or_default());
+        *scored += 1;
+    }
+    on_frame(&FrameRecord {
+        job: &job,
+        out: &out,
+        gt,
+        gt_elements,
+    });
     Ok(())
 }
 

@@ -57,8 +57,8 @@ fn fix_at(template: &NavSatFix, p: LatLon) -> NavSatFix {
     f
 }
 
-/// Drives frames at `fix` until a prior with no unknown cell arrives for one of them (or
-/// `timeout`); returns it, or the last prior seen.
+/// The test's vehicle: publishes recorded frames with increasing stamps at a chosen fix and
+/// collects the node's priors and divider grids for them.
 struct Drive<'a> {
     publisher: &'a FramePublisher,
     rec: &'a Recording,

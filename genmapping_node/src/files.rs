@@ -76,6 +76,15 @@ pub fn read_bounded(path: &Path, max: u64) -> io::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// Whether `dir` is a folder with something in it (`false` when it does not exist).
+pub fn dir_has_entries(dir: &Path) -> io::Result<bool> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => Ok(entries.next().is_some()),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
 /// Reads a regular UTF-8 text file of at most [`MAX_TEXT_BYTES`].
 pub fn read_text(path: &Path) -> io::Result<String> {
     let bytes = read_bounded(path, MAX_TEXT_BYTES)?;

@@ -362,14 +362,11 @@ impl DatasetWriter {
         rig: &Rig,
         osm_xml: Option<&str>,
     ) -> Result<Self, SimError> {
-        if dir.exists() {
-            let mut entries = fs::read_dir(dir).map_err(io(dir))?;
-            if entries.next().is_some() {
-                return Err(SimError::BadArgument(format!(
-                    "output folder {} is not empty",
-                    dir.display()
-                )));
-            }
+        if dir.exists() && crate::files::dir_has_entries(dir).map_err(io(dir))? {
+            return Err(SimError::BadArgument(format!(
+                "output folder {} is not empty",
+                dir.display()
+            )));
         }
         match (&manifest.osm_file, osm_xml) {
             (Some(name), Some(_)) if name.contains(['/', '\\']) || name.starts_with('.') => {

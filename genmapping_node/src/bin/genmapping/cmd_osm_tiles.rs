@@ -44,7 +44,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Runs `genmapping osm-tiles`.
 pub fn run(args: OsmTilesArgs) -> Result<()> {
     anyhow::ensure!(args.z <= MAX_ZOOM, "--z {} is above {MAX_ZOOM}", args.z);
-    let non_empty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    // A --out that cannot be listed (a file, say) is left to the writes below to name.
+    let non_empty = genmapping::files::dir_has_entries(&args.out).unwrap_or(false);
     anyhow::ensure!(
         args.force || !non_empty,
         "{} is not empty: pass --force to write the tiles into it (replacing tiles of the same \

@@ -136,6 +136,8 @@ impl Bag {
         let (storage, files, metadata) = if meta.is_dir() {
             Self::resolve_dir(path)?
         } else {
+            // A device or FIFO is refused by what it is, before its first bytes are sniffed.
+            crate::files::open_regular(path).map_err(|e| BagError::io(path, e))?;
             let kind = StorageKind::of_file(path).ok_or_else(|| BagError::NotABag {
                 path: path.to_path_buf(),
                 reason: "neither an MCAP nor a sqlite3 file".to_owned(),

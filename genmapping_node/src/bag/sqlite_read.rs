@@ -39,7 +39,22 @@ fn sqlite_err(path: &Path, e: impl std::fmt::Display) -> BagError {
     }
 }
 
+/// sqlite VM instructions between two calls of the progress handler.
+const PROGRESS_OPS: i32 = 100_000;
+/// Progress calls allowed for any file, and one more per this many bytes of it.
+const PROGRESS_CALLS_BASE: u64 = 100;
+const PROGRESS_BYTES_PER_CALL: u64 = 1024;
+
 fn open(path: &Path) -> Result<Connection, BagError> {
+    let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    open_with_budget(
+        path,
+        PROGRESS_CALLS_BASE + file_len / PROGRESS_BYTES_PER_CALL,
+    )
+}
+
+/// [`open`] with `calls` progress-handler calls of work allowed.
+fn open_with_budget(path: &Path, calls: u64) -> Result<Connection, BagError> {
     // sqlite would open a FIFO and block on it.
     crate::files::open_regular(path).map_err(|e| BagError::io(path, e))?;
     // Read-only: a reader must never create journals or change the file it inspects.
@@ -48,6 +63,18 @@ fn open(path: &Path) -> Result<Connection, BagError> {
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
     .map_err(|e| sqlite_err(path, e))?;
+    // A budget of sqlite VM work proportional to the file: reading every row of a real bag costs
+    // far less, so a query that runs past it (a corrupt page structure, a crafted schema) is
+    // interrupted with an error instead of running for ever. Counted in work, not time, so a
+    // replay at real-time rate that reads slowly is never cut.
+    let mut calls_left = calls;
+    conn.progress_handler(
+        PROGRESS_OPS,
+        Some(move || {
+            calls_left = calls_left.saturating_sub(1);
+            calls_left == 0
+        }),
+    );
     // Only stored tables: a view named `messages` can be a recursive query that never ends.
     for table in ["topics", "messages"] {
         let kind: Option<String> = conn
@@ -279,5 +306,54 @@ impl Iterator for Db3Messages {
             self.done = true;
         }
         Some(result)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A db3 with `n` one-byte messages on one topic.
+    fn bag_of(path: &Path, n: u32) {
+        let conn = Connection::open(path).unwrap();
+        conn.execute_batch(
+            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, \
+             serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+             CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, \
+             timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+             INSERT INTO topics VALUES (1, '/a', 'std_msgs/msg/Empty', 'cdr', '');
+             BEGIN;",
+        )
+        .unwrap();
+        let mut insert = conn
+            .prepare("INSERT INTO messages(topic_id, timestamp, data) VALUES (1, ?1, x'00')")
+            .unwrap();
+        for i in 0..n {
+            insert.execute([n - i]).unwrap();
+        }
+        conn.execute_batch("COMMIT;").unwrap();
+    }
+
+    #[test]
+    fn a_query_past_its_work_budget_is_interrupted_and_a_real_bag_is_within_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.db3");
+        bag_of(&path, 200_000);
+        // The default budget reads the whole index (sorted, as replay needs it).
+        let conn = open(&path).unwrap();
+        let index = read_index(&conn, &path).unwrap();
+        assert_eq!(index.rows.len(), 200_000);
+        assert!(index.error.is_none(), "{:?}", index.error);
+        // A budget far below what the index pass needs ends it with an error naming the file.
+        let conn = open_with_budget(&path, 2).unwrap();
+        let e = read_index(&conn, &path).map(|i| i.error);
+        let text = match e {
+            Err(e) | Ok(Some(e)) => e.to_string(),
+            Ok(None) => panic!("the starved index pass finished"),
+        };
+        assert!(
+            text.contains("b.db3") && text.contains("interrupt"),
+            "{text}"
+        );
     }
 }

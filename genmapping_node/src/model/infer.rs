@@ -271,6 +271,9 @@ pub fn load_weights_file(net: GenMapping, path: &Path) -> Result<GenMapping, Mod
     load_weights_bytes(net, &bytes, &path.display().to_string())
 }
 
+/// Longest loader message kept in a weights error, bytes.
+const MAX_REASON: usize = 300;
+
 /// Loads burnpack bytes into `net`.
 pub fn load_weights_bytes(
     net: GenMapping,
@@ -288,8 +291,20 @@ pub fn load_weights_bytes(
     })
     .map_err(|_| err("the burnpack reader panicked on this file".into()))?
     .map_err(|e| err(format!("{e:?}")))?;
-    net.try_load_record(record)
-        .map_err(|e| err(format!("does not fit the network: {e:?}")))
+    net.try_load_record(record).map_err(|e| {
+        // The loader lists every missing tensor: a file of another configuration would print
+        // hundreds of names. The start says which part of the network it is.
+        let mut text = format!("{e:?}");
+        if text.len() > MAX_REASON {
+            let cut = (0..=MAX_REASON)
+                .rev()
+                .find(|&i| text.is_char_boundary(i))
+                .unwrap_or(0);
+            text.truncate(cut);
+            text.push_str("… (is it the weights of another --config?)");
+        }
+        err(format!("does not fit the network: {text}"))
+    })
 }
 
 /// Saves `net` to a burnpack file, through a temporary file and a rename.

@@ -42,8 +42,8 @@ pub struct EvalArgs {
     #[arg(long)]
     train_data: Option<PathBuf>,
     /// Evaluate at most this many frames of each dataset.
-    #[arg(long)]
-    max_frames: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    max_frames: Option<u64>,
     /// Evaluate only frames START..END (indices, END excluded), e.g. `0..20`.
     #[arg(long, value_parser = parse_range)]
     frames: Option<std::ops::Range<usize>>,
@@ -101,7 +101,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let opts = EvalOptions {
         no_osm: args.no_osm,
         corruption,
-        max_frames: args.max_frames,
+        max_frames: args.max_frames.map(|n| n as usize),
         frames: args.frames.clone(),
     };
     let run_one = |model: &mut Pipeline, data: &PathBuf| -> Result<EvalReport> {

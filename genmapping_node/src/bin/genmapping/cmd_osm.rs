@@ -72,6 +72,13 @@ pub fn run(args: OsmArgs) -> Result<()> {
         thickness_cells: args.thickness,
         ..OsmPriorConfig::default()
     };
+    if let Some(h) = &args.highways {
+        anyhow::ensure!(
+            !h.is_empty() && h.iter().all(|v| !v.trim().is_empty()),
+            "--highways {:?}: an empty value (no road would be kept)",
+            h.join(",")
+        );
+    }
     if let Some(h) = args.highways.clone() {
         config.highways = h;
     }

@@ -25,8 +25,9 @@ pub struct OsmTilesArgs {
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     highways: Option<Vec<String>>,
     /// Most tiles to write (a way spanning the world would otherwise make a billion).
-    #[arg(long, default_value_t = DEFAULT_MAX_TILES)]
-    max_tiles: usize,
+    #[arg(long, default_value_t = DEFAULT_MAX_TILES as u64,
+          value_parser = clap::value_parser!(u64).range(1..=DEFAULT_MAX_TILES as u64 * 40))]
+    max_tiles: u64,
     /// Write into a non-empty --out, replacing tiles of the same name (otherwise refused).
     #[arg(long)]
     force: bool,
@@ -52,11 +53,18 @@ pub fn run(args: OsmTilesArgs) -> Result<()> {
          name)",
         args.out.display()
     );
+    if let Some(h) = &args.highways {
+        anyhow::ensure!(
+            !h.is_empty() && h.iter().all(|v| !v.trim().is_empty()),
+            "--highways {:?}: an empty value (no road would be kept)",
+            h.join(",")
+        );
+    }
     let highways = args
         .highways
         .unwrap_or_else(|| DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect());
     let map = OsmMap::load(&args.map, &highways).context("loading the OSM map")?;
-    let mut tiles = cut_into_tiles(map.ways(), args.z, args.max_tiles)
+    let mut tiles = cut_into_tiles(map.ways(), args.z, args.max_tiles as usize)
         .with_context(|| format!("cutting {} (--max-tiles)", args.map.display()))?;
     // Tiles of the extract's area without roads are written too (empty), so a reader can tell
     // "no roads here" from "tile not there".

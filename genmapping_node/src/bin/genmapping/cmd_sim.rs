@@ -39,9 +39,9 @@ pub struct SimArgs {
     /// Seed of the world, traffic, lighting and noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Number of frames.
-    #[arg(long, default_value_t = 20)]
-    frames: usize,
+    /// Number of frames (1–100000).
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    frames: u64,
     /// Output dataset folder (created; must be empty or absent).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -72,6 +72,9 @@ pub struct SimArgs {
     grid: GridArgs,
 }
 
+/// Longest side of a simulated camera image, pixels (a 4K camera is 3840).
+const MAX_IMAGE_SIDE: u32 = 8192;
+
 /// Parses `WxH`.
 fn parse_size(s: &str) -> Result<(u32, u32)> {
     let (w, h) = s
@@ -86,6 +89,12 @@ fn parse_size(s: &str) -> Result<(u32, u32)> {
         .parse()
         .with_context(|| format!("--image-size {s:?}: height"))?;
     anyhow::ensure!(w > 0 && h > 0, "--image-size {s:?}: empty size");
+    // Each camera's image is held in memory while it is rendered: a typo like 80000x45000
+    // must be refused, not attempted.
+    anyhow::ensure!(
+        w <= MAX_IMAGE_SIDE && h <= MAX_IMAGE_SIDE,
+        "--image-size {s:?}: at most {MAX_IMAGE_SIDE} pixels per side"
+    );
     Ok((w, h))
 }
 
@@ -147,7 +156,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     let max = sim.max_frames();
-    if args.frames > max {
+    if args.frames > max as u64 {
         bail!(
             "the {} world's ego route allows {max} frames at {} s, not {}",
             sim.world().kind,
@@ -199,7 +208,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     let (mut t_render, mut t_write) = (0.0, 0.0);
     for k in 0..args.frames {
         let t = Instant::now();
-        let frame = sim.frame(k);
+        let frame = sim.frame(k as usize);
         let t1 = Instant::now();
         writer.write_frame(&frame)?;
         if let Some(bag) = bag.as_mut() {

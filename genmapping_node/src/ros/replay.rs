@@ -591,7 +591,16 @@ fn replay_into(
             }
             Input::Fix => {
                 match m.decode::<NavSatFix>() {
-                    Ok(fix) => ingest.fix(&fix, now),
+                    Ok(fix) => {
+                        // The node says this in its GPS diagnostic; replay has only its log.
+                        let before = ingest.gps().problem.clone();
+                        ingest.fix(&fix, now);
+                        if let Some(p) = &ingest.gps().problem
+                            && before.as_ref() != Some(p)
+                        {
+                            reject(&mut ctx.report, format!("{}: {p}", m.topic));
+                        }
+                    }
                     Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
                 }
                 ingest.poll(now).into_iter().collect()

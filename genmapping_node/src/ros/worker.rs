@@ -205,6 +205,12 @@ pub fn work(
                     now_ns(),
                 ));
                 lock(status).mapped(&out);
+                tracing::debug!(
+                    "mapped frame {} ns: {:.1} ms in the pipeline, {:.1} ms publishing",
+                    job.stamp_ns,
+                    out.times.total_ms,
+                    publish_ms
+                );
             }
             Err(e) => {
                 tracing::warn!("frame at {} ns not mapped: {e}", job.stamp_ns);

@@ -680,3 +680,622 @@ fn bag_metadata_naming_files_outside_the_bag_folder_is_refused() {
         );
     }
 }
+
+/// A 5 s sim drive (10 frames, compressed images) rewritten by `edit`, which may replace a
+/// message's CDR bytes (`Some`) or keep them (`None`); returns the new bag.
+fn edited_drive(dir: &Path, mut edit: impl FnMut(&str, u64, &[u8]) -> Option<Vec<u8>>) -> PathBuf {
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    let (data, bag) = (dir.join("drive"), dir.join("bag"));
+    ok(&[
+        "sim",
+        "--rig",
+        rig,
+        "--frames",
+        "10",
+        "--frame-period",
+        "0.5",
+        "--image-size",
+        "160x90",
+        "--compressed",
+        "--out",
+        s(&data),
+        "--bag",
+        s(&bag),
+    ]);
+    let out = dir.join("edited");
+    let input = genmapping::bag::Bag::open(&bag).unwrap();
+    let mut w = genmapping::bag::BagWriter::create(&out).unwrap();
+    let mut topics = std::collections::HashMap::new();
+    for t in input.topics() {
+        let qos = t
+            .offered_qos_profiles
+            .first()
+            .copied()
+            .unwrap_or(genmapping::bag::Qos::SENSOR);
+        topics.insert(
+            t.name.clone(),
+            w.add_topic_raw(&t.name, &t.type_name, qos, None).unwrap(),
+        );
+    }
+    for m in input.messages() {
+        let m = m.unwrap();
+        let data = edit(&m.topic, m.log_time_ns, &m.data).unwrap_or_else(|| m.data.to_vec());
+        w.write_raw(topics[&*m.topic], m.log_time_ns, m.publish_time_ns, &data)
+            .unwrap();
+    }
+    w.finish().unwrap();
+    out
+}
+
+/// A 200-byte progressive JPEG whose frame header declares `w`×`h` (no real scan data).
+fn progressive_jpeg(w: u16, h: u16) -> Vec<u8> {
+    let mut j = vec![0xFF, 0xD8];
+    j.extend([0xFF, 0xDB, 0x00, 0x43, 0x00]);
+    j.extend([1u8; 64]);
+    j.extend([0xFF, 0xC2, 0x00, 0x11, 0x08]);
+    j.extend(h.to_be_bytes());
+    j.extend(w.to_be_bytes());
+    j.extend([0x03, 0x01, 0x11, 0x00, 0x02, 0x11, 0x00, 0x03, 0x11, 0x00]);
+    j.extend([0xFF, 0xC4, 0x00, 0x14, 0x00, 0x01]);
+    j.extend([0u8; 15]);
+    j.push(0x00);
+    j.extend([
+        0xFF, 0xDA, 0x00, 0x0C, 0x03, 0x01, 0x00, 0x02, 0x00, 0x03, 0x00, 0x00, 0x00, 0x00,
+    ]);
+    j.resize(198, 0);
+    j.extend([0xFF, 0xD9]);
+    j
+}
+
+/// Runs `replay BAG --out OUT --fast` to success and returns its stderr.
+fn replay_ok(bag: &Path, out: &Path) -> String {
+    let o = run(&["replay", s(bag), "--out", s(out), "--fast"]);
+    assert!(!o.stderr.contains("panicked"), "{}", o.stderr);
+    assert_eq!(o.code, Some(0), "replay failed:\n{}", o.stderr);
+    assert!(o.elapsed < DEADLINE, "replay took {:?}", o.elapsed);
+    assert!(o.peak_rss <= MAX_RSS, "peak RSS {} MB", o.peak_rss >> 20);
+    assert!(out.join("metadata.yaml").exists());
+    o.stderr
+}
+
+#[test]
+fn a_progressive_jpeg_declaring_65535_squared_is_refused_from_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let bomb = progressive_jpeg(65535, 65535);
+    let mut replaced = 0;
+    let bag = edited_drive(dir.path(), |topic, _, data| {
+        (topic == "/cam_front/image_raw/compressed").then(|| {
+            replaced += 1;
+            let mut msg: genmapping_msgs::sensor_msgs::CompressedImage =
+                genmapping_msgs::cdr::decode(data).unwrap();
+            msg.data = bomb.clone();
+            genmapping_msgs::cdr::encode(&msg).unwrap()
+        })
+    });
+    assert_eq!(replaced, 10);
+    let stderr = replay_ok(&bag, &dir.path().join("map"));
+    assert!(
+        stderr.contains("65535×65535 has more than the 67108864 pixels accepted"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn bad_messages_in_a_bag_are_named_and_the_rest_is_mapped() {
+    use genmapping_msgs::cdr;
+    use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, NavSatFix};
+    use genmapping_msgs::tf2_msgs::TFMessage;
+    let dir = tempfile::tempdir().unwrap();
+    let bag = edited_drive(dir.path(), |topic, _, data| match topic {
+        // A calibration with no focal length at all.
+        "/cam_back/camera_info" => {
+            let mut m: CameraInfo = cdr::decode(data).unwrap();
+            m.k = [0.0; 9];
+            m.p = [0.0; 12];
+            Some(cdr::encode(&m).unwrap())
+        }
+        // An image cut in the middle of its JPEG bytes' length field.
+        "/cam_back_left/image_raw/compressed" => Some(data[..data.len().min(40)].to_vec()),
+        // An image whose pixels are not a JPEG.
+        "/cam_back_right/image_raw/compressed" => {
+            let mut m: CompressedImage = cdr::decode(data).unwrap();
+            m.data = b"\xFF\xD8 not really".to_vec();
+            Some(cdr::encode(&m).unwrap())
+        }
+        // A pose 400 days ahead of the stream.
+        "/tf" => {
+            let mut m: TFMessage = cdr::decode(data).unwrap();
+            // The second sample only: the first sets where the stream stands.
+            if let Some(t) = m.transforms.first_mut()
+                && t.header.stamp.nanosec != 0
+            {
+                t.header.stamp.sec = t.header.stamp.sec.saturating_add(400 * 86_400);
+            }
+            Some(cdr::encode(&m).unwrap())
+        }
+        // A fix at no place on Earth.
+        "/gps/fix" => {
+            let mut m: NavSatFix = cdr::decode(data).unwrap();
+            m.latitude = f64::NAN;
+            Some(cdr::encode(&m).unwrap())
+        }
+        _ => None,
+    });
+    let stderr = replay_ok(&bag, &dir.path().join("map"));
+    for needle in [
+        "rejected /cam_back/camera_info: camera cam_back: K's last row",
+        "rejected /cam_back_left/image_raw/compressed",
+        "rejected /cam_back_right/image_raw/compressed: cannot decode",
+        "rejected /tf",
+        "ahead of",
+        "/gps/fix: unusable fix lat NaN",
+    ] {
+        assert!(stderr.contains(needle), "no {needle:?} in\n{stderr}");
+    }
+    // Once the failing cameras have been silent for `sync.camera_timeout` (3 s), the three good
+    // ones map on their own.
+    let out = genmapping::bag::Bag::open(dir.path().join("map")).unwrap();
+    let grids = out
+        .topic("/genmapping_node/map/divider")
+        .map(|t| t.message_count)
+        .unwrap_or(0);
+    assert!((1..10).contains(&grids), "{grids} maps of 10 frames");
+}
+
+/// A PBF file of one `OSMHeader` block whose zlib data inflates to `inflated` zero bytes while
+/// the block claims `raw_size`.
+fn pbf_bomb(inflated: usize, raw_size: u64) -> Vec<u8> {
+    use std::io::Write as _;
+    fn varint(mut n: u64, out: &mut Vec<u8>) {
+        loop {
+            let b = (n & 0x7F) as u8;
+            n >>= 7;
+            if n == 0 {
+                out.push(b);
+                return;
+            }
+            out.push(b | 0x80);
+        }
+    }
+    fn bytes_field(num: u64, data: &[u8], out: &mut Vec<u8>) {
+        varint(num << 3 | 2, out);
+        varint(data.len() as u64, out);
+        out.extend_from_slice(data);
+    }
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    let zeros = vec![0u8; 1 << 20];
+    for _ in 0..inflated >> 20 {
+        z.write_all(&zeros).unwrap();
+    }
+    let z = z.finish().unwrap();
+    let mut blob = Vec::new();
+    varint(2 << 3, &mut blob);
+    varint(raw_size, &mut blob);
+    bytes_field(3, &z, &mut blob);
+    let mut header = Vec::new();
+    bytes_field(1, b"OSMHeader", &mut header);
+    varint(3 << 3, &mut header);
+    varint(blob.len() as u64, &mut header);
+    let mut file = (header.len() as u32).to_be_bytes().to_vec();
+    file.extend(header);
+    file.extend(blob);
+    file
+}
+
+#[test]
+fn a_pbf_block_that_inflates_far_beyond_its_size_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.png");
+    // 300 MiB of zeros in 300 KB; once claiming 1000 bytes, once claiming all 300 MiB.
+    for (name, raw_size) in [("small.osm.pbf", 1000), ("big.osm.pbf", 300 << 20)] {
+        let map = write(dir.path(), name, &pbf_bomb(300 << 20, raw_size));
+        assert_refused(
+            &[
+                "osm",
+                "--map",
+                s(&map),
+                "--lat",
+                "60",
+                "--lon",
+                "25",
+                "--yaw-deg",
+                "0",
+                "--out",
+                s(&out),
+            ],
+            &[name, "not valid OSM PBF", "block 0"],
+        );
+    }
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_cache_entry_with_an_absurd_fetch_time_is_discarded_and_the_tool_ends() {
+    use genmapping::osm::tile_cache::DiskCache;
+    use genmapping::osm::{LatLon, TileId};
+    let dir = tempfile::tempdir().unwrap();
+    let (tiles, cache_dir) = (dir.path().join("tiles"), dir.path().join("cache"));
+    std::fs::create_dir(&tiles).unwrap();
+    let (lat, lon) = (60.1699, 24.9384);
+    let cache = DiskCache::new(&cache_dir, 1 << 20);
+    let tile = TileId::containing(LatLon::new(lat, lon), 15);
+    let entry = cache.put(tile, "test", b"<osm/>").unwrap();
+    // The same entry with a fetch time 10^300 s from the epoch, its checksum made to match,
+    // so only the time is wrong.
+    let text = std::fs::read_to_string(&entry).unwrap();
+    let (head, payload) = text.split_once("\n\n").unwrap();
+    let mut lines: Vec<String> = head.lines().map(str::to_string).collect();
+    lines.retain(|l| !l.starts_with("fnv1a64 "));
+    for l in &mut lines {
+        if l.starts_with("fetched ") {
+            *l = "fetched 1e300".into();
+        }
+    }
+    let covered = format!("{}\n", lines.join("\n"));
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in covered.bytes().chain(payload.bytes()) {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    std::fs::write(&entry, format!("{covered}fnv1a64 {h:016x}\n\n{payload}")).unwrap();
+    let out = dir.path().join("o.png");
+    let o = run(&[
+        "osm",
+        "--tiles",
+        s(&tiles),
+        "--cache",
+        s(&cache_dir),
+        "--z",
+        "15",
+        "--lat",
+        "60.1699",
+        "--lon",
+        "24.9384",
+        "--yaw-deg",
+        "0",
+        "--timeout",
+        "5",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.elapsed < DEADLINE, "still running after {:?}", o.elapsed);
+    assert!(!o.stderr.contains("panicked"), "{}", o.stderr);
+    assert!(o.code.is_some(), "killed: {}", o.stderr);
+    assert!(
+        o.stderr.contains("out of range or in the future"),
+        "the bad entry is not named:\n{}",
+        o.stderr
+    );
+    // Discarded, not kept to fail again.
+    assert!(!entry.exists(), "the bad cache entry is still there");
+}
+
+/// Bad files and folders handed to `bag-info`: each refused, naming the file and the fault.
+#[test]
+fn bad_bag_files_are_refused_naming_the_file_and_the_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let empty = write(d, "empty.mcap", b"");
+    let ros1 = write(d, "old.bag", b"#ROSBAG V2.0\n");
+    let folder = d.join("nothing");
+    std::fs::create_dir(&folder).unwrap();
+    let random: Vec<u8> = (0..4096u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+        .collect();
+    let db3 = write(d, "random.db3", &random);
+    let bad_meta = d.join("badmeta");
+    std::fs::create_dir(&bad_meta).unwrap();
+    write(
+        &bad_meta,
+        "metadata.yaml",
+        b"rosbag2_bagfile_information: [",
+    );
+    let no_messages = d.join("nomessages.db3");
+    rusqlite::Connection::open(&no_messages)
+        .unwrap()
+        .execute_batch(
+            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, \
+             serialization_format TEXT, offered_qos_profiles TEXT);",
+        )
+        .unwrap();
+    let mut brotli = MAGIC.to_vec();
+    brotli.extend(header_record());
+    let mut c = Vec::new();
+    c.extend_from_slice(&1u64.to_le_bytes());
+    c.extend_from_slice(&2u64.to_le_bytes());
+    c.extend_from_slice(&16u64.to_le_bytes());
+    c.extend_from_slice(&0u32.to_le_bytes());
+    c.extend(mcap_string("brotli"));
+    c.extend_from_slice(&16u64.to_le_bytes());
+    c.extend_from_slice(&[7u8; 16]);
+    brotli.extend(record(0x06, &c));
+    brotli.extend(footer(0));
+    brotli.extend_from_slice(MAGIC);
+    let brotli = write(d, "brotli.mcap", &brotli);
+    // A message record claiming a terabyte, in a 200-byte file.
+    let mut huge = MAGIC.to_vec();
+    huge.extend(header_record());
+    huge.extend(channel_record(1, "/a"));
+    huge.push(0x05);
+    huge.extend_from_slice(&(1u64 << 40).to_le_bytes());
+    huge.extend_from_slice(&[0u8; 64]);
+    let huge = write(d, "huge.mcap", &huge);
+    for (path, needles) in [
+        (&empty, &["empty.mcap", "no MCAP magic"][..]),
+        (&ros1, &["old.bag", "not a rosbag2 bag"][..]),
+        (
+            &folder,
+            &["nothing", "no metadata.yaml and no .mcap or .db3 file"][..],
+        ),
+        (&db3, &["random.db3", "not a database"][..]),
+        (&bad_meta, &["metadata.yaml", "bad metadata.yaml"][..]),
+        (&no_messages, &["nomessages.db3", "messages"][..]),
+        (&brotli, &["brotli.mcap", "brotli"][..]),
+        (&huge, &["huge.mcap"][..]),
+        (
+            &PathBuf::from("/dev/zero"),
+            &["/dev/zero", "character device"][..],
+        ),
+    ] {
+        assert_refused(&["bag-info", "--check", s(path)], needles);
+    }
+}
+
+/// Arguments out of range or malformed: refused before anything is read or written, naming
+/// the argument.
+#[test]
+fn bad_arguments_are_refused_naming_the_argument() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = s(&out);
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    let map = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../params/osm/helsinki.osm.pbf"
+    );
+    let sim = |extra: &[&'static str]| {
+        let mut v: Vec<&str> = vec!["sim", "--rig", rig, "--out", o];
+        v.extend_from_slice(extra);
+        v
+    };
+    let osm = |extra: &[&'static str]| {
+        let mut v: Vec<&str> = vec!["osm", "--map", map, "--out", o, "--lon", "24.94"];
+        v.extend_from_slice(extra);
+        v
+    };
+    let cases: Vec<(Vec<&str>, &[&str])> = vec![
+        (sim(&["--frames", "0"]), &["--frames", "0"]),
+        (
+            sim(&["--image-size", "0x0"]),
+            &["--image-size", "empty size"],
+        ),
+        (
+            sim(&["--image-size", "100000x100000"]),
+            &["--image-size", "at most 8192"],
+        ),
+        (
+            sim(&["--image-size", "800"]),
+            &["--image-size", "expected WxH"],
+        ),
+        (sim(&["--range-x", "10,-10"]), &["range x", "empty"]),
+        (sim(&["--resolution", "0.0001"]), &["too large"]),
+        (
+            sim(&["--corruption", "fog:nope"]),
+            &["fog:nope", "easy or hard"],
+        ),
+        (
+            osm(&["--lat", "91", "--yaw-deg", "0"]),
+            &["latitude outside"],
+        ),
+        (
+            osm(&["--lat", "NaN", "--yaw-deg", "0"]),
+            &["lat NaN", "not finite"],
+        ),
+        (
+            osm(&["--lat", "60.17", "--yaw-deg", "inf"]),
+            &["yaw inf", "not finite"],
+        ),
+        (
+            osm(&["--lat", "60.17", "--yaw-deg", "0", "--thickness", "0"]),
+            &["thickness 0", "1..=1000"],
+        ),
+        (
+            osm(&["--lat", "60.17", "--yaw-deg", "0", "--highways", ""]),
+            &["--highways", "empty value"],
+        ),
+        (
+            vec!["osm-tiles", "--map", map, "--out", o, "--z", "30"],
+            &["--z 30"],
+        ),
+        (
+            vec!["osm-tiles", "--map", map, "--out", o, "--max-tiles", "0"],
+            &["--max-tiles", "0"],
+        ),
+        (
+            vec![
+                "train", "--data", "nowhere", "--out", "w.bpk", "--epochs", "0",
+            ],
+            &["epochs must be ≥ 1"],
+        ),
+        (
+            vec![
+                "train",
+                "--data",
+                "nowhere",
+                "--out",
+                "w.bpk",
+                "--osm-dropout",
+                "2",
+            ],
+            &["--osm-dropout", "probability"],
+        ),
+        (
+            vec!["eval", "--data", "nowhere", "--frames", "5..2"],
+            &["--frames", "START is after END"],
+        ),
+        (
+            vec!["eval", "--data", "nowhere", "--max-frames", "0"],
+            &["--max-frames", "0"],
+        ),
+        (
+            vec!["replay", "nowhere", "--out", o, "--rate", "NaN"],
+            &["--rate", "between 0.01 and 100"],
+        ),
+    ];
+    for (args, needles) in &cases {
+        assert_refused(args, needles);
+        assert!(!out.exists(), "{args:?} wrote {o}");
+    }
+}
+
+/// Bad content in the files the tools read: each refused, naming the file and what is wrong.
+#[test]
+fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("out.png");
+    let osm_of = |map: &Path| {
+        vec![
+            "osm".to_string(),
+            "--map".into(),
+            s(map).into(),
+            "--lat".into(),
+            "1".into(),
+            "--lon".into(),
+            "1".into(),
+            "--yaw-deg".into(),
+            "0".into(),
+            "--out".into(),
+            s(&out).into(),
+        ]
+    };
+    let empty = write(d, "empty.osm", b"");
+    // Entities are not expanded (no "billion laughs"): the value stays `&lol2;`.
+    let laughs = write(
+        d,
+        "laughs.osm",
+        br#"<?xml version="1.0"?><!DOCTYPE l [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;">]><osm><node id="1" lat="&lol2;" lon="1"/></osm>"#,
+    );
+    let overflow = write(
+        d,
+        "overflow.osm",
+        br#"<osm><node id="1" lat="1e400" lon="1"/></osm>"#,
+    );
+    let mut cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (osm_of(&empty), vec!["empty.osm", "the file is empty"]),
+        (
+            osm_of(&laughs),
+            vec!["laughs.osm", "&lol2;", "not a coordinate"],
+        ),
+        (
+            osm_of(&overflow),
+            vec!["overflow.osm", "1e400", "not a coordinate"],
+        ),
+    ];
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    let not_image = write(d, "front.jpg", b"x\n");
+    let ipm = |image: &str| {
+        vec![
+            "ipm".to_string(),
+            "--rig".into(),
+            rig.into(),
+            "--image".into(),
+            image.into(),
+            "--out".into(),
+            s(&out).into(),
+        ]
+    };
+    cases.push((
+        ipm(&format!("CAM_FRONT={}", s(&not_image))),
+        vec!["CAM_FRONT", "front.jpg", "decoding Jpeg"],
+    ));
+    cases.push((
+        ipm(&format!("NOPE={}", s(&not_image))),
+        vec!["no camera \"NOPE\"", "CAM_FRONT"],
+    ));
+    let eval = |extra: &[&str]| {
+        let mut v = vec!["eval".to_string(), "--data".into(), "nowhere".into()];
+        v.extend(extra.iter().map(|a| a.to_string()));
+        v
+    };
+    cases.push((
+        eval(&["--config", rig]),
+        vec!["nuscenes.yaml", "unknown field `rig`"],
+    ));
+    let lite = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../params/weights/genmapping_lite.bpk"
+    ))
+    .unwrap();
+    let cut = write(d, "cut.bpk", &lite[..1000]);
+    cases.push((
+        eval(&["--weights", s(&cut)]),
+        vec!["cut.bpk", "Invalid header"],
+    ));
+    let other = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../params/weights/baseline.bpk"
+    );
+    cases.push((
+        eval(&["--weights", other]),
+        vec![
+            "baseline.bpk",
+            "does not fit the network",
+            "another --config",
+        ],
+    ));
+    let empty_dir = d.join("empty");
+    std::fs::create_dir(&empty_dir).unwrap();
+    let e = s(&empty_dir).to_string();
+    let o = s(&d.join("data")).to_string();
+    for (args, needles) in [
+        (
+            vec!["nuscenes", "--dataroot", &e, "--out", &o],
+            vec!["v1.0-trainval is not a folder"],
+        ),
+        (
+            vec!["argoverse2", "--log", &e, "--out", &o],
+            vec!["calibration/intrinsics.feather"],
+        ),
+        (
+            vec!["openlane", "--images", &e, "--lane3d", &e, "--out", &o],
+            vec!["no .json file"],
+        ),
+    ] {
+        cases.push((args.iter().map(|a| a.to_string()).collect(), needles));
+    }
+    for (args, needles) in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        assert_refused(&args, needles);
+    }
+    assert!(!out.exists());
+    assert!(!d.join("data").exists() && !d.join("data.partial").exists());
+}
+
+#[test]
+fn a_deeply_nested_osm_file_is_read_without_exhausting_the_stack() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut xml = String::from("<osm>");
+    xml.push_str(&"<a>".repeat(100_000));
+    xml.push_str(&"</a>".repeat(100_000));
+    xml.push_str("</osm>");
+    let map = write(dir.path(), "deep.osm", xml.as_bytes());
+    let out = dir.path().join("o.png");
+    let o = run(&[
+        "osm",
+        "--map",
+        s(&map),
+        "--lat",
+        "1",
+        "--lon",
+        "1",
+        "--yaw-deg",
+        "0",
+        "--out",
+        s(&out),
+    ]);
+    // A correct answer: no roads there, an empty prior.
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(o.elapsed < DEADLINE && o.peak_rss <= MAX_RSS);
+    let png = image::open(&out).unwrap().to_luma8();
+    assert!(png.pixels().all(|p| p.0[0] == 0));
+}

@@ -5,9 +5,11 @@
 use std::net::IpAddr;
 use std::time::Duration;
 
-use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::rustdds::{
+    DomainParticipantBuilder, QosPolicies, QosPolicyBuilder, Topic, TopicKind, policy,
+};
 use ros2_client::{
-    Context, MessageTypeName, QosProfile,
+    Context, MessageTypeName, Name, NodeName, QosProfile,
     qos::{Durability, History, Reliability, WhenFull},
 };
 use thiserror::Error;
@@ -86,6 +88,47 @@ pub fn context(domain: u16, interfaces: &[String]) -> Result<Context, DdsError> 
         .build()
         .map_err(|e| DdsError::Participant(e.to_string()))?;
     Context::from_domain_participant(participant).map_err(|e| DdsError::Participant(e.to_string()))
+}
+
+/// Samples a keep-all topic's writers and readers hold at most.
+const KEEP_ALL_MAX_SAMPLES: i32 = 1000;
+
+/// The topic `name` of `type_name` with `qos`, its writers and readers holding at most the
+/// history depth of samples.
+///
+/// A RustDDS writer keeps every sample no matched reader has acknowledged, up to 8192 of them
+/// unless the QoS sets resource limits (and ros2-client's `QosProfile` cannot): a map layer
+/// nobody subscribes to kept its last 8192 grids, and the node grew by its output rate, about
+/// 0.7 MB a frame, until it held gigabytes. The limits go on the topic, whose QoS the writers
+/// and readers made on it start from.
+pub fn create_topic(
+    context: &Context,
+    node: &NodeName,
+    name: &Name,
+    type_name: MessageTypeName,
+    qos: &QosProfile,
+) -> Result<Topic, String> {
+    let depth = match qos.history {
+        History::KeepLast { depth } => i32::try_from(depth.max(1)).unwrap_or(i32::MAX),
+        History::KeepAll => KEEP_ALL_MAX_SAMPLES,
+    };
+    let limits = QosPolicyBuilder::new()
+        .resource_limits(policy::ResourceLimits {
+            max_samples: depth,
+            max_instances: 1,
+            max_samples_per_instance: depth,
+        })
+        .build();
+    let policies = QosPolicies::from(qos).modify_by(&limits);
+    context
+        .domain_participant()
+        .create_topic(
+            name.to_dds_name("rt", node, ""),
+            type_name.dds_msg_type(),
+            &policies,
+            TopicKind::NoKey,
+        )
+        .map_err(|e| e.to_string())
 }
 
 /// Sensor inputs: best effort, keep last 5.

@@ -19,7 +19,7 @@ use genmapping_msgs::visualization_msgs::MarkerArray;
 use ros2_client::dds::NodeLoggingHandle;
 use ros2_client::log::LogLevel as RosLevel;
 use ros2_client::rosout::RosoutRaw;
-use ros2_client::{Name, Node, NodeName, Publisher, QosProfile, Subscription};
+use ros2_client::{Context, Name, Node, NodeName, Publisher, QosProfile, Subscription};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
@@ -193,6 +193,8 @@ impl OutputSink for DdsSink {
 /// Node-side helpers that create typed topics.
 struct Builder<'a> {
     node: &'a mut Node,
+    context: &'a Context,
+    node_name: &'a NodeName,
     resolver: &'a NameResolver,
 }
 
@@ -205,10 +207,14 @@ impl Builder<'_> {
         let resolved = self.resolver.resolve(name)?;
         let ros_name = Name::parse(&resolved)
             .map_err(|e| create_err(format!("topic {resolved}"))(e.to_string()))?;
-        let topic = self
-            .node
-            .create_topic(&ros_name, dds::type_name(M::TYPE_NAME), &qos(kind))
-            .map_err(|e| create_err(format!("topic {resolved}"))(e.to_string()))?;
+        let topic = dds::create_topic(
+            self.context,
+            self.node_name,
+            &ros_name,
+            dds::type_name(M::TYPE_NAME),
+            &qos(kind),
+        )
+        .map_err(create_err(format!("topic {resolved}")))?;
         Ok((topic, resolved))
     }
 
@@ -307,7 +313,7 @@ async fn run_async(
     let node_name = NodeName::new(&identity.namespace, &identity.name)
         .map_err(|e| create_err(format!("node {}", identity.fqn()))(e.to_string()))?;
     let mut node = context
-        .new_node(node_name, node_options(&live))
+        .new_node(node_name.clone(), node_options(&live))
         .map_err(|e| create_err(format!("node {}", identity.fqn()))(e.to_string()))?;
     let log = Arc::new(Log {
         handle: node.logging_handle(),
@@ -325,6 +331,8 @@ async fn run_async(
 
     let mut b = Builder {
         node: &mut node,
+        context: &context,
+        node_name: &node_name,
         resolver: &resolver,
     };
     let mut image_topics = Vec::new();

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use genmapping_msgs::RosMessage;
+use genmapping_msgs::builtin_interfaces::Time;
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix};
 use genmapping_msgs::tf2_msgs::TFMessage;
 /// The publisher type of [`Peer::publisher`].
@@ -65,8 +66,9 @@ pub fn qos_profile(kind: QosKind) -> ros2_client::QosProfile {
 pub struct Peer {
     // Field order is drop order: the node before the runtime that serves it, the context last.
     node: Node,
+    node_name: NodeName,
     rt: tokio::runtime::Runtime,
-    _context: Context,
+    context: Context,
 }
 
 impl Peer {
@@ -80,7 +82,7 @@ impl Peer {
             .map_err(|e| PeerError::Runtime(e.to_string()))?;
         let node_name = NodeName::new("/", name).map_err(|e| create(format!("node {name}"), e))?;
         let mut node = context
-            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .new_node(node_name.clone(), NodeOptions::new().enable_rosout(false))
             .map_err(|e| create(format!("node {name}"), e))?;
         let spinner = node.spinner().map_err(|e| create("spinner", e))?;
         rt.spawn(async move {
@@ -88,8 +90,9 @@ impl Peer {
         });
         Ok(Self {
             node,
+            node_name,
             rt,
-            _context: context,
+            context,
         })
     }
 
@@ -99,9 +102,14 @@ impl Peer {
         kind: QosKind,
     ) -> Result<ros2_client::dds::rustdds::Topic, PeerError> {
         let n = Name::parse(name).map_err(|e| create(format!("topic {name}"), e))?;
-        self.node
-            .create_topic(&n, dds::type_name(M::TYPE_NAME), &qos_profile(kind))
-            .map_err(|e| create(format!("topic {name}"), e))
+        dds::create_topic(
+            &self.context,
+            &self.node_name,
+            &n,
+            dds::type_name(M::TYPE_NAME),
+            &qos_profile(kind),
+        )
+        .map_err(|e| create(format!("topic {name}"), e))
     }
 
     /// A publisher on the absolute topic `name`.
@@ -306,6 +314,9 @@ pub struct PlayOptions {
     pub wait_for_subscribers: Duration,
     /// Topics to leave out.
     pub skip: Vec<String>,
+    /// Play the bag again and again until this much time has passed (zero: once). Each round's
+    /// stamps are shifted past the previous round's, so the receiver sees one long drive.
+    pub loop_for: Duration,
 }
 
 impl Default for PlayOptions {
@@ -314,6 +325,7 @@ impl Default for PlayOptions {
             rate: 1.0,
             wait_for_subscribers: Duration::from_secs(20),
             skip: Vec::new(),
+            loop_for: Duration::ZERO,
         }
     }
 }
@@ -325,6 +337,8 @@ pub struct PlayStats {
     pub published: u64,
     /// Messages of types the player does not know (ground truth, …), not published.
     pub skipped: u64,
+    /// Times the bag was played.
+    pub rounds: u64,
 }
 
 enum AnyPublisher {
@@ -335,24 +349,45 @@ enum AnyPublisher {
     Tf(Publisher<TFMessage>),
 }
 
+/// `stamp` moved by `offset_ns` (saturating at the ends of the message's range).
+fn shifted(stamp: Time, offset_ns: i64) -> Time {
+    if offset_ns == 0 {
+        return stamp;
+    }
+    Time::from_nanos(stamp.as_nanos().saturating_add(offset_ns))
+}
+
 impl AnyPublisher {
-    fn publish(&self, msg: &crate::bag::RawMessage) -> Result<(), BagError> {
+    /// Publishes `msg` with every header stamp moved by `offset_ns`.
+    fn publish(&self, msg: &crate::bag::RawMessage, offset_ns: i64) -> Result<(), BagError> {
         // A write error of one sample is not fatal to the playback (the receiver degrades too).
         match self {
             AnyPublisher::Image(p) => {
-                let _ = p.publish(msg.decode::<Image>()?);
+                let mut m = msg.decode::<Image>()?;
+                m.header.stamp = shifted(m.header.stamp, offset_ns);
+                let _ = p.publish(m);
             }
             AnyPublisher::Compressed(p) => {
-                let _ = p.publish(msg.decode::<CompressedImage>()?);
+                let mut m = msg.decode::<CompressedImage>()?;
+                m.header.stamp = shifted(m.header.stamp, offset_ns);
+                let _ = p.publish(m);
             }
             AnyPublisher::Info(p) => {
-                let _ = p.publish(msg.decode::<CameraInfo>()?);
+                let mut m = msg.decode::<CameraInfo>()?;
+                m.header.stamp = shifted(m.header.stamp, offset_ns);
+                let _ = p.publish(m);
             }
             AnyPublisher::Fix(p) => {
-                let _ = p.publish(msg.decode::<NavSatFix>()?);
+                let mut m = msg.decode::<NavSatFix>()?;
+                m.header.stamp = shifted(m.header.stamp, offset_ns);
+                let _ = p.publish(m);
             }
             AnyPublisher::Tf(p) => {
-                let _ = p.publish(msg.decode::<TFMessage>()?);
+                let mut m = msg.decode::<TFMessage>()?;
+                for t in &mut m.transforms {
+                    t.header.stamp = shifted(t.header.stamp, offset_ns);
+                }
+                let _ = p.publish(m);
             }
         }
         Ok(())
@@ -425,7 +460,7 @@ pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayS
                 && primed.insert(m.topic.to_string())
                 && let Some(p) = pubs.get(&*m.topic)
             {
-                p.publish(&m)?;
+                p.publish(&m, 0)?;
             }
         }
         std::thread::sleep(Duration::from_millis(150));
@@ -434,21 +469,34 @@ pub fn play_bag(peer: &mut Peer, bag: &Path, opts: &PlayOptions) -> Result<PlayS
     let mut stats = PlayStats::default();
     let start = Instant::now();
     let mut first: Option<u64> = None;
-    for m in bag.messages() {
-        let m = m?;
-        let Some(p) = pubs.get(&*m.topic) else {
-            stats.skipped += 1;
-            continue;
-        };
-        let t0 = *first.get_or_insert(m.log_time_ns);
-        if opts.rate > 0.0 && opts.rate.is_finite() {
-            let due = Duration::from_nanos(((m.log_time_ns - t0) as f64 / opts.rate) as u64);
-            if let Some(wait) = due.checked_sub(start.elapsed()) {
-                std::thread::sleep(wait);
+    // A round after the first starts one frame period (taken as 100 ms) after the bag's end.
+    let round_ns = bag.duration_ns().saturating_add(100_000_000);
+    loop {
+        let offset_ns = i64::try_from(round_ns.saturating_mul(stats.rounds)).unwrap_or(i64::MAX);
+        for m in bag.messages() {
+            let m = m?;
+            let Some(p) = pubs.get(&*m.topic) else {
+                stats.skipped += 1;
+                continue;
+            };
+            // Static transforms hold for ever: once is enough.
+            if stats.rounds > 0 && &*m.topic == topics::TF_STATIC_TOPIC {
+                continue;
             }
+            let t0 = *first.get_or_insert(m.log_time_ns);
+            if opts.rate > 0.0 && opts.rate.is_finite() {
+                let since = m.log_time_ns.saturating_sub(t0) as f64 + offset_ns as f64;
+                let due = Duration::from_secs_f64(since / 1e9 / opts.rate);
+                if let Some(wait) = due.checked_sub(start.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            p.publish(&m, offset_ns)?;
+            stats.published += 1;
         }
-        p.publish(&m)?;
-        stats.published += 1;
+        stats.rounds += 1;
+        if start.elapsed() >= opts.loop_for {
+            return Ok(stats);
+        }
     }
-    Ok(stats)
 }

@@ -1,7 +1,10 @@
 //! Plays a bag's camera, calibration, GPS and TF topics onto DDS, bound to the interfaces
 //! given (the tests' publisher process).
 //!
-//! `dds_play BAG [--rate R] [--interfaces lo,…] [--wait S] [--skip TOPIC]…`
+//! `dds_play BAG [--rate R] [--interfaces lo,…] [--wait S] [--skip TOPIC]… [--loop S]`
+//!
+//! `--loop S` plays the bag again and again for S seconds, each round's stamps after the last
+//! (the soak run, `tests/soak.sh`).
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -28,10 +31,15 @@ fn main() -> Result<()> {
             "--rate" => opts.rate = value()?.parse().context("--rate")?,
             "--wait" => {
                 opts.wait_for_subscribers =
-                    Duration::from_secs_f64(value()?.parse().context("--wait")?)
+                    Duration::try_from_secs_f64(value()?.parse().context("--wait")?)
+                        .context("--wait: seconds ≥ 0")?
             }
             "--interfaces" => interfaces = value()?.split(',').map(str::to_string).collect(),
             "--skip" => opts.skip.push(value()?),
+            "--loop" => {
+                opts.loop_for = Duration::try_from_secs_f64(value()?.parse().context("--loop")?)
+                    .context("--loop: seconds ≥ 0")?
+            }
             s if s.starts_with('-') => bail!("unknown option {s}"),
             s => bag = Some(PathBuf::from(s)),
         }
@@ -41,8 +49,8 @@ fn main() -> Result<()> {
     let mut peer = Peer::new("dds_play", domain, &interfaces)?;
     let stats = play_bag(&mut peer, &bag, &opts)?;
     println!(
-        "dds_play: {} messages published, {} skipped",
-        stats.published, stats.skipped
+        "dds_play: {} messages published in {} rounds, {} skipped",
+        stats.published, stats.rounds, stats.skipped
     );
     // Reliable samples (tf_static) are re-sent until acknowledged: linger a moment.
     std::thread::sleep(Duration::from_millis(500));

@@ -82,7 +82,7 @@ pub fn run(args: OsmTilesArgs) -> Result<()> {
     if let Some((x0, x1, y0, y1)) = corners {
         let area = (u64::from(x1 - x0) + 1) * (u64::from(y1 - y0) + 1);
         anyhow::ensure!(
-            area <= args.max_tiles as u64,
+            area <= args.max_tiles,
             "{}: the extract's bounding box spans {area} tiles at z = {}, more than \
              --max-tiles {}",
             args.map.display(),

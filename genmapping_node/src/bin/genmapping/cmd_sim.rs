@@ -199,7 +199,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         }
         None => None,
     };
-    let bar = ProgressBar::new(args.frames as u64);
+    let bar = ProgressBar::new(args.frames);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),

@@ -557,34 +557,12 @@ fn a_failed_replay_leaves_no_partial_and_a_rerun_says_the_same() {
     // The vehicle topics only (no ground truth, which replay reads before it starts writing),
     // so that the cut below is met while the output is being written.
     let good = dir.path().join("good");
-    {
-        let input = genmapping::bag::Bag::open(&bag).unwrap();
-        let mut w = genmapping::bag::BagWriter::create(&good).unwrap();
-        let mut topics = std::collections::HashMap::new();
-        for t in input
-            .topics()
-            .iter()
-            .filter(|t| !t.name.starts_with("/ground_truth"))
-        {
-            let qos = t
-                .offered_qos_profiles
-                .first()
-                .copied()
-                .unwrap_or(genmapping::bag::Qos::SENSOR);
-            topics.insert(
-                t.name.clone(),
-                w.add_topic_raw(&t.name, &t.type_name, qos, None).unwrap(),
-            );
-        }
-        for m in input.messages() {
-            let m = m.unwrap();
-            if let Some(t) = topics.get(&*m.topic) {
-                w.write_raw(*t, m.log_time_ns, m.publish_time_ns, &m.data)
-                    .unwrap();
-            }
-        }
-        w.finish().unwrap();
-    }
+    rewrite_bag(
+        &bag,
+        &good,
+        |t| !t.starts_with("/ground_truth"),
+        |_, _| None,
+    );
     // A copy cut short, as a full disk or a crash of the recorder would leave it.
     let bag = dir.path().join("cut");
     std::fs::create_dir(&bag).unwrap();
@@ -683,7 +661,7 @@ fn bag_metadata_naming_files_outside_the_bag_folder_is_refused() {
 
 /// A 5 s sim drive (10 frames, compressed images) rewritten by `edit`, which may replace a
 /// message's CDR bytes (`Some`) or keep them (`None`); returns the new bag.
-fn edited_drive(dir: &Path, mut edit: impl FnMut(&str, u64, &[u8]) -> Option<Vec<u8>>) -> PathBuf {
+fn edited_drive(dir: &Path, edit: impl FnMut(&str, &[u8]) -> Option<Vec<u8>>) -> PathBuf {
     let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
     let (data, bag) = (dir.join("drive"), dir.join("bag"));
     ok(&[
@@ -703,10 +681,22 @@ fn edited_drive(dir: &Path, mut edit: impl FnMut(&str, u64, &[u8]) -> Option<Vec
         s(&bag),
     ]);
     let out = dir.join("edited");
-    let input = genmapping::bag::Bag::open(&bag).unwrap();
-    let mut w = genmapping::bag::BagWriter::create(&out).unwrap();
+    rewrite_bag(&bag, &out, |_| true, edit);
+    out
+}
+
+/// Copies the topics of `input` that `keep` accepts into a new bag `out`, with the CDR bytes
+/// `edit` gives a message (`None`: as they were).
+fn rewrite_bag(
+    input: &Path,
+    out: &Path,
+    keep: impl Fn(&str) -> bool,
+    mut edit: impl FnMut(&str, &[u8]) -> Option<Vec<u8>>,
+) {
+    let input = genmapping::bag::Bag::open(input).unwrap();
+    let mut w = genmapping::bag::BagWriter::create(out).unwrap();
     let mut topics = std::collections::HashMap::new();
-    for t in input.topics() {
+    for t in input.topics().iter().filter(|t| keep(&t.name)) {
         let qos = t
             .offered_qos_profiles
             .first()
@@ -719,12 +709,13 @@ fn edited_drive(dir: &Path, mut edit: impl FnMut(&str, u64, &[u8]) -> Option<Vec
     }
     for m in input.messages() {
         let m = m.unwrap();
-        let data = edit(&m.topic, m.log_time_ns, &m.data).unwrap_or_else(|| m.data.to_vec());
-        w.write_raw(topics[&*m.topic], m.log_time_ns, m.publish_time_ns, &data)
-            .unwrap();
+        if let Some(t) = topics.get(&*m.topic) {
+            let data = edit(&m.topic, &m.data).unwrap_or_else(|| m.data.to_vec());
+            w.write_raw(*t, m.log_time_ns, m.publish_time_ns, &data)
+                .unwrap();
+        }
     }
     w.finish().unwrap();
-    out
 }
 
 /// A 200-byte progressive JPEG whose frame header declares `w`×`h` (no real scan data).
@@ -763,7 +754,7 @@ fn a_progressive_jpeg_declaring_65535_squared_is_refused_from_its_header() {
     let dir = tempfile::tempdir().unwrap();
     let bomb = progressive_jpeg(65535, 65535);
     let mut replaced = 0;
-    let bag = edited_drive(dir.path(), |topic, _, data| {
+    let bag = edited_drive(dir.path(), |topic, data| {
         (topic == "/cam_front/image_raw/compressed").then(|| {
             replaced += 1;
             let mut msg: genmapping_msgs::sensor_msgs::CompressedImage =
@@ -786,7 +777,7 @@ fn bad_messages_in_a_bag_are_named_and_the_rest_is_mapped() {
     use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, NavSatFix};
     use genmapping_msgs::tf2_msgs::TFMessage;
     let dir = tempfile::tempdir().unwrap();
-    let bag = edited_drive(dir.path(), |topic, _, data| match topic {
+    let bag = edited_drive(dir.path(), |topic, data| match topic {
         // A calibration with no focal length at all.
         "/cam_back/camera_info" => {
             let mut m: CameraInfo = cdr::decode(data).unwrap();

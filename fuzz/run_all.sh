@@ -3,6 +3,7 @@
 # (runs, corpus size, crashes). Crashes are left in fuzz/artifacts/<target>/.
 #
 # Usage: fuzz/run_all.sh [JOBS] [LONG_S] [SHORT_S]   (defaults 2, 600, 120)
+#        LONG="mcap db3" SHORT="" fuzz/run_all.sh      (only some targets)
 # Needs the nightly toolchain and cargo-fuzz (`cargo install cargo-fuzz`).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -10,8 +11,8 @@ jobs=${1:-2}
 long=${2:-600}
 short=${3:-120}
 # The parsers of files and camera data get the long runs (README "Limits and failure behaviour").
-long_targets="mcap db3 bag_metadata image pbf osm_xml params_file ros_args"
-short_targets="cdr camera_info tf ingest tile_cache rig network weights"
+long_targets=${LONG-mcap db3 bag_metadata image pbf osm_xml params_file ros_args}
+short_targets=${SHORT-cdr camera_info tf ingest tile_cache rig network weights}
 cargo +nightly fuzz build --fuzz-dir fuzz -s none
 logs=fuzz/logs
 mkdir -p "$logs"
@@ -28,7 +29,7 @@ run() {
     -artifact_prefix=fuzz/artifacts/"$target"/ -print_final_stats=1 \
     > "$logs/$target.log" 2>&1 || true
   local runs crashes
-  runs=$(awk -F: '/stat::number_of_executed_units/ {gsub(/ /, "", $2); print $2}' "$logs/$target.log")
+  runs=$(awk '/stat::number_of_executed_units/ {print $NF}' "$logs/$target.log")
   crashes=$(find fuzz/artifacts/"$target" -type f | wc -l)
   printf "%-13s %5ss %10s runs %6s inputs in corpus %3s crashes\n" "$target" "$secs" \
     "${runs:-?}" "$(ls "$corpus" | wc -l)" "$crashes"

@@ -1,2 +1,5 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| genmapping_fuzz::targets::weights(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    genmapping_fuzz::contain_dependency_panics();
+    genmapping_fuzz::targets::weights(data)
+});

@@ -49,6 +49,13 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("weights", weights),
 ];
 
+/// Whether a panic at `file` is in a dependency (the cargo registry or the standard library)
+/// rather than in the project's own code: such a panic is input handled when the project's
+/// guard around the dependency contains it, and a crash only when it escapes.
+pub fn in_dependency(file: &str) -> bool {
+    file.contains("/.cargo/registry/") || file.contains("/rustc/") || file.starts_with("library/")
+}
+
 /// Camera images are capped at this many pixels in the targets (the node's default cap).
 const MAX_PIXELS: u64 = 8192 * 8192;
 

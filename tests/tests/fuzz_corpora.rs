@@ -14,17 +14,11 @@ mod targets;
 static OWN_PANICS: AtomicUsize = AtomicUsize::new(0);
 static CONTAINED: AtomicUsize = AtomicUsize::new(0);
 
-/// Whether a panic at `file` is in a dependency (cargo registry or the standard library)
-/// rather than in the project's own code.
-fn in_dependency(file: &str) -> bool {
-    file.contains("/.cargo/registry/") || file.contains("/rustc/") || file.starts_with("library/")
-}
-
 #[test]
 fn every_committed_fuzz_input_is_handled_without_a_panic() {
     std::panic::set_hook(Box::new(|info| {
         let file = info.location().map(|l| l.file()).unwrap_or("");
-        if in_dependency(file) {
+        if targets::in_dependency(file) {
             CONTAINED.fetch_add(1, Ordering::SeqCst);
         } else {
             OWN_PANICS.fetch_add(1, Ordering::SeqCst);

@@ -14,6 +14,13 @@
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 const MMAP_THRESHOLD: libc::c_int = 32 << 20;
 
+/// Arenas glibc may create. Each thread that allocates gets an arena of its own up to 8 per
+/// core, and with freed memory kept, each arena stays at its own peak: camera images decoded
+/// on whichever runtime thread received them raised one arena's peak after another, and a
+/// 30-minute soak crept up by megabytes in steps. Two arenas: the frame loop's and the rest.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const ARENA_MAX: libc::c_int = 2;
+
 /// Keeps freed memory in the process for the next frame; whether the allocator took the
 /// settings (only glibc has them). Memory then stays at its peak, which a node running frame
 /// after frame reaches anyway.
@@ -25,6 +32,7 @@ pub fn keep_freed_memory() -> bool {
         unsafe {
             libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1
                 && libc::mallopt(libc::M_TRIM_THRESHOLD, libc::c_int::MAX) == 1
+                && libc::mallopt(libc::M_ARENA_MAX, ARENA_MAX) == 1
         }
     }
     #[cfg(not(all(target_os = "linux", target_env = "gnu")))]

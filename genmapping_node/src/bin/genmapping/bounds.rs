@@ -1,4 +1,4 @@
-//! Value parsers for numeric arguments that bound them where they enter: a number no run
+//! Value parsers for arguments that bound them where they enter: a number no run
 //! could want (a rate of 1e-300, a timeout of 1e20 s) is refused by name instead of
 //! overflowing a `Duration` deep inside a tool.
 
@@ -22,6 +22,15 @@ pub fn timeout(s: &str) -> Result<f64, String> {
     ranged(s, 0.001, 86_400.0, "the timeout (seconds)")
 }
 
+/// One `highway` value of a `--highways` list; an empty one would keep no road at all.
+pub fn highway(s: &str) -> Result<String, String> {
+    if s.trim().is_empty() {
+        Err("an empty value (no road would be kept)".into())
+    } else {
+        Ok(s.to_owned())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -34,5 +43,7 @@ mod tests {
         }
         assert!(timeout("1e20").unwrap_err().contains("86400"));
         assert_eq!(timeout("60"), Ok(60.0));
+        assert_eq!(highway("primary"), Ok("primary".to_string()));
+        assert!(highway(" ").is_err());
     }
 }

@@ -58,7 +58,7 @@ pub struct OsmArgs {
     #[arg(long, default_value_t = genmapping::osm::DEFAULT_THICKNESS_CELLS)]
     thickness: u32,
     /// Drivable `highway` values, comma-separated [default: the 15 road classes of DESIGN.md].
-    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = crate::bounds::highway)]
     highways: Option<Vec<String>>,
     #[command(flatten)]
     grid: GridArgs,
@@ -72,13 +72,6 @@ pub fn run(args: OsmArgs) -> Result<()> {
         thickness_cells: args.thickness,
         ..OsmPriorConfig::default()
     };
-    if let Some(h) = &args.highways {
-        anyhow::ensure!(
-            !h.is_empty() && h.iter().all(|v| !v.trim().is_empty()),
-            "--highways {:?}: an empty value (no road would be kept)",
-            h.join(",")
-        );
-    }
     if let Some(h) = args.highways.clone() {
         config.highways = h;
     }

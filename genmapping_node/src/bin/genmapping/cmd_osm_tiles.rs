@@ -22,7 +22,7 @@ pub struct OsmTilesArgs {
     #[arg(long, default_value_t = DEFAULT_ZOOM)]
     z: u8,
     /// `highway` values kept, comma-separated [default: the 15 road classes of DESIGN.md].
-    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = crate::bounds::highway)]
     highways: Option<Vec<String>>,
     /// Most tiles to write (a way spanning the world would otherwise make a billion).
     #[arg(long, default_value_t = DEFAULT_MAX_TILES as u64,
@@ -53,13 +53,6 @@ pub fn run(args: OsmTilesArgs) -> Result<()> {
          name)",
         args.out.display()
     );
-    if let Some(h) = &args.highways {
-        anyhow::ensure!(
-            !h.is_empty() && h.iter().all(|v| !v.trim().is_empty()),
-            "--highways {:?}: an empty value (no road would be kept)",
-            h.join(",")
-        );
-    }
     let highways = args
         .highways
         .unwrap_or_else(|| DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect());

@@ -77,6 +77,35 @@ fn scratch_file(name: &str, data: &[u8]) -> PathBuf {
     p
 }
 
+/// The `cdr` target's message types, by the index its first byte picks (fixture names of
+/// `tests/fixtures/cdr/`, from which the seeds are made).
+pub const CDR_TYPES: &[&str] = &[
+    "builtin_interfaces__Time",
+    "builtin_interfaces__Duration",
+    "diagnostic_msgs__KeyValue",
+    "diagnostic_msgs__DiagnosticStatus",
+    "diagnostic_msgs__DiagnosticArray",
+    "genmapping_msgs__MapElement",
+    "genmapping_msgs__MapElementArray",
+    "genmapping_msgs__Timing",
+    "geometry_msgs__Point",
+    "geometry_msgs__Point32",
+    "geometry_msgs__Quaternion",
+    "geometry_msgs__Pose",
+    "geometry_msgs__TransformStamped",
+    "nav_msgs__MapMetaData",
+    "nav_msgs__OccupancyGrid",
+    "sensor_msgs__RegionOfInterest",
+    "sensor_msgs__CameraInfo",
+    "sensor_msgs__Image",
+    "sensor_msgs__CompressedImage",
+    "sensor_msgs__NavSatFix",
+    "std_msgs__Header",
+    "tf2_msgs__TFMessage",
+    "visualization_msgs__Marker",
+    "visualization_msgs__MarkerArray",
+];
+
 /// Decodes `data` as one message type chosen by its first byte, and encodes it again.
 pub fn cdr_messages(data: &[u8]) {
     fn roundtrip<T: serde::Serialize + serde::de::DeserializeOwned>(bytes: &[u8]) {
@@ -87,7 +116,8 @@ pub fn cdr_messages(data: &[u8]) {
     let Some((&which, bytes)) = data.split_first() else {
         return;
     };
-    match which % 24 {
+    // Arms in the order of CDR_TYPES.
+    match usize::from(which) % CDR_TYPES.len() {
         0 => roundtrip::<builtin_interfaces::Time>(bytes),
         1 => roundtrip::<builtin_interfaces::Duration>(bytes),
         2 => roundtrip::<diagnostic_msgs::KeyValue>(bytes),

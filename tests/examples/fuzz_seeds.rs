@@ -17,33 +17,9 @@ use genmapping_msgs::sensor_msgs::{CompressedImage, Image, NavSatFix, NavSatStat
 use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
 
-/// The `cdr` target's type index of each fixture, as its `match` numbers them.
-const CDR_TYPES: &[&str] = &[
-    "builtin_interfaces__Time",
-    "builtin_interfaces__Duration",
-    "diagnostic_msgs__KeyValue",
-    "diagnostic_msgs__DiagnosticStatus",
-    "diagnostic_msgs__DiagnosticArray",
-    "genmapping_msgs__MapElement",
-    "genmapping_msgs__MapElementArray",
-    "genmapping_msgs__Timing",
-    "geometry_msgs__Point",
-    "geometry_msgs__Point32",
-    "geometry_msgs__Quaternion",
-    "geometry_msgs__Pose",
-    "geometry_msgs__TransformStamped",
-    "nav_msgs__MapMetaData",
-    "nav_msgs__OccupancyGrid",
-    "sensor_msgs__RegionOfInterest",
-    "sensor_msgs__CameraInfo",
-    "sensor_msgs__Image",
-    "sensor_msgs__CompressedImage",
-    "sensor_msgs__NavSatFix",
-    "std_msgs__Header",
-    "tf2_msgs__TFMessage",
-    "visualization_msgs__Marker",
-    "visualization_msgs__MarkerArray",
-];
+#[path = "../../fuzz/src/targets.rs"]
+#[allow(dead_code)]
+mod targets;
 
 struct Out(PathBuf);
 
@@ -114,7 +90,7 @@ fn main() -> Result<()> {
     let root = tests::workspace_root();
     let fixtures = tests::fixtures_dir();
 
-    for (i, name) in CDR_TYPES.iter().enumerate() {
+    for (i, name) in targets::CDR_TYPES.iter().enumerate() {
         for suffix in ["cdr", "be.cdr"] {
             let bytes = read(fixtures.join(format!("cdr/{name}.{suffix}")))?;
             out.put(

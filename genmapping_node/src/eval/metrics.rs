@@ -47,6 +47,9 @@ pub struct IouReport {
     pub frames: usize,
     /// Which classes the ground truth labels (the others are `n/a`, never 0).
     pub labelled: [bool; 3],
+    /// Cells in the intersection and in the union per class, summed over the frames: what
+    /// pools the IoU of several datasets (Σ intersection / Σ union).
+    pub cells: [(u64, u64); 3],
 }
 
 /// A score as a table cell: `digits` decimals, or `n/a` for no score (`NaN`: a class the ground
@@ -143,6 +146,7 @@ impl IouAccumulator {
             miou,
             frames: self.frames,
             labelled: scored,
+            cells: std::array::from_fn(|k| (self.intersection[k], self.union[k])),
         }
     }
 }
@@ -418,6 +422,8 @@ mod tests {
         assert!(r.iou[1].is_nan());
         assert!((r.iou[2] - 1.0).abs() < 1e-12);
         assert!((r.miou - 0.75).abs() < 1e-12);
+        // The sums behind them, which pool several datasets.
+        assert_eq!(r.cells, [(2, 4), (0, 0), (1, 1)]);
         // Cells outside the valid mask do not count.
         let mut acc = IouAccumulator::new();
         acc.add(&[1, 0], &[1, 1], Some(&[true, false]));

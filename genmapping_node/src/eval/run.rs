@@ -70,6 +70,9 @@ pub struct EvalJson {
     pub ap: std::collections::BTreeMap<String, Option<f64>>,
     /// Names of the classes the ground truth labels.
     pub labelled: Vec<String>,
+    /// Cells in the intersection and the union per labelled class, summed over the frames,
+    /// as `[intersection, union]`: what pools several datasets' IoU.
+    pub cells: std::collections::BTreeMap<String, [u64; 2]>,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames per second.
@@ -96,6 +99,12 @@ impl EvalReport {
                 .zip(self.iou.labelled)
                 .filter(|(_, l)| *l)
                 .map(|(n, _)| (*n).to_owned())
+                .collect(),
+            cells: CLASS_NAMES
+                .iter()
+                .zip(self.iou.labelled.iter().zip(self.iou.cells))
+                .filter(|(_, (l, _))| **l)
+                .map(|(n, (_, (i, u)))| ((*n).to_owned(), [i, u]))
                 .collect(),
             frames: self.frames,
             fps: self.fps,

@@ -1073,6 +1073,15 @@ fn bad_arguments_are_refused_naming_the_argument() {
             sim(&["--corruption", "fog:nope"]),
             &["fog:nope", "easy or hard"],
         ),
+        (sim(&["--yaw-jitter", "200"]), &["--yaw-jitter", "0 to 180"]),
+        (
+            sim(&["--yaw-jitter", "20", "--bag", "/nonexistent/bag"]),
+            &["--yaw-jitter", "--bag"],
+        ),
+        (
+            sim(&["--islands", "--world", "lanelet2"]),
+            &["--islands", "procedural worlds only"],
+        ),
         (
             osm(&["--lat", "91", "--yaw-deg", "0"]),
             &["latitude outside"],

@@ -105,6 +105,12 @@ pub struct Manifest {
     /// Whether the renderer's look was randomised (`sim --randomize`); absent: plain.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub randomized: bool,
+    /// Largest turn of the ego off its route's heading, degrees (`sim --yaw-jitter`); absent: 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub yaw_jitter_deg: f64,
+    /// Whether the procedural world has raised islands (`sim --islands`); absent: none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub islands: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -159,6 +165,8 @@ impl Manifest {
             geo_origin,
             corruption: None,
             randomized: false,
+            yaw_jitter_deg: 0.0,
+            islands: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,
@@ -169,6 +177,10 @@ impl Manifest {
             provenance: None,
         }
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_osm_file() -> Option<String> {

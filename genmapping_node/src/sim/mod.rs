@@ -178,6 +178,7 @@ pub struct Simulator {
     corruption: Option<Corruption>,
     sun: [f64; 3],
     appearance: Appearance,
+    yaw_jitter: f64,
 }
 
 impl Simulator {
@@ -202,7 +203,22 @@ impl Simulator {
             corruption,
             sun: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
             appearance: Appearance::PLAIN,
+            yaw_jitter: 0.0,
         }
+    }
+
+    /// The same simulator with the ego turned off its route's heading by a seeded offset
+    /// drawn per frame, uniform in ±`max_rad`.
+    ///
+    /// Training data for real roads: the route always runs along the lane, so without it
+    /// every road in the grid runs up the grid, and a network learns that lines are vertical
+    /// at fixed offsets rather than what paint and curbs look like. Turned off its heading,
+    /// the cameras see the same world crossing the grid at any angle, as roundabouts,
+    /// junctions and lane changes show it on real drives. Frames are independent draws, so
+    /// this is for datasets, not for drives replayed as bags.
+    pub fn with_yaw_jitter(mut self, max_rad: f64) -> Self {
+        self.yaw_jitter = max_rad.abs();
+        self
     }
 
     /// The same simulator rendering with `look` (domain randomisation) instead of the plain
@@ -245,7 +261,12 @@ impl Simulator {
 
     /// The exact ego pose at frame `index`.
     pub fn pose(&self, index: usize) -> Pose2 {
-        let (x, y, yaw) = self.world.ego_pose_at(index as f64 * self.period);
+        let (x, y, mut yaw) = self.world.ego_pose_at(index as f64 * self.period);
+        if self.yaw_jitter > 0.0 {
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(self.seed ^ 0x7a3_0000 ^ ((index as u64) << 32));
+            yaw += rng.random_range(-self.yaw_jitter..=self.yaw_jitter);
+        }
         Pose2 { x, y, yaw }
     }
 

@@ -8,8 +8,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::world::{
-    BoxKind, Corridor, ElementClass, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox,
-    SurfaceModel, World,
+    BoxKind, Corridor, ElementClass, Island, MapElement, Motion, PaintQuad, Palette, RoadWay,
+    SimBox, Surface, SurfaceModel, World,
 };
 use crate::geometry::polyline::{
     V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where,
@@ -137,11 +137,31 @@ struct Junction {
 
 /// Makes a procedural world from `seed` whose ego route is at least `route_m` metres long.
 pub fn generate(seed: u64, route_m: f64) -> World {
+    generate_with(seed, route_m, false)
+}
+
+/// [`generate`], with raised islands when `islands` is set: a median between the two
+/// directions on some roads, splitter islands in the mouths of side roads, refuge islands at
+/// mid-block crossings and a central island at crossroads where the lanes leave room.
+///
+/// Real road edges are not only the two curbs of a straight road: medians, islands and
+/// roundabouts put curbs a metre from the ego, where a network that has only seen corridor
+/// edges draws a lane line. The islands come from their own random stream, so a seed's world
+/// without them is the same as [`generate`]'s.
+pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991);
+    let mut irng = ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00);
+    let mut raised: Vec<Island> = Vec::new();
     let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
     let lane_w: f64 = rng.random_range(3.0..3.6);
     let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
-    let hw = lanes as f64 * lane_w + strip;
+    // Half-width of the median (0: none), from the island stream.
+    let median: f64 = if islands && irng.random_bool(0.4) {
+        irng.random_range(0.5..2.0)
+    } else {
+        0.0
+    };
+    let hw = lanes as f64 * lane_w + strip + median;
     let sidewalk: f64 = rng.random_range(2.0..3.5);
     let need = EGO_START + route_m + 60.0;
 
@@ -212,6 +232,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
     }];
     let mut junctions: Vec<Junction> = Vec::new();
     let mut crossings_s: Vec<(f64, f64)> = Vec::new(); // (s, length) of mid-block crossings
+    // Side roads with the distance from the junction where their centre line starts.
     let mut side_paths: Vec<(Vec<V2>, f64)> = Vec::new();
     for &(a, z) in &straights {
         // The first junction may come soon after the start, never behind the ego.
@@ -243,7 +264,20 @@ pub fn generate(seed: u64, route_m: f64) -> World {
                     name: format!("Side Street {id}"),
                     points: path.clone(),
                 });
-                side_paths.push((path, side_lane));
+                let mut line_start = hw + 1.0 + 4.5 + 0.5;
+                if islands && irng.random_bool(0.5) {
+                    let from = hw + 1.0 + cross_len + 1.0;
+                    let length: f64 = irng.random_range(6.0..14.0);
+                    let half: f64 = irng.random_range(0.5..1.0);
+                    let outline = splitter(c, n * dir, from, length, half);
+                    b.element(ElementClass::Boundary, &outline, true);
+                    raised.push(Island {
+                        outline,
+                        surface: Surface::Sidewalk,
+                    });
+                    line_start = line_start.max(from + length + 0.5);
+                }
+                side_paths.push((path, line_start));
                 // The side road's own crossing at its mouth.
                 let d = hw + 1.0 + cross_len / 2.0;
                 b.zebra(c + n * dir * d, n * dir, cross_len, side_lane);
@@ -252,6 +286,24 @@ pub fn generate(seed: u64, route_m: f64) -> World {
                 let sc = s_mid + dir * (side_lane + 1.0 + cross_len / 2.0);
                 let (cc, tc) = point_at(&main, &main_s, sc);
                 b.zebra(cc, tc, cross_len, hw);
+            }
+            // A central island where the inner lanes pass it with room to spare.
+            let room = median + 0.5 * lane_w - 1.3;
+            if islands && kind == 2 && irng.random_bool(0.5) {
+                let r = irng.random_range(1.5..5.0f64).min(room);
+                if r >= 1.0 {
+                    let outline: Vec<V2> = (0..32)
+                        .map(|k| {
+                            let a = k as f64 * std::f64::consts::TAU / 32.0;
+                            c + V2::new(a.cos(), a.sin()) * r
+                        })
+                        .collect();
+                    b.element(ElementClass::Boundary, &outline, true);
+                    raised.push(Island {
+                        outline,
+                        surface: Surface::Grass,
+                    });
+                }
             }
             junctions.push(Junction {
                 s: s_mid,
@@ -263,6 +315,21 @@ pub fn generate(seed: u64, route_m: f64) -> World {
             let (cc, tc) = point_at(&main, &main_s, s_mid);
             b.zebra(cc, tc, cross_len, hw);
             crossings_s.push((s_mid, cross_len));
+            // A refuge island on the centre line, clear of the inner lanes.
+            if islands && median == 0.0 && irng.random_bool(0.5) {
+                let half = irng.random_range(0.5..1.2f64).min(0.5 * lane_w - 1.1);
+                if half >= 0.35 {
+                    let nc = V2::new(-tc.y, tc.x);
+                    let h = tc * ((cross_len + 0.8) / 2.0);
+                    let w = nc * half;
+                    let outline = vec![cc - h - w, cc + h - w, cc + h + w, cc - h + w];
+                    b.element(ElementClass::Boundary, &outline, true);
+                    raised.push(Island {
+                        outline,
+                        surface: Surface::Sidewalk,
+                    });
+                }
+            }
         }
     }
 
@@ -285,10 +352,14 @@ pub fn generate(seed: u64, route_m: f64) -> World {
     } else {
         dashed
     };
-    let mut lines: Vec<(f64, LineStyle)> = vec![(0.0, centre_style)];
+    // With a median its curbs take the centre line's place.
+    let mut lines: Vec<(f64, LineStyle)> = Vec::new();
+    if median == 0.0 {
+        lines.push((0.0, centre_style));
+    }
     if lanes == 2 {
-        lines.push((lane_w, dashed));
-        lines.push((-lane_w, dashed));
+        lines.push((lane_w + median, dashed));
+        lines.push((-lane_w - median, dashed));
     }
     let keep_s = |s: f64| {
         junctions
@@ -322,9 +393,47 @@ pub fn generate(seed: u64, route_m: f64) -> World {
             b.paint_line(&p, style, s0);
         }
     }
-    // Side-road centre lines (dashed), from beyond their crossing outwards.
-    for (path, _) in &side_paths {
-        let start = hw + 1.0 + 4.5 + 0.5;
+    if median > 0.0 {
+        // The median between junctions and crossings, where the centre line would be.
+        let mut piece: Vec<V2> = Vec::new();
+        let mut pieces: Vec<Vec<V2>> = Vec::new();
+        for (i, p) in main.iter().enumerate() {
+            if keep_s(main_s[i]) {
+                piece.push(*p);
+            } else if !piece.is_empty() {
+                pieces.push(std::mem::take(&mut piece));
+            }
+        }
+        pieces.push(piece);
+        let surface = if median > 1.0 {
+            Surface::Grass
+        } else {
+            Surface::Sidewalk
+        };
+        for p in pieces.into_iter().filter(|p| p.len() >= 5) {
+            let (left, right) = (offset(&p, median), offset(&p, -median));
+            let mut outline = left.clone();
+            outline.extend(right.iter().rev());
+            b.element(ElementClass::Boundary, &outline, true);
+            // The raised ground in pieces of 8 m that share their seams exactly: every road
+            // pixel of a render asks whether it is on an island, and a short outline is a
+            // short question.
+            let mut i = 0;
+            while i + 1 < left.len() {
+                let j = (i + 8).min(left.len() - 1);
+                let mut chunk = left[i..=j].to_vec();
+                chunk.extend(right[i..=j].iter().rev());
+                raised.push(Island {
+                    outline: chunk,
+                    surface,
+                });
+                i = j;
+            }
+        }
+    }
+    // Side-road centre lines (dashed), from beyond their crossing (or island) outwards.
+    for (path, start) in &side_paths {
+        let start = *start;
         let s = arc_lengths(path);
         let p: Vec<V2> = path
             .iter()
@@ -360,7 +469,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
     } else {
         lanes as f64 - 0.5
     };
-    let ego_path = offset(&main, -ego_lane * lane_w);
+    let ego_path = offset(&main, -median - ego_lane * lane_w);
     let ego_speed: f64 = rng.random_range(6.0..11.0);
 
     let near_junction = |s: f64, margin: f64| {
@@ -423,7 +532,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
         (p, s)
     };
     for k in 0..lanes {
-        let off = (k as f64 + 0.5) * lane_w;
+        let off = median + (k as f64 + 0.5) * lane_w;
         let (p, s) = lane_path(off);
         let mut s0 = rng.random_range(0.0..30.0);
         while s0 < len + 200.0 {
@@ -440,7 +549,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
         }
     }
     {
-        let (p, s) = lane_path(-ego_lane * lane_w);
+        let (p, s) = lane_path(-median - ego_lane * lane_w);
         let s0 = EGO_START + rng.random_range(14.0..26.0);
         let (c, t) = point_at(&p, &s, s0);
         let motion = Motion {
@@ -455,7 +564,7 @@ pub fn generate(seed: u64, route_m: f64) -> World {
     }
     if lanes == 2 {
         let other = if ego_lane < 1.0 { 1.5 } else { 0.5 };
-        let (p, s) = lane_path(-other * lane_w);
+        let (p, s) = lane_path(-median - other * lane_w);
         let mut s0 = rng.random_range(0.0..40.0);
         while s0 < len {
             let speed = rng.random_range(5.0..12.0);
@@ -575,4 +684,21 @@ pub fn generate(seed: u64, route_m: f64) -> World {
         ego_speed,
         palette,
     )
+    .with_islands(raised)
+}
+
+/// The outline of a splitter island on a side road leaving the junction at `mouth` along
+/// `dir`: from `from` metres out, `length` long, tapering from a nose at the junction end to
+/// `half` metres either side of the centre line.
+fn splitter(mouth: V2, dir: V2, from: f64, length: f64, half: f64) -> Vec<V2> {
+    let n = V2::new(-dir.y, dir.x);
+    let steps = 8;
+    let width = |k: usize| {
+        let d = length * k as f64 / steps as f64;
+        half * (0.3 + 0.7 * (d / 2.5).min(1.0))
+    };
+    let along = |k: usize| mouth + dir * (from + length * k as f64 / steps as f64);
+    let mut outline: Vec<V2> = (0..=steps).map(|k| along(k) + n * width(k)).collect();
+    outline.extend((0..=steps).rev().map(|k| along(k) - n * width(k)));
+    outline
 }

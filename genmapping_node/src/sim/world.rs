@@ -73,6 +73,16 @@ pub struct Corridor {
     pub sidewalk: f64,
 }
 
+/// A raised island inside the asphalt of a corridor world (a median, a splitter or refuge
+/// island, the centre of a roundabout): its outline is a curb, like the corridor edges.
+#[derive(Debug, Clone)]
+pub struct Island {
+    /// Outline vertices (closed: the last connects back to the first).
+    pub outline: Vec<V2>,
+    /// What its top is: paving or grass.
+    pub surface: Surface,
+}
+
 /// How the road surface is described.
 #[derive(Debug, Clone)]
 pub enum SurfaceModel {
@@ -219,6 +229,9 @@ pub struct World {
     pub ego_speed: f64,
     /// Material colours.
     pub palette: Palette,
+    /// Raised islands on the asphalt with their bounds (corridor worlds; empty for polygons,
+    /// whose islands are holes between road polygons).
+    islands: Vec<(Island, V2, V2)>,
     paint_index: BucketIndex,
     surface_index: BucketIndex,
     /// Per surface-index item: (corridor or polygon index, segment index; for polygons 0 for
@@ -303,10 +316,52 @@ impl World {
             ego_s0,
             ego_speed,
             palette,
+            islands: Vec::new(),
             paint_index,
             surface_index,
             surface_items: items,
         }
+    }
+
+    /// The same world with raised `islands` on its asphalt.
+    pub fn with_islands(mut self, islands: Vec<Island>) -> Self {
+        self.islands = islands
+            .into_iter()
+            .filter_map(|i| {
+                let (lo, hi) = crate::geometry::polyline::bounds(i.outline.iter().copied())?;
+                Some((i, lo, hi))
+            })
+            .collect();
+        self
+    }
+
+    /// The raised islands on the asphalt.
+    pub fn islands(&self) -> impl Iterator<Item = &Island> {
+        self.islands.iter().map(|(i, _, _)| i)
+    }
+
+    /// Whether road point `p`, `margin` metres inside the corridors, is on an island instead:
+    /// the island's surface, or the margin shrunk to the nearest island's outline.
+    fn island_at(&self, p: V2, margin: f64) -> Result<f64, Surface> {
+        let mut margin = margin;
+        for (island, lo, hi) in &self.islands {
+            if p.x < lo.x - margin
+                || p.y < lo.y - margin
+                || p.x > hi.x + margin
+                || p.y > hi.y + margin
+            {
+                continue;
+            }
+            if in_polygon(p, &island.outline) {
+                return Err(island.surface);
+            }
+            let n = island.outline.len();
+            for k in 0..n {
+                let d = seg_distance(p, island.outline[k], island.outline[(k + 1) % n]);
+                margin = margin.min(d);
+            }
+        }
+        Ok(margin)
     }
 
     /// What the ground is at (x, y).
@@ -338,7 +393,10 @@ impl World {
                 }
                 // min over corridors of (distance − half-width) is 1-Lipschitz.
                 if best < 0.0 {
-                    (Surface::Road, -best)
+                    match self.island_at(p, -best) {
+                        Ok(margin) => (Surface::Road, margin),
+                        Err(raised) => (raised, 0.0),
+                    }
                 } else if best < walk {
                     (Surface::Sidewalk, 0.0)
                 } else {

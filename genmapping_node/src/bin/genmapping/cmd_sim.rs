@@ -68,12 +68,31 @@ pub struct SimArgs {
     /// calibration does not know) instead of the plain look.
     #[arg(long)]
     randomize: bool,
+    /// Turn the ego off its route's heading by up to DEG degrees (0–180), a fresh uniform draw
+    /// each frame, so roads cross the grid at every angle (training data; frames jump, so
+    /// not for bags).
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = yaw_jitter)]
+    yaw_jitter: f64,
+    /// Procedural worlds: raised islands on the asphalt (medians, splitter islands at side
+    /// roads, refuge islands at crossings, central islands at crossroads), their curbs in the
+    /// ground truth as road boundary.
+    #[arg(long)]
+    islands: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
 
 /// Longest side of a simulated camera image, pixels (a 4K camera is 3840).
 const MAX_IMAGE_SIDE: u32 = 8192;
+
+/// Parses `--yaw-jitter` degrees, 0–180.
+fn yaw_jitter(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|e| format!("{s:?}: {e}"))?;
+    if !(0.0..=180.0).contains(&v) {
+        return Err(format!("{s:?}: degrees from 0 to 180"));
+    }
+    Ok(v)
+}
 
 /// Parses `WxH`.
 fn parse_size(s: &str) -> Result<(u32, u32)> {
@@ -118,10 +137,20 @@ pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
     Ok(rig.resized(&sizes)?)
 }
 
-/// Builds the world of the arguments.
-pub fn make_world(kind: WorldKind, map: Option<&Path>, seed: u64, route_m: f64) -> Result<World> {
+/// Builds the world of the arguments (with raised islands in a procedural world when
+/// `islands` is set).
+pub fn make_world(
+    kind: WorldKind,
+    map: Option<&Path>,
+    seed: u64,
+    route_m: f64,
+    islands: bool,
+) -> Result<World> {
+    if islands && kind != WorldKind::Procedural {
+        bail!("--islands adds islands to procedural worlds only (a Lanelet2 map has its own)");
+    }
     Ok(match kind {
-        WorldKind::Procedural => procedural::generate(seed, route_m),
+        WorldKind::Procedural => procedural::generate_with(seed, route_m, islands),
         WorldKind::Lanelet2 => {
             let default = Path::new("params/osm/lanelet2_karlsruhe_mapping_example.osm");
             let path = map.unwrap_or(default);
@@ -144,11 +173,24 @@ pub fn run(args: SimArgs) -> Result<()> {
     let rig = resize_rig(&native, size)?;
     // Ego speed is at most 11 m/s: ask for enough road for every frame.
     let route = args.frames as f64 * args.frame_period * 11.0 + 20.0;
-    let world = make_world(args.world, args.map.as_deref(), args.seed, route)?;
+    let world = make_world(
+        args.world,
+        args.map.as_deref(),
+        args.seed,
+        route,
+        args.islands,
+    )?;
     let t0 = Instant::now();
     let mut sim = Simulator::new(world, &rig, grid, args.frame_period, args.seed, corruption);
     if args.randomize {
         sim = sim.with_appearance(genmapping::sim::Appearance::random(args.seed));
+    }
+    if args.yaw_jitter > 0.0 {
+        anyhow::ensure!(
+            args.bag.is_none(),
+            "--yaw-jitter turns the ego afresh every frame, which no bag of a drive can hold: leave out --bag"
+        );
+        sim = sim.with_yaw_jitter(args.yaw_jitter.to_radians());
     }
     tracing::info!(
         "rays of {} cameras ready in {:.2} s",
@@ -172,6 +214,8 @@ pub fn run(args: SimArgs) -> Result<()> {
         frame_period_s: args.frame_period,
         corruption: corruption.map(|c| c.to_string()),
         randomized: args.randomize,
+        yaw_jitter_deg: args.yaw_jitter,
+        islands: args.islands,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there

@@ -1,0 +1,200 @@
+//! World variety for real roads: raised islands in procedural worlds (`sim --islands`) and the
+//! ego turned off its route's heading (`sim --yaw-jitter`).
+
+use genmapping::geometry::Rig;
+use genmapping::geometry::polyline::{V2, in_polygon, polyline_distance};
+use genmapping::grid::BevGrid;
+use genmapping::sim::world::Surface;
+use genmapping::sim::{ElementClass, Simulator, procedural};
+
+fn no_cameras() -> Rig {
+    Rig {
+        name: "none".into(),
+        source: String::new(),
+        cameras: vec![],
+    }
+}
+
+#[test]
+fn island_curbs_are_closed_boundaries_around_raised_ground_clear_of_the_ego() {
+    let (mut medians, mut small, mut round) = (0, 0, 0);
+    let curbs = |w: &genmapping::sim::World| -> Vec<Vec<V2>> {
+        w.elements
+            .iter()
+            .filter(|e| e.class == ElementClass::Boundary && e.closed)
+            .map(|e| e.points.iter().map(|p| V2::new(p[0], p[1])).collect())
+            .collect()
+    };
+    for seed in 1..=30 {
+        let plain = procedural::generate(seed, 300.0);
+        assert!(
+            curbs(&plain).is_empty(),
+            "seed {seed}: islands without the option"
+        );
+        assert_eq!(plain.islands().count(), 0, "seed {seed}");
+        let world = procedural::generate_with(seed, 300.0, true);
+        for o in curbs(&world) {
+            // Just inside each curb the ground is raised; just outside it is asphalt.
+            for (k, (a, b)) in o
+                .iter()
+                .zip(o.iter().cycle().skip(1))
+                .enumerate()
+                .step_by(3)
+            {
+                let t = b - a;
+                if t.norm() < 0.2 {
+                    continue;
+                }
+                let n = V2::new(-t.y, t.x).normalize() * 0.2;
+                let mid = (a + b) / 2.0;
+                let (inside, outside) = if in_polygon(mid + n, &o) {
+                    (mid + n, mid - n)
+                } else {
+                    (mid - n, mid + n)
+                };
+                assert_ne!(
+                    world.surface_at(inside.x, inside.y),
+                    Surface::Road,
+                    "seed {seed}: road inside an island's curb (edge {k})"
+                );
+                assert_eq!(
+                    world.surface_at(outside.x, outside.y),
+                    Surface::Road,
+                    "seed {seed}: no road outside an island's curb (edge {k})"
+                );
+            }
+            // The ego drives past, never over: half a car and a margin from every curb.
+            let closed: Vec<V2> = o.iter().chain(o.first()).copied().collect();
+            for p in world.ego_path.iter().step_by(2) {
+                let d = polyline_distance(*p, &closed);
+                assert!(
+                    !in_polygon(*p, &o) && d > 1.0,
+                    "seed {seed}: the ego passes {d:.2} m from a curb"
+                );
+            }
+            let length: f64 = o
+                .iter()
+                .zip(o.iter().cycle().skip(1))
+                .map(|(a, b)| (b - a).norm())
+                .sum();
+            match o.len() {
+                32 => round += 1,
+                _ if length > 60.0 => medians += 1,
+                _ => small += 1,
+            }
+        }
+    }
+    assert!(
+        medians > 0 && small > 0 && round > 0,
+        "30 worlds: {medians} medians, {small} splitter or refuge islands, {round} central islands"
+    );
+}
+
+#[test]
+fn an_island_is_in_the_ground_truth_and_the_render_of_a_frame_that_sees_it() {
+    // The first seed whose frame 0 grid holds a median or island curb near the ego.
+    let grid = BevGrid::default();
+    let rig = Rig::load(
+        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params/rigs/nuscenes.yaml"),
+    )
+    .unwrap()
+    .resized(&[(160, 90); 6])
+    .unwrap();
+    let found = (1..=40).find_map(|seed| {
+        let world = procedural::generate_with(seed, 120.0, true);
+        let sim = Simulator::new(world, &rig, grid, 0.5, seed, None);
+        let (_, els) = sim.ground_truth(0);
+        let near = els.iter().any(|e| {
+            e.class == ElementClass::Boundary
+                && e.points
+                    .iter()
+                    .any(|p| p[0].abs() < 10.0 && p[1].abs() < 5.0)
+        });
+        near.then_some((seed, sim))
+    });
+    let (seed, sim) = found.expect("a frame with an island curb within 10 m of the ego");
+    let plain = Simulator::new(
+        procedural::generate(seed, 120.0),
+        &rig,
+        grid,
+        0.5,
+        seed,
+        None,
+    );
+    let (gt, _) = sim.ground_truth(0);
+    let (gt_plain, _) = plain.ground_truth(0);
+    let boundary = |g: &[u8]| g.iter().filter(|&&c| c == 3).count();
+    assert!(
+        boundary(&gt) > boundary(&gt_plain),
+        "seed {seed}: islands add boundary cells ({} vs {})",
+        boundary(&gt),
+        boundary(&gt_plain)
+    );
+    // And the cameras see them: the renders differ.
+    let a = sim.frame(0);
+    let b = plain.frame(0);
+    assert_ne!(a.images[0].rgb, b.images[0].rgb);
+}
+
+#[test]
+fn yaw_jitter_turns_the_ego_within_its_bound_and_the_ground_truth_turns_with_it() {
+    let grid = BevGrid::default();
+    let world = procedural::generate(7, 200.0);
+    let plain = Simulator::new(world.clone(), &no_cameras(), grid, 0.5, 7, None);
+    let max = 30f64.to_radians();
+    let turned = Simulator::new(world, &no_cameras(), grid, 0.5, 7, None).with_yaw_jitter(max);
+    let mut offsets = Vec::new();
+    for i in 0..20 {
+        let (a, b) = (plain.pose(i), turned.pose(i));
+        assert_eq!(
+            (a.x, a.y),
+            (b.x, b.y),
+            "frame {i}: only the heading changes"
+        );
+        let d = (b.yaw - a.yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        assert!(d.abs() <= max + 1e-12, "frame {i}: turned {d:.3} rad");
+        offsets.push(d);
+        // The ground truth is the plain frame's elements turned by the offset about the ego.
+        let (_, els_a) = plain.ground_truth(i);
+        let (_, els_b) = turned.ground_truth(i);
+        let (c, s) = (d.cos(), d.sin());
+        let pa = els_a.iter().flat_map(|e| e.points.clone());
+        let near: Vec<[f64; 2]> = pa
+            .filter(|p| p[0].abs() < 10.0 && p[1].abs() < 8.0)
+            .collect();
+        let lines: Vec<Vec<V2>> = els_b
+            .iter()
+            .map(|e| e.points.iter().map(|p| V2::new(p[0], p[1])).collect())
+            .collect();
+        for p in near.iter().step_by(5) {
+            // base_link of the turned ego: the point rotated by −d.
+            let q = V2::new(c * p[0] + s * p[1], -s * p[0] + c * p[1]);
+            let best = lines
+                .iter()
+                .filter(|l| l.len() >= 2)
+                .map(|l| polyline_distance(q, l))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                best < 0.05,
+                "frame {i}: a ground-truth point moved off ({best:.3} m)"
+            );
+        }
+    }
+    let spread = offsets.iter().fold(0f64, |m, d| m.max(d.abs()));
+    assert!(
+        spread > 0.5 * max,
+        "20 frames turned at most {spread:.3} rad"
+    );
+    // Seeded: the same drive turns the same way again.
+    let again = Simulator::new(
+        procedural::generate(7, 200.0),
+        &no_cameras(),
+        grid,
+        0.5,
+        7,
+        None,
+    )
+    .with_yaw_jitter(max);
+    assert_eq!(again.pose(5), turned.pose(5));
+}

@@ -7,7 +7,8 @@
 # Usage: docs/real_levers.sh WORK_DIR NUSCENES_DATASET OPENLANE_DATASET
 #   (the datasets as `genmapping nuscenes` / `genmapping openlane` write them)
 # Levers are chosen on NUSCENES frames 0–19 and OPENLANE frame 0; 20–39 and frame 1 are
-# reported. A finished row is not retrained. About 5 min a row on 2 cores.
+# reported. A finished row is not retrained; ROWS=NAME,NAME runs only those. About 5 min a row
+# on 2 cores.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 work=${1:?usage: $0 WORK_DIR NUSCENES_DATASET OPENLANE_DATASET}
@@ -18,7 +19,12 @@ init=params/weights/genmapping_lite_stage1.bpk
 mkdir -p "$work"
 
 sim() { # look seed world frames dir
-  local flag=(); [ "$1" = rand ] && flag=(--randomize)
+  # look: plain|rand, then +islands (procedural worlds get raised islands), +yawDEG (the ego
+  # turned off its heading by up to DEG)
+  local flag=()
+  case "$1" in rand*) flag=(--randomize) ;; esac
+  case "$1" in *+islands*) [ "$3" = procedural ] && flag+=(--islands) ;; esac
+  case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
     --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
 }
@@ -37,6 +43,7 @@ floor="$work/floor-9001"
 
 row() { # name look config [train args…]
   local name=$1 look=$2 config=$3; shift 3
+  want "$name" || return 0
   if [ ! -f "$work/$name.csv" ]; then
     "$gm" train --config "$config" --data "$(sets "$look")" --val-data "$val" --epochs 1 \
       --batch 2 --seed 1 --lr 1e-4 --min-lr 1e-5 --init "$init" --out "$work/$name.bpk" --force "$@" \
@@ -44,20 +51,33 @@ row() { # name look config [train args…]
   fi
   score "$name" "$config" "$work/$name.bpk"
 }
+want() { # name: ROWS=a,b runs only those rows (all when unset)
+  [ -z "${ROWS:-}" ] || [[ ",$ROWS," == *",$1,"* ]]
+}
 score() { # name config weights
-  local name=$1 w=(--config "$2" --weights "$3") cells=()
+  local name=$1 w=(--config "$2" --weights "$3") cells=() k=0
   for spec in "$nusc 0..20 2" "$nusc 20..40 2" "$ol 0..1 0" "$ol 1..2 0"; do
     set -- $spec
-    "$gm" eval --data "$1" --frames "$2" --no-osm "${w[@]}" --json "$work/$name.json" --force > /dev/null
-    cells+=("$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["iou"]; f=lambda v: "n/a" if v is None else "%.3f" % v; print(f(d["boundary"]) if sys.argv[2]=="2" else f(d["divider"])+" / "+f(d["boundary"]))' "$work/$name.json" "$3")")
+    k=$((k + 1))
+    "$gm" eval --data "$1" --frames "$2" --no-osm "${w[@]}" --json "$work/$name-$k.json" --force > /dev/null
+    cells+=("$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["iou"]; f=lambda v: "n/a" if v is None else "%.3f" % v; print(f(d["boundary"]) if sys.argv[2]=="2" else f(d["divider"])+" / "+f(d["boundary"]))' "$work/$name-$k.json" "$3")")
   done
+  # Every real frame pooled: Σ intersection / Σ union per class over the four parts.
+  cells+=("$(python3 -c '
+import json, sys
+tot = {}
+for p in sys.argv[1:]:
+    for c, (i, u) in json.load(open(p))["cells"].items():
+        a = tot.setdefault(c, [0, 0]); a[0] += i; a[1] += u
+print(" / ".join("%.3f" % (tot[c][0] / tot[c][1]) if c in tot and tot[c][1] else "n/a" for c in ("divider", "boundary")))' \
+    "$work/$name"-[1-4].json)")
   "$gm" eval --data "$floor" "${w[@]}" --json "$work/$name-floor.json" --force > /dev/null
   cells+=("$(python3 -c 'import json,sys; print("%.3f" % json.load(open(sys.argv[1]))["miou"])' "$work/$name-floor.json")")
-  echo "| $name | ${cells[0]} | ${cells[1]} | ${cells[2]} | ${cells[3]} | ${cells[4]} |"
+  echo "| $name | ${cells[0]} | ${cells[1]} | ${cells[2]} | ${cells[3]} | ${cells[4]} | ${cells[5]} |"
 }
-echo "| row | scene 0–19 | 20–39 | OpenLane 0 | OpenLane 1 | synthetic mIoU |"
-echo "| --- | ---: | ---: | ---: | ---: | ---: |"
-score stage1 lite "$init"
+echo "| row | scene 0–19 | 20–39 | OpenLane 0 | OpenLane 1 | all real: divider / boundary | synthetic mIoU |"
+echo "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
+! want stage1 || score stage1 lite "$init"
 row plain plain lite
 row plain-osmdrop plain lite --osm-dropout 0.5
 row plain-photo-osmdrop plain lite --photometric --osm-dropout 0.5
@@ -68,3 +88,6 @@ cfg="$work/lite_local.yaml"
 sed 's/^name: lite$/name: lite_local/' params/models/lite.yaml > "$cfg"
 echo "ipm_normalization: local" >> "$cfg"
 row rand-photo-osmdrop-local rand "$cfg" --photometric --osm-dropout 0.5
+row plain-yaw45-photo-osmdrop plain+yaw45 lite --photometric --osm-dropout 0.5
+row plain-yaw90-photo-osmdrop plain+yaw90 lite --photometric --osm-dropout 0.5
+row plain-islands-photo-osmdrop plain+islands lite --photometric --osm-dropout 0.5

@@ -189,6 +189,13 @@ fn the_cli_trains_and_refuses_bad_input() {
     assert!(unit(&v["miou"]) && unit(&v["map"]), "{v}");
     for class in ["divider", "ped_crossing", "boundary"] {
         assert!(unit(&v["iou"][class]) && unit(&v["ap"][class]), "{v}");
+        // The cell counts behind each IoU, which pool datasets.
+        let (i, u) = (v["cells"][class][0].as_f64(), v["cells"][class][1].as_f64());
+        let (i, u) = (i.unwrap(), u.unwrap());
+        assert!(
+            u > 0.0 && (i / u - v["iou"][class].as_f64().unwrap()).abs() < 1e-9,
+            "{v}"
+        );
     }
     assert!(v["fps"].as_f64().unwrap() > 0.0);
     // The ratio of a dataset to itself is exactly 1.

@@ -19,11 +19,14 @@ init=params/weights/genmapping_lite_stage1.bpk
 mkdir -p "$work"
 
 sim() { # look seed world frames dir
-  # look: plain|rand, then +islands (procedural worlds get raised islands), +yawDEG (the ego
-  # turned off its heading by up to DEG)
+  # look: plain|rand, then +islands (procedural worlds get raised islands; +halfislands: the
+  # odd seeds only), +yawDEG (the ego turned off its heading by up to DEG)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
-  case "$1" in *+islands*) [ "$3" = procedural ] && flag+=(--islands) ;; esac
+  case "$1" in
+    *+halfislands*) [ "$3" = procedural ] && [ $(($2 % 2)) = 1 ] && flag+=(--islands) ;;
+    *+islands*) [ "$3" = procedural ] && flag+=(--islands) ;;
+  esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
     --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
@@ -91,3 +94,4 @@ row rand-photo-osmdrop-local rand "$cfg" --photometric --osm-dropout 0.5
 row plain-yaw45-photo-osmdrop plain+yaw45 lite --photometric --osm-dropout 0.5
 row plain-yaw90-photo-osmdrop plain+yaw90 lite --photometric --osm-dropout 0.5
 row plain-islands-photo-osmdrop plain+islands lite --photometric --osm-dropout 0.5
+row plain-halfislands-photo-osmdrop plain+halfislands lite --photometric --osm-dropout 0.5

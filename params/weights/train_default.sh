@@ -32,11 +32,16 @@ esac
 # With STAGE=1 alone the stage-1 weights are the output.
 if [ "$stage" = 1 ]; then stage1=$out; else stage1=${STAGE1:-${out%.bpk}_stage1.bpk}; fi
 mkdir -p "$data"
+# ISLANDS=1 renders the procedural worlds with raised islands (`sim --islands`) instead, into
+# their own folders: the README's islands experiment is `ISLANDS=1 STAGE=2 OUT=W.bpk
+# STAGE1=params/weights/genmapping_lite_stage1.bpk`.
+look=(); prefix=proc
+if [ "${ISLANDS:-0}" = 1 ]; then look=(--islands); prefix=proc-islands; fi
 sets=()
 for seed in $(seq 1 60); do
-  d="$data/proc-$seed"
+  d="$data/$prefix-$seed"
   [ -f "$d/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
-    --seed "$seed" --frames 12 --image-size 800x450 --out "$d"
+    --seed "$seed" --frames 12 --image-size 800x450 --out "$d" "${look[@]}"
   sets+=("$d")
 done
 for seed in 101 102; do

@@ -35,12 +35,19 @@ struct Builder {
     elements: Vec<MapElement>,
     paint: Vec<PaintQuad>,
     paint_brightness: f32,
+    islands: Vec<Island>,
 }
 
 impl Builder {
     fn id(&mut self) -> u32 {
         self.next_id += 1;
         self.next_id
+    }
+
+    /// A raised island whose curb is `outline`: a closed road boundary of the ground truth.
+    fn island(&mut self, outline: Vec<V2>, surface: Surface) {
+        self.element(ElementClass::Boundary, &outline, true);
+        self.islands.push(Island { outline, surface });
     }
 
     fn element(&mut self, class: ElementClass, points: &[V2], closed: bool) {
@@ -151,7 +158,6 @@ pub fn generate(seed: u64, route_m: f64) -> World {
 pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991);
     let mut irng = ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00);
-    let mut raised: Vec<Island> = Vec::new();
     let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
     let lane_w: f64 = rng.random_range(3.0..3.6);
     let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
@@ -210,6 +216,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
         elements: Vec::new(),
         paint: Vec::new(),
         paint_brightness: rng.random_range(0.82..0.92),
+        islands: Vec::new(),
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
     };
 
@@ -269,12 +276,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                     let from = hw + 1.0 + cross_len + 1.0;
                     let length: f64 = irng.random_range(6.0..14.0);
                     let half: f64 = irng.random_range(0.5..1.0);
-                    let outline = splitter(c, n * dir, from, length, half);
-                    b.element(ElementClass::Boundary, &outline, true);
-                    raised.push(Island {
-                        outline,
-                        surface: Surface::Sidewalk,
-                    });
+                    b.island(splitter(c, n * dir, from, length, half), Surface::Sidewalk);
                     line_start = line_start.max(from + length + 0.5);
                 }
                 side_paths.push((path, line_start));
@@ -288,8 +290,8 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                 b.zebra(cc, tc, cross_len, hw);
             }
             // A central island where the inner lanes pass it with room to spare.
-            let room = median + 0.5 * lane_w - 1.3;
             if islands && kind == 2 && irng.random_bool(0.5) {
+                let room = median + 0.5 * lane_w - 1.3;
                 let r = irng.random_range(1.5..5.0f64).min(room);
                 if r >= 1.0 {
                     let outline: Vec<V2> = (0..32)
@@ -298,11 +300,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                             c + V2::new(a.cos(), a.sin()) * r
                         })
                         .collect();
-                    b.element(ElementClass::Boundary, &outline, true);
-                    raised.push(Island {
-                        outline,
-                        surface: Surface::Grass,
-                    });
+                    b.island(outline, Surface::Grass);
                 }
             }
             junctions.push(Junction {
@@ -323,11 +321,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                     let h = tc * ((cross_len + 0.8) / 2.0);
                     let w = nc * half;
                     let outline = vec![cc - h - w, cc + h - w, cc + h + w, cc - h + w];
-                    b.element(ElementClass::Boundary, &outline, true);
-                    raised.push(Island {
-                        outline,
-                        surface: Surface::Sidewalk,
-                    });
+                    b.island(outline, Surface::Sidewalk);
                 }
             }
         }
@@ -371,46 +365,23 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
     };
     for (off, style) in lines {
         let line = offset(&main, off);
-        // Split by arc length along the main road (index-aligned with `main_s`).
-        let mut piece: Vec<V2> = Vec::new();
-        let mut pieces: Vec<(Vec<V2>, f64)> = Vec::new();
-        let mut piece_start = 0.0;
-        for (i, p) in line.iter().enumerate() {
-            if keep_s(main_s[i]) {
-                if piece.is_empty() {
-                    piece_start = main_s[i];
-                }
-                piece.push(*p);
-            } else if !piece.is_empty() {
-                pieces.push((std::mem::take(&mut piece), piece_start));
-            }
-        }
-        if !piece.is_empty() {
-            pieces.push((piece, piece_start));
-        }
-        for (p, s0) in pieces.into_iter().filter(|(p, _)| p.len() >= 2) {
+        for (p, s0) in runs_where(&line, &main_s, keep_s)
+            .into_iter()
+            .filter(|(p, _)| p.len() >= 2)
+        {
             b.element(ElementClass::Divider, &p, false);
             b.paint_line(&p, style, s0);
         }
     }
     if median > 0.0 {
         // The median between junctions and crossings, where the centre line would be.
-        let mut piece: Vec<V2> = Vec::new();
-        let mut pieces: Vec<Vec<V2>> = Vec::new();
-        for (i, p) in main.iter().enumerate() {
-            if keep_s(main_s[i]) {
-                piece.push(*p);
-            } else if !piece.is_empty() {
-                pieces.push(std::mem::take(&mut piece));
-            }
-        }
-        pieces.push(piece);
         let surface = if median > 1.0 {
             Surface::Grass
         } else {
             Surface::Sidewalk
         };
-        for p in pieces.into_iter().filter(|p| p.len() >= 5) {
+        let pieces = runs_where(&main, &main_s, keep_s);
+        for (p, _) in pieces.into_iter().filter(|(p, _)| p.len() >= 5) {
             let (left, right) = (offset(&p, median), offset(&p, -median));
             let mut outline = left.clone();
             outline.extend(right.iter().rev());
@@ -423,7 +394,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                 let j = (i + 8).min(left.len() - 1);
                 let mut chunk = left[i..=j].to_vec();
                 chunk.extend(right[i..=j].iter().rev());
-                raised.push(Island {
+                b.islands.push(Island {
                     outline: chunk,
                     surface,
                 });
@@ -684,7 +655,29 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
         ego_speed,
         palette,
     )
-    .with_islands(raised)
+    .with_islands(b.islands)
+}
+
+/// The runs of `points` (arc lengths `s`, index-aligned) where `keep(s)` holds, each with the
+/// arc length it starts at.
+fn runs_where(points: &[V2], s: &[f64], keep: impl Fn(f64) -> bool) -> Vec<(Vec<V2>, f64)> {
+    let mut runs = Vec::new();
+    let mut run: Vec<V2> = Vec::new();
+    let mut start = 0.0;
+    for (p, &si) in points.iter().zip(s) {
+        if keep(si) {
+            if run.is_empty() {
+                start = si;
+            }
+            run.push(*p);
+        } else if !run.is_empty() {
+            runs.push((std::mem::take(&mut run), start));
+        }
+    }
+    if !run.is_empty() {
+        runs.push((run, start));
+    }
+    runs
 }
 
 /// The outline of a splitter island on a side road leaving the junction at `mouth` along

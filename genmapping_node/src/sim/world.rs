@@ -340,9 +340,10 @@ impl World {
         self.islands.iter().map(|(i, _, _)| i)
     }
 
-    /// Whether road point `p`, `margin` metres inside the corridors, is on an island instead:
-    /// the island's surface, or the margin shrunk to the nearest island's outline.
-    fn island_at(&self, p: V2, margin: f64) -> Result<f64, Surface> {
+    /// What road point `p`, `margin` metres inside the corridors, is once the islands are
+    /// counted: an island's raised surface (margin 0), or road with the margin shrunk to the
+    /// nearest island's outline.
+    fn on_islands(&self, p: V2, margin: f64) -> (Surface, f64) {
         let mut margin = margin;
         for (island, lo, hi) in &self.islands {
             if p.x < lo.x - margin
@@ -353,7 +354,7 @@ impl World {
                 continue;
             }
             if in_polygon(p, &island.outline) {
-                return Err(island.surface);
+                return (island.surface, 0.0);
             }
             let n = island.outline.len();
             for k in 0..n {
@@ -361,7 +362,7 @@ impl World {
                 margin = margin.min(d);
             }
         }
-        Ok(margin)
+        (Surface::Road, margin)
     }
 
     /// What the ground is at (x, y).
@@ -393,10 +394,7 @@ impl World {
                 }
                 // min over corridors of (distance − half-width) is 1-Lipschitz.
                 if best < 0.0 {
-                    match self.island_at(p, -best) {
-                        Ok(margin) => (Surface::Road, margin),
-                        Err(raised) => (raised, 0.0),
-                    }
+                    self.on_islands(p, -best)
                 } else if best < walk {
                     (Surface::Sidewalk, 0.0)
                 } else {

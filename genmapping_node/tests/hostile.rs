@@ -1073,7 +1073,10 @@ fn bad_arguments_are_refused_naming_the_argument() {
             sim(&["--corruption", "fog:nope"]),
             &["fog:nope", "easy or hard"],
         ),
-        (sim(&["--yaw-jitter", "200"]), &["--yaw-jitter", "0 to 180"]),
+        (
+            sim(&["--yaw-jitter", "200"]),
+            &["--yaw-jitter", "between 0 and 180"],
+        ),
         (
             sim(&["--yaw-jitter", "20", "--bag", "/nonexistent/bag"]),
             &["--yaw-jitter", "--bag"],

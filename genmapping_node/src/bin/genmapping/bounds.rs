@@ -22,6 +22,11 @@ pub fn timeout(s: &str) -> Result<f64, String> {
     ranged(s, 0.001, 86_400.0, "the timeout (seconds)")
 }
 
+/// The largest turn of the ego off its heading, degrees in [0, 180].
+pub fn yaw_jitter(s: &str) -> Result<f64, String> {
+    ranged(s, 0.0, 180.0, "the turn (degrees)")
+}
+
 /// One `highway` value of a `--highways` list; an empty one would keep no road at all.
 pub fn highway(s: &str) -> Result<String, String> {
     if s.trim().is_empty() {
@@ -43,6 +48,8 @@ mod tests {
         }
         assert!(timeout("1e20").unwrap_err().contains("86400"));
         assert_eq!(timeout("60"), Ok(60.0));
+        assert_eq!(yaw_jitter("45"), Ok(45.0));
+        assert!(yaw_jitter("200").unwrap_err().contains("between 0 and 180"));
         assert_eq!(highway("primary"), Ok("primary".to_string()));
         assert!(highway(" ").is_err());
     }

@@ -71,7 +71,7 @@ pub struct SimArgs {
     /// Turn the ego off its route's heading by up to DEG degrees (0–180), a fresh uniform draw
     /// each frame, so roads cross the grid at every angle (training data; frames jump, so
     /// not for bags).
-    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = yaw_jitter)]
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = crate::bounds::yaw_jitter)]
     yaw_jitter: f64,
     /// Procedural worlds: raised islands on the asphalt (medians, splitter islands at side
     /// roads, refuge islands at crossings, central islands at crossroads), their curbs in the
@@ -84,15 +84,6 @@ pub struct SimArgs {
 
 /// Longest side of a simulated camera image, pixels (a 4K camera is 3840).
 const MAX_IMAGE_SIDE: u32 = 8192;
-
-/// Parses `--yaw-jitter` degrees, 0–180.
-fn yaw_jitter(s: &str) -> Result<f64, String> {
-    let v: f64 = s.trim().parse().map_err(|e| format!("{s:?}: {e}"))?;
-    if !(0.0..=180.0).contains(&v) {
-        return Err(format!("{s:?}: degrees from 0 to 180"));
-    }
-    Ok(v)
-}
 
 /// Parses `WxH`.
 fn parse_size(s: &str) -> Result<(u32, u32)> {

@@ -32,7 +32,7 @@ fi
 # Inside the namespace.
 log=$(dirname "$csv")/soak-node.log
 # Debug logs of the worker only: one line per mapped frame, counted below.
-RUST_LOG=warn,rustdds=error,genmapping::ros::worker=debug target/debug/node_under_test --ros-args \
+RUST_LOG=warn,rustdds=error,genmapping::frontend::worker=debug target/debug/node_under_test --ros-args \
   --params-file params/genmapping.yaml -p 'dds.interfaces:=[lo]' -p image_transport:=compressed \
   > "$log" 2>&1 &
 node=$!

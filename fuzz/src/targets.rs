@@ -17,9 +17,9 @@ use genmapping::osm::{OsmMap, TileId};
 use genmapping::params::ParamsFile;
 use genmapping::params::node::NodeParams;
 use genmapping::params::ros_args::parse_args;
-use genmapping::ros::image::{decode_compressed, decode_image};
-use genmapping::ros::ingest::{ImageMsg, Ingest, WorkerStatus};
-use genmapping::ros::tf::TfBuffer;
+use genmapping::frontend::image::{decode_compressed, decode_image};
+use genmapping::frontend::ingest::{ImageMsg, Ingest, WorkerStatus};
+use genmapping::frontend::tf::TfBuffer;
 use genmapping_msgs::cdr;
 use genmapping_msgs::{
     builtin_interfaces, diagnostic_msgs, genmapping as gm, geometry_msgs, nav_msgs, sensor_msgs,

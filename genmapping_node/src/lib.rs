@@ -9,6 +9,7 @@ pub mod atomic;
 pub mod bag;
 pub mod eval;
 pub mod files;
+pub mod frontend;
 pub mod geometry;
 pub mod grid;
 pub mod ipm;

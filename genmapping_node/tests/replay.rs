@@ -12,7 +12,7 @@ use genmapping::model::MapModel;
 use genmapping::model::infer::save_weights;
 use genmapping::params::NodeParams;
 use genmapping::pipeline::{Frame, Pipeline, PipelineConfig};
-use genmapping::ros::convert::grid_cells;
+use genmapping::frontend::convert::grid_cells;
 use genmapping::sim::Dataset;
 use genmapping::vectorize::VectorizeConfig;
 use genmapping_msgs::nav_msgs::OccupancyGrid;

@@ -12,8 +12,8 @@ use genmapping::geometry::Rig;
 use genmapping::grid::BevGrid;
 use genmapping::params::NodeParams;
 use genmapping::pipeline::{MapOutput, Pipeline, PipelineConfig};
-use genmapping::ros::ingest::{ImageMsg, Ingest, Job};
-use genmapping::ros::worker::run_job;
+use genmapping::frontend::ingest::{ImageMsg, Ingest, Job};
+use genmapping::frontend::worker::run_job;
 use genmapping::sim::bag_out::ImageFormat;
 use genmapping::sim::{SimBagWriter, Simulator, procedural};
 use genmapping::vectorize::VectorizeConfig;
@@ -382,7 +382,7 @@ pub mod ros2_pub {
 impl FramePublisher {
     /// Publishers for every input topic of `cameras` on loopback.
     pub fn new(name: &str, cameras: &[String]) -> Self {
-        use genmapping::ros::topics::QosKind;
+        use genmapping::frontend::topics::QosKind;
         let mut peer =
             genmapping::ros::peer::Peer::new(name, 0, &["lo".to_string()]).expect("DDS peer");
         let images = cameras

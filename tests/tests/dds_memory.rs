@@ -5,7 +5,7 @@
 //! the effect on the process, over loopback in its own network namespace.
 
 use genmapping::ros::peer::{Peer, Publisher};
-use genmapping::ros::topics::QosKind;
+use genmapping::frontend::topics::QosKind;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use tests::netns;
 

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use genmapping::ros::convert::grid_cells;
+use genmapping::frontend::convert::grid_cells;
 use genmapping_msgs::visualization_msgs::Marker;
 use tests::node::{
     ChildProcess, node_args, node_params, offline_jobs, offline_outputs, pipeline, sim_bag,

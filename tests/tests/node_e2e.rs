@@ -7,10 +7,10 @@ use std::path::Path;
 use std::time::Duration;
 
 use genmapping::pipeline::MapOutput;
-use genmapping::ros::convert::grid_cells;
+use genmapping::frontend::convert::grid_cells;
 use genmapping::ros::peer::Peer;
-use genmapping::ros::topics::QosKind;
-use genmapping::ros::tracker::ElementTracker;
+use genmapping::frontend::topics::QosKind;
+use genmapping::frontend::tracker::ElementTracker;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 use tests::netns;
@@ -165,7 +165,7 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
             .zip(&ids.ids)
             .map(|(e, id)| {
                 (
-                    genmapping::ros::convert::class_ns(e.class).to_string(),
+                    genmapping::frontend::convert::class_ns(e.class).to_string(),
                     *id as i32,
                 )
             })

@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use genmapping::ros::topics::QosKind;
+use genmapping::frontend::topics::QosKind;
 use genmapping_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus};
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::{NavSatFix, NavSatStatus};

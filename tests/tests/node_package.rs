@@ -6,7 +6,7 @@ use std::fs;
 use std::process::Command;
 
 use genmapping::params::NodeParams;
-use genmapping::ros::topics::{Direction, all_topics};
+use genmapping::frontend::topics::{Direction, all_topics};
 use tests::{fixtures_dir, test_python, workspace_root};
 
 fn read(rel: &str) -> String {

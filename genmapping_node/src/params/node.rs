@@ -343,7 +343,7 @@ impl Default for NodeParams {
                 debug_osm_prior: true,
             },
             limits: LimitParams {
-                max_image_pixels: crate::ros::image::MAX_IMAGE_PIXELS,
+                max_image_pixels: crate::frontend::image::MAX_IMAGE_PIXELS,
             },
             dds: DdsParams {
                 interfaces: Vec::new(),

@@ -9,8 +9,8 @@ use std::time::Duration;
 use thiserror::Error;
 
 use super::dds::{self, DdsError};
-use super::ingest::WorkerStatus;
 use super::node::{self, NodeError, NodeSetup};
+use crate::frontend::ingest::WorkerStatus;
 use crate::grid::GridError;
 use crate::osm::overpass::OverpassConfig;
 use crate::osm::{OsmPrior, OsmPriorConfig, PriorSource, TileManager, TileSourceConfig};

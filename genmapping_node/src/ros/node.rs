@@ -25,10 +25,10 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use super::dds::{self, DdsError};
-use super::ingest::{ImageMsg, Ingest, Job, WorkerStatus};
 use super::params::{LIVE_PARAMS, LiveParams, node_options};
-use super::topics::{self, QosKind};
-use super::worker::{self, FrameMessages, LatestSlot, OutputConfig, OutputSink, lock};
+use crate::frontend::ingest::{ImageMsg, Ingest, Job, WorkerStatus};
+use crate::frontend::topics::{self, QosKind};
+use crate::frontend::worker::{self, FrameMessages, LatestSlot, OutputConfig, OutputSink, lock};
 use crate::params::{ImageTransport, NameError, NameResolver, NodeIdentity, NodeParams};
 use crate::pipeline::Pipeline;
 
@@ -554,12 +554,12 @@ fn image(s: &Shared, cam: usize, topic: &str, msg: ImageMsg<'_>) {
     };
     let t = Instant::now();
     // Decoded outside the lock: the other cameras' tasks must not wait for a JPEG.
-    let decoded = msg
-        .decode_at_least(min_width, max_pixels)
-        .map(|rgb| super::ingest::Decoded {
-            rgb,
-            decode_ms: t.elapsed().as_secs_f64() * 1e3,
-        });
+    let decoded =
+        msg.decode_at_least(min_width, max_pixels)
+            .map(|rgb| crate::frontend::ingest::Decoded {
+                rgb,
+                decode_ms: t.elapsed().as_secs_f64() * 1e3,
+            });
     let r = lock(&s.ingest).image(cam, msg.stamp_ns(), decoded, Instant::now());
     match r {
         Ok(job) => s.deliver(job),

@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 
 use ros2_client::{NodeOptions, ParameterValue};
 
-use super::worker::lock;
+use crate::frontend::worker::lock;
 use crate::params::{NodeParams, ParamValue};
 
 /// Our value as ros2-client's.

@@ -19,8 +19,8 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use super::dds::{self, DdsError};
-use super::topics::{self, QosKind};
 use crate::bag::{Bag, BagError};
+use crate::frontend::topics::{self, QosKind};
 
 /// Why the peer failed.
 #[derive(Debug, Error)]

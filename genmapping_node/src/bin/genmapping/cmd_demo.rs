@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
-use genmapping::ros::replay::{ReplayOptions, ReplayReport};
+use genmapping::frontend::replay::{ReplayOptions, ReplayReport};
 use serde_json::json;
 
 use crate::cmd_replay::{ReplaySetup, run_with};

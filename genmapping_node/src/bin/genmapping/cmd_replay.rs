@@ -8,7 +8,7 @@ use genmapping::eval::score_cell;
 use genmapping::params::{ModelConfig, NODE_NAME, NodeParams, ParamsFile};
 use genmapping::pipeline::CLASS_NAMES;
 use genmapping::ros::launch::pipeline_waiting;
-use genmapping::ros::replay::{ReplayOptions, ReplayReport, replay};
+use genmapping::frontend::replay::{ReplayOptions, ReplayReport, replay};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::out::write_png;
@@ -118,7 +118,7 @@ pub fn run_with(bag: &Path, out: &Path, setup: ReplaySetup) -> Result<ReplayRepo
     bar.set_message("replay");
     let mut png_error = None;
     let mut index = 0usize;
-    let mut on_frame = |rec: &genmapping::ros::replay::FrameRecord<'_>| {
+    let mut on_frame = |rec: &genmapping::frontend::replay::FrameRecord<'_>| {
         let Some(dir) = &png else { return };
         if png_error.is_some() {
             return;

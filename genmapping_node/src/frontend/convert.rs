@@ -233,8 +233,8 @@ pub fn timing(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frontend::tracker::ElementTracker;
     use crate::pipeline::{PriorState, StageTimes};
-    use crate::ros::tracker::ElementTracker;
     use crate::vectorize::VectorElement;
 
     fn output() -> MapOutput {

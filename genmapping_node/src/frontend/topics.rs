@@ -9,7 +9,7 @@ use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix
 use genmapping_msgs::tf2_msgs::TFMessage;
 use genmapping_msgs::visualization_msgs::MarkerArray;
 
-/// The QoS profiles the node uses (see [`super::dds`] for the values).
+/// The QoS profiles the node uses (see [`crate::ros::dds`] for the values).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum QosKind {
     /// Best effort, volatile, keep last 5.

@@ -10,6 +10,9 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use genmapping::bag::{Bag, BagMetadata};
+use genmapping::frontend::image::{decode_compressed, decode_image};
+use genmapping::frontend::ingest::{ImageMsg, Ingest, WorkerStatus};
+use genmapping::frontend::tf::TfBuffer;
 use genmapping::geometry::{CameraModel, Rig};
 use genmapping::model::{MapModel, NetworkConfig, infer::load_weights_bytes};
 use genmapping::osm::tile_cache::DiskCache;
@@ -17,9 +20,6 @@ use genmapping::osm::{OsmMap, TileId};
 use genmapping::params::ParamsFile;
 use genmapping::params::node::NodeParams;
 use genmapping::params::ros_args::parse_args;
-use genmapping::frontend::image::{decode_compressed, decode_image};
-use genmapping::frontend::ingest::{ImageMsg, Ingest, WorkerStatus};
-use genmapping::frontend::tf::TfBuffer;
 use genmapping_msgs::cdr;
 use genmapping_msgs::{
     builtin_interfaces, diagnostic_msgs, genmapping as gm, geometry_msgs, nav_msgs, sensor_msgs,

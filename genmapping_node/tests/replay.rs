@@ -8,11 +8,11 @@ use std::process::{Command, Output};
 
 use genmapping::bag::Bag;
 use genmapping::eval::metrics::IouAccumulator;
+use genmapping::frontend::convert::grid_cells;
 use genmapping::model::MapModel;
 use genmapping::model::infer::save_weights;
 use genmapping::params::NodeParams;
 use genmapping::pipeline::{Frame, Pipeline, PipelineConfig};
-use genmapping::frontend::convert::grid_cells;
 use genmapping::sim::Dataset;
 use genmapping::vectorize::VectorizeConfig;
 use genmapping_msgs::nav_msgs::OccupancyGrid;

@@ -8,12 +8,12 @@ use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
 use genmapping::bag::Bag;
+use genmapping::frontend::ingest::{ImageMsg, Ingest, Job};
+use genmapping::frontend::worker::run_job;
 use genmapping::geometry::Rig;
 use genmapping::grid::BevGrid;
 use genmapping::params::NodeParams;
 use genmapping::pipeline::{MapOutput, Pipeline, PipelineConfig};
-use genmapping::frontend::ingest::{ImageMsg, Ingest, Job};
-use genmapping::frontend::worker::run_job;
 use genmapping::sim::bag_out::ImageFormat;
 use genmapping::sim::{SimBagWriter, Simulator, procedural};
 use genmapping::vectorize::VectorizeConfig;

@@ -4,8 +4,8 @@
 //! 0.7 MB a frame) until it held gigabytes. `dds::create_topic` sets the limits; this checks
 //! the effect on the process, over loopback in its own network namespace.
 
-use genmapping::ros::peer::{Peer, Publisher};
 use genmapping::frontend::topics::QosKind;
+use genmapping::ros::peer::{Peer, Publisher};
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use tests::netns;
 

@@ -6,11 +6,11 @@
 use std::path::Path;
 use std::time::Duration;
 
-use genmapping::pipeline::MapOutput;
 use genmapping::frontend::convert::grid_cells;
-use genmapping::ros::peer::Peer;
 use genmapping::frontend::topics::QosKind;
 use genmapping::frontend::tracker::ElementTracker;
+use genmapping::pipeline::MapOutput;
+use genmapping::ros::peer::Peer;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 use tests::netns;

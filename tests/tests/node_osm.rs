@@ -11,8 +11,8 @@ use std::process::Command;
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
-use genmapping::osm::{LatLon, OsmMap, OsmPriorConfig, TileId};
 use genmapping::frontend::topics::QosKind;
+use genmapping::osm::{LatLon, OsmMap, OsmPriorConfig, TileId};
 use genmapping_msgs::diagnostic_msgs::DiagnosticArray;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::NavSatFix;

@@ -5,8 +5,8 @@
 use std::fs;
 use std::process::Command;
 
-use genmapping::params::NodeParams;
 use genmapping::frontend::topics::{Direction, all_topics};
+use genmapping::params::NodeParams;
 use tests::{fixtures_dir, test_python, workspace_root};
 
 fn read(rel: &str) -> String {

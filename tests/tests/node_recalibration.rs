@@ -4,10 +4,10 @@
 use std::path::Path;
 use std::time::Duration;
 
+use genmapping::frontend::topics::QosKind;
 use genmapping::geometry::{Rig, isometry_from_transform, transform_from_isometry};
 use genmapping::grid::BevGrid;
 use genmapping::ipm::IpmLut;
-use genmapping::frontend::topics::QosKind;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::Image;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};

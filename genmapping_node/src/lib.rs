@@ -7,6 +7,7 @@
 pub mod allocator;
 pub mod atomic;
 pub mod bag;
+pub mod classes;
 pub mod eval;
 pub mod files;
 pub mod frontend;

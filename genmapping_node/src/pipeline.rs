@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use thiserror::Error;
 
+use crate::classes::{NUM_CLASSES, argmax};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::{IpmImage, RgbView};
@@ -17,12 +18,6 @@ use crate::model::MapModel;
 use crate::osm::{Coverage, EgoPose, LatLon, OsmRaster, PriorSource};
 use crate::params::ModelParams;
 use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
-
-/// Number of classes of the maps: background, divider, ped_crossing, boundary.
-pub const NUM_CLASSES: usize = 4;
-
-/// Class names by id, as used for topics, marker namespaces and reports.
-pub const CLASS_NAMES: [&str; NUM_CLASSES] = ["background", "divider", "ped_crossing", "boundary"];
 
 /// Why a frame could not be turned into a map.
 #[derive(Debug, Error)]
@@ -296,7 +291,7 @@ impl MapPredictor for MapModel {
 
 /// Per-cell argmax over the class planes; cells no camera sees are background.
 pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
-    let mut classes = crate::eval::argmax(probs, NUM_CLASSES, cells);
+    let mut classes = argmax(probs, NUM_CLASSES, cells);
     for (i, c) in classes.iter_mut().enumerate() {
         if count.get(i).copied().unwrap_or(0) == 0 {
             *c = 0;

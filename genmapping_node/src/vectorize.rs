@@ -2,6 +2,7 @@
 //! components, small ones dropped) → ordered polylines (the skeleton traced end to end;
 //! crossings as closed outlines) → simplified → metres in `base_link`, each with a confidence.
 
+use crate::classes::ElementClass;
 use std::collections::VecDeque;
 
 use crate::geometry::polyline::{V2, simplify};
@@ -34,8 +35,8 @@ impl Default for VectorizeConfig {
 /// One vectorized map element in `base_link`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VectorElement {
-    /// Class id: 1 divider, 2 ped_crossing, 3 boundary.
-    pub class: u8,
+    /// The element's class.
+    pub class: ElementClass,
     /// Vertices in metres (x forward, y left).
     pub points: Vec<[f64; 2]>,
     /// Whether the outline closes (crossings).
@@ -57,8 +58,9 @@ pub fn vectorize(
         return Vec::new();
     }
     let mut out = Vec::new();
-    for class in 1..=3u8 {
-        let mut mask: Vec<bool> = classes.iter().map(|&c| c == class).collect();
+    for class in ElementClass::BY_PRIORITY {
+        let id = class.id();
+        let mut mask: Vec<bool> = classes.iter().map(|&c| c == id).collect();
         for _ in 0..config.close_iterations {
             mask = dilate(&mask, rows, cols);
         }
@@ -71,7 +73,7 @@ pub fn vectorize(
             }
             let confidence = match probs {
                 Some(p) => {
-                    let p = &p[class as usize - 1];
+                    let p = &p[class.index()];
                     // f64: thousands of cells summed in f32 drift in the sixth digit.
                     let sum: f64 = component
                         .iter()
@@ -85,7 +87,7 @@ pub fn vectorize(
                 let (x, y) = grid.cell_center(i / cols, i % cols);
                 V2::new(x, y)
             };
-            let polylines: Vec<(Vec<V2>, bool)> = if class == 2 {
+            let polylines: Vec<(Vec<V2>, bool)> = if class == ElementClass::PedCrossing {
                 vec![(
                     convex_hull(component.iter().map(|&i| to_m(i)).collect()),
                     true,

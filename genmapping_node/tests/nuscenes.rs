@@ -9,11 +9,12 @@ use std::process::Command;
 
 mod common;
 
+use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;
 use genmapping::ipm::IpmLut;
 use genmapping::real::nuscenes;
 use genmapping::real::{GT_UNLABELLED, RealError};
-use genmapping::sim::{Dataset, ElementClass};
+use genmapping::sim::Dataset;
 
 const SCENE: &str = "scene-0523";
 const VERSION: &str = "v1.0-trainval";

@@ -12,12 +12,13 @@ use std::process::Command;
 
 mod common;
 
+use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;
 use genmapping::ipm::{IpmImage, IpmLut};
 use genmapping::real::openlane;
 use genmapping::real::{GT_UNLABELLED, RealError};
+use genmapping::sim::Dataset;
 use genmapping::sim::dataset::LoadedFrame;
-use genmapping::sim::{Dataset, ElementClass};
 use nalgebra::Vector3;
 
 const SEGMENT: &str = "segment-10203656353524179475_7625_000_7645_000_with_camera_labels";

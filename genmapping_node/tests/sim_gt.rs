@@ -1,8 +1,9 @@
 //! The ground truth rasterizer follows DESIGN.md: continuous dividers, crossing outlines,
 //! boundary > ped_crossing > divider, 5 cells thick.
 
+use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;
-use genmapping::sim::{ElementClass, MapElement, procedural, rasterize_elements};
+use genmapping::sim::{MapElement, procedural, rasterize_elements};
 
 fn el(id: u32, class: ElementClass, pts: &[[f64; 2]], closed: bool) -> MapElement {
     MapElement {

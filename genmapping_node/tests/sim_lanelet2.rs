@@ -2,12 +2,13 @@
 
 use std::path::PathBuf;
 
+use genmapping::classes::ElementClass;
 use genmapping::geometry::Rig;
 use genmapping::grid::BevGrid;
 use genmapping::osm::{OsmPrior, OsmPriorConfig};
 use genmapping::sim::osm_out::{OsmErrorModel, write_osm_xml};
 use genmapping::sim::world::Surface;
-use genmapping::sim::{ElementClass, Simulator, lanelet2};
+use genmapping::sim::{Simulator, lanelet2};
 
 fn map() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -1,11 +1,12 @@
 //! World variety for real roads: raised islands in procedural worlds (`sim --islands`) and the
 //! ego turned off its route's heading (`sim --yaw-jitter`).
 
+use genmapping::classes::ElementClass;
 use genmapping::geometry::Rig;
 use genmapping::geometry::polyline::{V2, in_polygon, polyline_distance};
 use genmapping::grid::BevGrid;
 use genmapping::sim::world::Surface;
-use genmapping::sim::{ElementClass, Simulator, procedural};
+use genmapping::sim::{Simulator, procedural};
 
 fn no_cameras() -> Rig {
     Rig {

@@ -163,12 +163,7 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
             .elements
             .iter()
             .zip(&ids.ids)
-            .map(|(e, id)| {
-                (
-                    genmapping::frontend::convert::class_ns(e.class).to_string(),
-                    *id as i32,
-                )
-            })
+            .map(|(e, id)| (e.class.name().to_string(), *id as i32))
             .collect();
         assert_eq!(adds, want, "markers at {s}");
         for m in arr.markers.iter().filter(|m| m.action == Marker::ADD) {

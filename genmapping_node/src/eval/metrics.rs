@@ -1,9 +1,7 @@
 //! The metrics themselves: accumulated over a whole split, reported per class and as means.
 
+use crate::geometry::polyline::{chamfer_distance, resample};
 use crate::vectorize::VectorElement;
-
-/// Names of classes 1..=3, in order (one name per class everywhere).
-pub const CLASS_NAMES: [&str; 3] = ["divider", "ped_crossing", "boundary"];
 
 /// Chamfer thresholds of the vector AP, metres.
 pub const AP_THRESHOLDS_M: [f64; 3] = [0.5, 1.0, 1.5];
@@ -151,54 +149,6 @@ impl IouAccumulator {
     }
 }
 
-/// `n` points evenly spaced by arc length along a polyline (closed: back to the start).
-pub fn resample(points: &[[f64; 2]], closed: bool, n: usize) -> Vec<[f64; 2]> {
-    let mut pts = points.to_vec();
-    if closed && pts.len() > 1 {
-        pts.push(pts[0]);
-    }
-    if pts.len() < 2 || n < 2 {
-        return vec![pts.first().copied().unwrap_or([0.0, 0.0]); n.max(1)];
-    }
-    let seg = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-    let mut cum = vec![0.0];
-    for w in pts.windows(2) {
-        cum.push(cum[cum.len() - 1] + seg(w[0], w[1]));
-    }
-    let total = cum[cum.len() - 1];
-    let mut out = Vec::with_capacity(n);
-    let mut j = 0;
-    for k in 0..n {
-        let s = total * k as f64 / (n - 1) as f64;
-        while j + 2 < cum.len() && cum[j + 1] < s {
-            j += 1;
-        }
-        let len = cum[j + 1] - cum[j];
-        let f = if len > 0.0 { (s - cum[j]) / len } else { 0.0 };
-        let (a, b) = (pts[j], pts[j + 1]);
-        out.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
-    }
-    out
-}
-
-/// Chamfer distance of two resampled point sets: ½ (mean nearest A→B + mean nearest B→A).
-pub fn chamfer_distance(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
-    let one = |a: &[[f64; 2]], b: &[[f64; 2]]| -> f64 {
-        a.iter()
-            .map(|p| {
-                b.iter()
-                    .map(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .sum::<f64>()
-            / a.len().max(1) as f64
-    };
-    if a.is_empty() || b.is_empty() {
-        return f64::INFINITY;
-    }
-    0.5 * (one(a, b) + one(b, a))
-}
-
 /// One prediction waiting for matching: its frame, score and resampled points.
 #[derive(Debug, Clone)]
 struct Scored {
@@ -230,7 +180,7 @@ impl Default for ApEvaluator {
 /// AP per class and threshold, and their mean.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ApReport {
-    /// `ap[class][threshold]`, classes as [`CLASS_NAMES`], thresholds as [`AP_THRESHOLDS_M`].
+    /// `ap[class][threshold]`, classes as [`ELEMENT_CLASS_NAMES`](crate::classes::ELEMENT_CLASS_NAMES), thresholds as [`AP_THRESHOLDS_M`].
     pub ap: [[f64; 3]; 3],
     /// AP per class, the mean over the thresholds (`NaN`: the class is not labelled).
     pub class_ap: [f64; 3],
@@ -259,15 +209,11 @@ impl ApEvaluator {
         for t in &mut self.truth {
             t.push(Vec::new());
         }
-        for e in truth.iter().filter(|e| (1..=3).contains(&e.class)) {
-            self.truth[e.class as usize - 1][frame].push(resample(
-                &e.points,
-                e.closed,
-                RESAMPLE_POINTS,
-            ));
+        for e in truth {
+            self.truth[e.class.index()][frame].push(resample(&e.points, e.closed, RESAMPLE_POINTS));
         }
-        for e in pred.iter().filter(|e| (1..=3).contains(&e.class)) {
-            self.preds[e.class as usize - 1].push(Scored {
+        for e in pred {
+            self.preds[e.class.index()].push(Scored {
                 frame,
                 score: e.confidence,
                 points: resample(&e.points, e.closed, RESAMPLE_POINTS),
@@ -381,6 +327,7 @@ impl Latency {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::classes::ElementClass;
 
     #[test]
     fn classes_count_only_in_frames_that_label_them() {
@@ -400,7 +347,7 @@ mod tests {
         assert_eq!(r.cell(1), "n/a");
     }
 
-    fn line(class: u8, y: f64, score: f32) -> VectorElement {
+    fn line(class: ElementClass, y: f64, score: f32) -> VectorElement {
         VectorElement {
             class,
             points: vec![[-20.0, y], [20.0, y]],
@@ -431,28 +378,20 @@ mod tests {
     }
 
     #[test]
-    fn resampling_and_chamfer_by_hand() {
-        let r = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 11);
-        assert_eq!(r.len(), 11);
-        assert!((r[3][0] - 3.0).abs() < 1e-12);
-        // A closed unit square resampled: first and last point coincide.
-        let sq = resample(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], true, 9);
-        assert!((sq[2][0] - 1.0).abs() < 1e-12 && (sq[2][1] - 0.0).abs() < 1e-12);
-        assert_eq!(sq[0], sq[8]);
-        // Two parallel lines 0.5 m apart: Chamfer 0.5.
-        let a = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 100);
-        let b = resample(&[[0.0, 0.5], [10.0, 0.5]], false, 100);
-        assert!((chamfer_distance(&a, &b) - 0.5).abs() < 1e-9);
-    }
-
-    #[test]
     fn ap_matches_greedily_by_score_at_each_threshold() {
         let mut ev = ApEvaluator::new();
         // Truth: two dividers at y = 0 and y = 5. Predictions: one 0.3 m off (high score), one
         // 1.2 m off (lower score), one false positive far away (lowest).
         ev.add(
-            &[line(1, 0.3, 0.9), line(1, 6.2, 0.6), line(1, -12.0, 0.3)],
-            &[line(1, 0.0, 1.0), line(1, 5.0, 1.0)],
+            &[
+                line(ElementClass::Divider, 0.3, 0.9),
+                line(ElementClass::Divider, 6.2, 0.6),
+                line(ElementClass::Divider, -12.0, 0.3),
+            ],
+            &[
+                line(ElementClass::Divider, 0.0, 1.0),
+                line(ElementClass::Divider, 5.0, 1.0),
+            ],
         );
         let r = ev.report();
         // At 0.5 m: 1 TP of 2 truths first → AP 0.5. At 1.0 m: same. At 1.5 m: both → 1.0.
@@ -466,8 +405,11 @@ mod tests {
         // A false positive ranked first lowers the AP.
         let mut ev = ApEvaluator::new();
         ev.add(
-            &[line(1, -12.0, 0.99), line(1, 0.0, 0.5)],
-            &[line(1, 0.0, 1.0)],
+            &[
+                line(ElementClass::Divider, -12.0, 0.99),
+                line(ElementClass::Divider, 0.0, 0.5),
+            ],
+            &[line(ElementClass::Divider, 0.0, 1.0)],
         );
         assert!((ev.report().ap[0][0] - 0.5).abs() < 1e-12);
     }

@@ -5,7 +5,6 @@ pub mod metrics;
 pub mod run;
 
 pub use metrics::{
-    AP_THRESHOLDS_M, ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport, Latency,
-    chamfer_distance, resample, score_cell,
+    AP_THRESHOLDS_M, ApEvaluator, ApReport, IouAccumulator, IouReport, Latency, score_cell,
 };
-pub use run::{EvalError, EvalOptions, EvalReport, argmax, evaluate, generalization_ratio};
+pub use run::{EvalError, EvalOptions, EvalReport, evaluate, generalization_ratio};

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::{ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport};
+use super::{ApEvaluator, ApReport, IouAccumulator, IouReport};
+use crate::classes::ELEMENT_CLASS_NAMES;
 use crate::geometry::{Rig, RigCamera};
 use crate::model::ModelError;
 use crate::osm::{LatLon, OsmPrior, OsmPriorConfig};
@@ -83,7 +84,7 @@ impl EvalReport {
     /// The JSON form.
     pub fn to_json(&self) -> EvalJson {
         let map = |v: &[f64; 3]| {
-            CLASS_NAMES
+            ELEMENT_CLASS_NAMES
                 .iter()
                 .zip(v)
                 .map(|(n, &x)| ((*n).to_owned(), (!x.is_nan()).then_some(x)))
@@ -94,13 +95,13 @@ impl EvalReport {
             iou: map(&self.iou.iou),
             map: (!self.ap.map.is_nan()).then_some(self.ap.map),
             ap: map(&self.ap.class_ap),
-            labelled: CLASS_NAMES
+            labelled: ELEMENT_CLASS_NAMES
                 .iter()
                 .zip(self.iou.labelled)
                 .filter(|(_, l)| *l)
                 .map(|(n, _)| (*n).to_owned())
                 .collect(),
-            cells: CLASS_NAMES
+            cells: ELEMENT_CLASS_NAMES
                 .iter()
                 .zip(self.iou.labelled.iter().zip(self.iou.cells))
                 .filter(|(_, (l, _))| **l)
@@ -214,7 +215,7 @@ pub fn evaluate(
             .elements
             .iter()
             .map(|e| VectorElement {
-                class: e.class.id(),
+                class: e.class,
                 points: e.points.clone(),
                 closed: e.closed,
                 confidence: 1.0,
@@ -233,22 +234,6 @@ pub fn evaluate(
             0.0
         },
     })
-}
-
-/// Per-cell argmax of [classes, n] scores (probabilities or logits); ties keep the lower class,
-/// so equal inputs give equal maps everywhere.
-pub fn argmax(probs: &[f32], classes: usize, n: usize) -> Vec<u8> {
-    (0..n)
-        .map(|i| {
-            let mut best = 0usize;
-            for c in 1..classes {
-                if probs[c * n + i] > probs[best * n + i] {
-                    best = c;
-                }
-            }
-            best as u8
-        })
-        .collect()
 }
 
 /// The paper's generalization ratio `M_A→B / M_A` of one model (mIoU), and both values.

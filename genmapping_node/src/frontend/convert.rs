@@ -11,30 +11,23 @@ use genmapping_msgs::std_msgs::{ColorRGBA, Header};
 use genmapping_msgs::visualization_msgs::{Marker, MarkerArray};
 
 use super::tracker::Assignment;
+use crate::classes::{self, ElementClass};
 use crate::grid::BevGrid;
 use crate::ipm::IpmImage;
-use crate::pipeline::{CLASS_NAMES, MapOutput};
+use crate::pipeline::MapOutput;
 
 /// Width of the marker lines, metres.
 pub const MARKER_WIDTH_M: f64 = 0.2;
 
-/// The colour of each class's markers: divider amber, crossing cyan, boundary red.
+/// The colour of a class's markers, the class colour of every picture.
 pub fn class_color(class: u8) -> ColorRGBA {
-    let (r, g, b) = match class {
-        1 => (1.0, 0.75, 0.0),
-        2 => (0.1, 0.8, 1.0),
-        3 => (1.0, 0.15, 0.15),
-        _ => (0.6, 0.6, 0.6),
-    };
+    let [r, g, b] = classes::class_color(class).map(|v| f32::from(v) / 255.0);
     ColorRGBA { r, g, b, a: 1.0 }
 }
 
 /// The marker namespace of a class (its name).
 pub fn class_ns(class: u8) -> &'static str {
-    CLASS_NAMES
-        .get(usize::from(class))
-        .copied()
-        .unwrap_or("unknown")
+    classes::class_name(class)
 }
 
 /// A header in `frame_id` at `stamp_ns`.
@@ -137,7 +130,7 @@ pub fn element_array(
             .iter()
             .zip(&ids.ids)
             .map(|(e, &id)| MapElement {
-                class_id: e.class,
+                class_id: e.class.id(),
                 id,
                 confidence: e.confidence,
                 closed: e.closed,
@@ -157,7 +150,7 @@ pub fn element_array(
 
 /// One LINE_STRIP per element (closed outlines end where they start), then a DELETE per
 /// vanished id; an empty frame gives an empty array.
-pub fn marker_array(elements: &MapElementArray, vanished: &[(u8, u32)]) -> MarkerArray {
+pub fn marker_array(elements: &MapElementArray, vanished: &[(ElementClass, u32)]) -> MarkerArray {
     let mut markers: Vec<Marker> = elements
         .elements
         .iter()
@@ -188,7 +181,7 @@ pub fn marker_array(elements: &MapElementArray, vanished: &[(u8, u32)]) -> Marke
         .collect();
     markers.extend(vanished.iter().map(|&(class, id)| Marker {
         header: elements.header.clone(),
-        ns: class_ns(class).to_string(),
+        ns: class.name().to_string(),
         id: id as i32,
         action: Marker::DELETE,
         pose: Pose::default(),
@@ -249,13 +242,13 @@ mod tests {
             classes: vec![1, 0],
             elements: vec![
                 VectorElement {
-                    class: 1,
+                    class: ElementClass::Divider,
                     points: vec![[0.0, 0.0], [1.0, 0.0]],
                     closed: false,
                     confidence: 0.6,
                 },
                 VectorElement {
-                    class: 2,
+                    class: ElementClass::PedCrossing,
                     points: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
                     closed: true,
                     confidence: 0.5,
@@ -325,7 +318,7 @@ mod tests {
         let elements = element_array(&out, &ids, "base_link", 0.0);
         assert_eq!(elements.elements.len(), 2);
         assert_eq!(elements.elements[1].class_id, MapElement::PED_CROSSING);
-        let m = marker_array(&elements, &[(3, 9)]);
+        let m = marker_array(&elements, &[(ElementClass::Boundary, 9)]);
         assert_eq!(m.markers.len(), 3);
         assert_eq!(m.markers[0].r#type, Marker::LINE_STRIP);
         assert_eq!(m.markers[0].ns, "divider");

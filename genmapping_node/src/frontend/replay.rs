@@ -28,8 +28,9 @@ use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
 use super::worker::{OutputConfig, frame_messages, run_job};
 use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
+use crate::classes::{ELEMENT_CLASS_NAMES, ElementClass};
 pub use crate::eval::metrics::Latency;
-use crate::eval::metrics::{ApEvaluator, ApReport, CLASS_NAMES, IouAccumulator, IouReport};
+use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
 use crate::params::{ImageTransport, NODE_NAME, NodeIdentity, NodeParams, expand_name};
 use crate::pipeline::{MapOutput, Pipeline};
 use crate::real::bag_out::LABELLED_CLASSES_KEY;
@@ -243,11 +244,14 @@ impl Truth {
                 let elements = a
                     .elements
                     .iter()
-                    .map(|e| VectorElement {
-                        class: e.class_id,
-                        points: e.points.iter().map(|p| [p.x, p.y]).collect(),
-                        closed: e.closed,
-                        confidence: 1.0,
+                    // An id that names no class cannot be scored: AP leaves it out.
+                    .filter_map(|e| {
+                        Some(VectorElement {
+                            class: ElementClass::from_id(e.class_id)?,
+                            points: e.points.iter().map(|p| [p.x, p.y]).collect(),
+                            closed: e.closed,
+                            confidence: 1.0,
+                        })
                     })
                     .collect();
                 t.elements.insert(a.header.stamp.as_nanos(), elements);
@@ -279,11 +283,11 @@ fn labelled_classes(bag: &Bag) -> Result<[bool; 3], ReplayError> {
     };
     let mut labelled = [false; 3];
     for name in list.split(',').map(str::trim).filter(|n| !n.is_empty()) {
-        let k = CLASS_NAMES.iter().position(|c| *c == name).ok_or_else(|| {
+        let k = ELEMENT_CLASS_NAMES.iter().position(|c| *c == name).ok_or_else(|| {
             ReplayError::TruthMetadata {
                 bag: bag.path().to_path_buf(),
                 reason: format!(
-                    "custom_data {LABELLED_CLASSES_KEY} names {name:?}, not one of {CLASS_NAMES:?}"
+                    "custom_data {LABELLED_CLASSES_KEY} names {name:?}, not one of {ELEMENT_CLASS_NAMES:?}"
                 ),
             }
         })?;

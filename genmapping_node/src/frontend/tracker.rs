@@ -2,7 +2,8 @@
 //! and Chamfer distance, so an element keeps its id (and its rviz marker) while it persists,
 //! and ids that find no successor are reported as vanished (their markers get DELETE).
 
-use crate::eval::{chamfer_distance, resample};
+use crate::classes::ElementClass;
+use crate::geometry::polyline::{chamfer_distance, resample};
 use crate::vectorize::VectorElement;
 
 /// Points each polyline is resampled to before comparing (enough for metre-level matching).
@@ -14,7 +15,7 @@ pub const DEFAULT_MATCH_DISTANCE_M: f64 = 2.0;
 #[derive(Debug, Clone)]
 struct Track {
     id: u32,
-    class: u8,
+    class: ElementClass,
     samples: Vec<[f64; 2]>,
 }
 
@@ -24,7 +25,7 @@ pub struct Assignment {
     /// One id per element, in element order.
     pub ids: Vec<u32>,
     /// `(class, id)` of previous elements with no successor in this frame.
-    pub vanished: Vec<(u8, u32)>,
+    pub vanished: Vec<(ElementClass, u32)>,
 }
 
 /// Associates elements frame to frame.
@@ -119,7 +120,7 @@ impl ElementTracker {
 mod tests {
     use super::*;
 
-    fn line(class: u8, y: f64, x0: f64) -> VectorElement {
+    fn line(class: ElementClass, y: f64, x0: f64) -> VectorElement {
         VectorElement {
             class,
             points: vec![[x0, y], [x0 + 20.0, y]],
@@ -131,36 +132,48 @@ mod tests {
     #[test]
     fn persisting_elements_keep_their_ids_and_vanished_ones_are_reported() {
         let mut t = ElementTracker::default();
-        let a = t.assign(&[line(1, 1.75, -10.0), line(3, -5.0, -10.0)]);
+        let a = t.assign(&[
+            line(ElementClass::Divider, 1.75, -10.0),
+            line(ElementClass::Boundary, -5.0, -10.0),
+        ]);
         assert_eq!(a.ids, vec![1, 2]);
         assert!(a.vanished.is_empty());
         // The car moved 1 m: same lines, shifted back; a new crossing line appears; order swapped.
         let b = t.assign(&[
-            line(3, -5.0, -11.0),
-            line(2, 8.0, 0.0),
-            line(1, 1.75, -11.0),
+            line(ElementClass::Boundary, -5.0, -11.0),
+            line(ElementClass::PedCrossing, 8.0, 0.0),
+            line(ElementClass::Divider, 1.75, -11.0),
         ]);
         assert_eq!(b.ids, vec![2, 3, 1]);
         assert!(b.vanished.is_empty());
         // The divider is gone; the boundary stays.
-        let c = t.assign(&[line(3, -5.0, -12.0)]);
+        let c = t.assign(&[line(ElementClass::Boundary, -5.0, -12.0)]);
         assert_eq!(c.ids, vec![2]);
         let mut gone = c.vanished.clone();
         gone.sort();
-        assert_eq!(gone, vec![(1, 1), (2, 3)]);
+        assert_eq!(
+            gone,
+            vec![(ElementClass::Divider, 1), (ElementClass::PedCrossing, 3)]
+        );
     }
 
     #[test]
     fn far_or_other_class_elements_get_new_ids() {
         let mut t = ElementTracker::default();
-        t.assign(&[line(1, 0.0, 0.0)]);
+        t.assign(&[line(ElementClass::Divider, 0.0, 0.0)]);
         // Same place, other class: a new element.
-        let a = t.assign(&[line(3, 0.0, 0.0)]);
-        assert_eq!((a.ids.clone(), a.vanished.clone()), (vec![2], vec![(1, 1)]));
+        let a = t.assign(&[line(ElementClass::Boundary, 0.0, 0.0)]);
+        assert_eq!(
+            (a.ids.clone(), a.vanished.clone()),
+            (vec![2], vec![(ElementClass::Divider, 1)])
+        );
         // Same class, 5 m to the side: beyond the match distance.
-        let b = t.assign(&[line(3, 5.0, 0.0)]);
-        assert_eq!((b.ids.clone(), b.vanished.clone()), (vec![3], vec![(3, 2)]));
+        let b = t.assign(&[line(ElementClass::Boundary, 5.0, 0.0)]);
+        assert_eq!(
+            (b.ids.clone(), b.vanished.clone()),
+            (vec![3], vec![(ElementClass::Boundary, 2)])
+        );
         // An empty frame reports everything as vanished.
-        assert_eq!(t.assign(&[]).vanished, vec![(3, 3)]);
+        assert_eq!(t.assign(&[]).vanished, vec![(ElementClass::Boundary, 3)]);
     }
 }

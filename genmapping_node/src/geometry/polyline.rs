@@ -1,5 +1,5 @@
 //! Small 2-D helpers over polylines in a ground plane (`map` or `base_link`): arc length,
-//! resampling, offsets, distances, simplification, a bucket index.
+//! resampling, offsets, distances, the Chamfer distance, simplification, a bucket index.
 
 use nalgebra::Vector2;
 
@@ -265,4 +265,72 @@ pub fn simplify(points: &[V2], tolerance: f64) -> Vec<V2> {
         .filter(|(_, k)| *k)
         .map(|(p, _)| *p)
         .collect()
+}
+
+/// `n` points evenly spaced by arc length along a polyline (closed: back to the start).
+pub fn resample(points: &[[f64; 2]], closed: bool, n: usize) -> Vec<[f64; 2]> {
+    let mut pts = points.to_vec();
+    if closed && pts.len() > 1 {
+        pts.push(pts[0]);
+    }
+    if pts.len() < 2 || n < 2 {
+        return vec![pts.first().copied().unwrap_or([0.0, 0.0]); n.max(1)];
+    }
+    let seg = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    let mut cum = vec![0.0];
+    for w in pts.windows(2) {
+        cum.push(cum[cum.len() - 1] + seg(w[0], w[1]));
+    }
+    let total = cum[cum.len() - 1];
+    let mut out = Vec::with_capacity(n);
+    let mut j = 0;
+    for k in 0..n {
+        let s = total * k as f64 / (n - 1) as f64;
+        while j + 2 < cum.len() && cum[j + 1] < s {
+            j += 1;
+        }
+        let len = cum[j + 1] - cum[j];
+        let f = if len > 0.0 { (s - cum[j]) / len } else { 0.0 };
+        let (a, b) = (pts[j], pts[j + 1]);
+        out.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
+    }
+    out
+}
+
+/// Chamfer distance of two resampled point sets: ½ (mean nearest A→B + mean nearest B→A).
+pub fn chamfer_distance(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    let one = |a: &[[f64; 2]], b: &[[f64; 2]]| -> f64 {
+        a.iter()
+            .map(|p| {
+                b.iter()
+                    .map(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .sum::<f64>()
+            / a.len().max(1) as f64
+    };
+    if a.is_empty() || b.is_empty() {
+        return f64::INFINITY;
+    }
+    0.5 * (one(a, b) + one(b, a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resampling_and_chamfer_by_hand() {
+        let r = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 11);
+        assert_eq!(r.len(), 11);
+        assert!((r[3][0] - 3.0).abs() < 1e-12);
+        // A closed unit square resampled: first and last point coincide.
+        let sq = resample(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], true, 9);
+        assert!((sq[2][0] - 1.0).abs() < 1e-12 && (sq[2][1] - 0.0).abs() < 1e-12);
+        assert_eq!(sq[0], sq[8]);
+        // Two parallel lines 0.5 m apart: Chamfer 0.5.
+        let a = resample(&[[0.0, 0.0], [10.0, 0.0]], false, 100);
+        let b = resample(&[[0.0, 0.5], [10.0, 0.5]], false, 100);
+        assert!((chamfer_distance(&a, &b) - 0.5).abs() < 1e-9);
+    }
 }

@@ -20,7 +20,7 @@ pub mod vss;
 pub use config::NetworkConfig;
 pub use infer::{MapModel, Prediction};
 pub use input::FrameInputs;
-pub use network::{CLASSES, GenMapping};
+pub use network::GenMapping;
 
 /// What can go wrong building, loading or running the network.
 #[derive(Debug, thiserror::Error)]

@@ -19,13 +19,11 @@ use super::perspective::{PerspectiveBranch, PerspectiveBranchConfig};
 use super::prior::{PriorBranch, PriorBranchConfig};
 use super::view::MlpView;
 use super::vss::{VssBlock, VssBlockConfig};
+use crate::classes::NUM_CLASSES;
 
 /// ε of the final expansion's LayerNorm (Burn's default, named because the fused inference
 /// head needs it and Burn keeps it private).
 const LAYER_NORM_EPSILON: f64 = 1e-5;
-
-/// Output classes: background, divider, ped_crossing, boundary.
-pub const CLASSES: usize = 4;
 
 /// Classes of the perspective road map `M_pv`: background, marking.
 pub const PV_CLASSES: usize = 2;
@@ -275,7 +273,7 @@ impl GenMapping {
                 .map(|i| PatchExpand::new(widths[3 - i], 2, widths[2 - i], device))
                 .collect(),
             final_expand: PatchExpand::new(c, 4, c, device),
-            head: LinearConfig::new(c, CLASSES).init(device),
+            head: LinearConfig::new(c, NUM_CLASSES).init(device),
         }
     }
 
@@ -393,9 +391,9 @@ impl GenMapping {
         let p = fe.factor;
         let y = fe.expand.forward(x).reshape([b, h, w, p * p, fe.out]);
         let y = self.head.forward(fe.norm.forward(y)); // [B, H, W, p², classes]
-        y.reshape([b, h, w, p, p, CLASSES])
+        y.reshape([b, h, w, p, p, NUM_CLASSES])
             .permute([0, 5, 1, 3, 2, 4])
-            .reshape([b, CLASSES, h * p, w * p])
+            .reshape([b, NUM_CLASSES, h * p, w * p])
     }
 
     /// [`Self::head_logits`] in one host pass.
@@ -413,13 +411,13 @@ impl GenMapping {
         let head = read_vec(flat(self.head.weight.val()), "head")?;
         let bias = match &self.head.bias {
             Some(p) => read_vec(p.val(), "head bias")?,
-            None => vec![0.0; CLASSES],
+            None => vec![0.0; NUM_CLASSES],
         };
         let xs = read_vec(x, "head input")?;
         let weights = HeadWeights {
             channels: c,
             factor: fe.factor,
-            classes: CLASSES,
+            classes: NUM_CLASSES,
             expand: &expand,
             gamma: &gamma,
             beta: &beta,
@@ -430,7 +428,7 @@ impl GenMapping {
         let logits = head_forward(&xs, b, h, w, &weights);
         let p = fe.factor;
         Ok(Tensor::from_data(
-            TensorData::new(logits, [b, CLASSES, h * p, w * p]),
+            TensorData::new(logits, [b, NUM_CLASSES, h * p, w * p]),
             &device,
         ))
     }

@@ -1,6 +1,7 @@
 use std::path::Path;
 
 use super::*;
+use crate::classes::ElementClass;
 use crate::ipm::IpmCache;
 use crate::osm::{OsmPrior, OsmPriorConfig, ROAD};
 
@@ -145,7 +146,11 @@ fn a_frame_becomes_classes_elements_and_timings() {
             assert_eq!(out.classes[i], 0);
         }
     }
-    assert!(out.elements.iter().any(|e| e.class == 1));
+    assert!(
+        out.elements
+            .iter()
+            .any(|e| e.class == ElementClass::Divider)
+    );
     assert_eq!(out.prior, PriorState::NoMap);
     assert!(out.missing_cameras.is_empty());
     assert!(out.times.total_ms >= out.times.model_ms);

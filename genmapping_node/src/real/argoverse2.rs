@@ -32,11 +32,12 @@ use super::{
     Provenance, RealError, RealFrame, RealImage, RealScene, RealWriter, frame_ground_truth, gps_of,
     jpeg_size, pose2_of,
 };
+use crate::classes::ElementClass;
 use crate::geometry::{CameraModel, Distortion, Rig, RigCamera};
 use crate::grid::BevGrid;
 use crate::osm::LatLon;
 use crate::osm::geodesy::EnuFrame;
-use crate::sim::{ElementClass, MapElement};
+use crate::sim::MapElement;
 
 /// Source dataset name in the provenance.
 pub const DATASET: &str = "Argoverse 2 sensor";

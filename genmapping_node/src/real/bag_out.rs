@@ -15,9 +15,9 @@ use genmapping_msgs::builtin_interfaces::Time;
 
 use super::{GT_UNLABELLED, RealError, RealFrame};
 use crate::bag::BagWriter;
+use crate::classes::ElementClass;
 use crate::geometry::{Rig, transform_from_isometry};
 use crate::grid::BevGrid;
-use crate::sim::ElementClass;
 use crate::sim::bag_out::{CameraFrameImage, ImageFormat, VehicleTopics};
 
 /// `metadata.yaml` `custom_data` key naming the classes the ground truth labels

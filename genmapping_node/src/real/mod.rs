@@ -21,11 +21,12 @@ use thiserror::Error;
 
 pub use writer::{RealWriter, node_params_yaml};
 
+use crate::classes::ElementClass;
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::osm::LatLon;
 pub use crate::sim::dataset::{GT_UNLABELLED, Provenance};
-use crate::sim::{ElementClass, GpsFix, MapElement, Pose2};
+use crate::sim::{GpsFix, MapElement, Pose2};
 
 /// What stops a conversion, naming the input and the reason.
 #[derive(Debug, Error)]

@@ -29,10 +29,11 @@ use super::{
     GT_UNLABELLED, Provenance, RealError, RealFrame, RealImage, RealScene, frame_ground_truth,
     gps_of, jpeg_size, pose2_of,
 };
+use crate::classes::ElementClass;
 use crate::geometry::{CameraModel, Distortion, Rig, RigCamera};
 use crate::grid::BevGrid;
 use crate::osm::LatLon;
-use crate::sim::{ElementClass, MapElement};
+use crate::sim::MapElement;
 
 /// The six cameras in the order of the shipped nuScenes rig (`params/rigs/nuscenes.yaml`).
 pub const CAMERAS: [&str; 6] = [

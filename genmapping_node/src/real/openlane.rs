@@ -50,10 +50,11 @@ use super::{
     GT_UNLABELLED, Provenance, RealError, RealFrame, RealImage, RealScene, RealWriter,
     frame_ground_truth, gps_of, jpeg_size, pose2_of,
 };
+use crate::classes::ElementClass;
 use crate::geometry::{CameraModel, Distortion, Rig, RigCamera};
 use crate::grid::BevGrid;
 use crate::osm::LatLon;
-use crate::sim::{ElementClass, MapElement, Pose2};
+use crate::sim::{MapElement, Pose2};
 
 /// Name of the one camera of the rig.
 pub const CAMERA: &str = "FRONT";

@@ -10,8 +10,9 @@ use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::world::{ElementClass, MapElement};
+use super::world::MapElement;
 use super::{CameraImage, GpsFix, Pose2, SimError, SimFrame};
+use crate::classes::ElementClass;
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 

@@ -3,7 +3,8 @@
 
 use tiny_skia::{FillRule, LineCap, LineJoin, Mask, PathBuilder, Stroke, Transform};
 
-use super::world::{ElementClass, MapElement};
+use super::world::MapElement;
+use crate::classes::ElementClass;
 use crate::grid::BevGrid;
 
 /// Line thickness of the ground truth, in cells (DESIGN.md).
@@ -32,11 +33,7 @@ pub fn rasterize_elements(
         ..Stroke::default()
     };
     let res = grid.resolution;
-    for class in [
-        ElementClass::Divider,
-        ElementClass::PedCrossing,
-        ElementClass::Boundary,
-    ] {
+    for class in ElementClass::BY_PRIORITY {
         let Some(mut mask) = Mask::new(w, h) else {
             return out;
         };

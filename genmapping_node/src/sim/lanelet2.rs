@@ -26,9 +26,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::SimError;
 use super::world::{
-    BoxKind, ElementClass, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel,
-    World,
+    BoxKind, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel, World,
 };
+use crate::classes::ElementClass;
 use crate::geometry::polyline::{V2, arc_lengths, densify, offset, point_at};
 use crate::osm::LatLon;
 use crate::osm::geodesy::EnuFrame;

@@ -23,7 +23,7 @@ pub use corrupt::{Corruption, CorruptionContext, CorruptionKind, Severity};
 pub use dataset::{Dataset, DatasetWriter, FORMAT_VERSION, Manifest};
 pub use gt::{GT_THICKNESS_CELLS, elements_in_base_link, rasterize_elements};
 pub use render::{CameraRender, Conditions, Exposure, PlacedBox, Renderer};
-pub use world::{BoxKind, ElementClass, MapElement, World};
+pub use world::{BoxKind, MapElement, World};
 
 use std::path::PathBuf;
 

@@ -8,9 +8,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::world::{
-    BoxKind, Corridor, ElementClass, Island, MapElement, Motion, PaintQuad, Palette, RoadWay,
-    SimBox, Surface, SurfaceModel, World,
+    BoxKind, Corridor, Island, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, Surface,
+    SurfaceModel, World,
 };
+use crate::classes::ElementClass;
 use crate::geometry::polyline::{
     V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where,
 };

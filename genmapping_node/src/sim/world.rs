@@ -3,40 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::classes::ElementClass;
 use crate::geometry::polyline::{BucketIndex, V2, in_convex_quad, in_polygon, seg_distance};
 use crate::osm::LatLon;
-
-/// The map-element classes of DESIGN.md (class ids of the ground truth grid).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ElementClass {
-    /// Lane divider (class 1).
-    Divider,
-    /// Pedestrian crossing (class 2), drawn as its outline.
-    PedCrossing,
-    /// Road boundary, the curb line (class 3).
-    Boundary,
-}
-
-impl ElementClass {
-    /// The class id in ground truth grids.
-    pub fn id(self) -> u8 {
-        match self {
-            Self::Divider => 1,
-            Self::PedCrossing => 2,
-            Self::Boundary => 3,
-        }
-    }
-
-    /// The class name used everywhere (`divider`, `ped_crossing`, `boundary`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Divider => "divider",
-            Self::PedCrossing => "ped_crossing",
-            Self::Boundary => "boundary",
-        }
-    }
-}
 
 /// One map element instance: a polyline (closed for crossings) with an id stable in its world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -5,8 +5,9 @@ use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::data::Sample;
+use crate::classes::NUM_CLASSES;
 use crate::model::gather::BevGather;
-use crate::model::network::{CLASSES, NetworkOutput, PV_CLASSES};
+use crate::model::network::{NetworkOutput, PV_CLASSES};
 
 /// Weights of the loss terms and of the classes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,7 +16,7 @@ pub struct LossWeights {
     pub alpha: [f32; 3],
     /// Per-class weights of the BEV cross-entropy (background, divider, ped_crossing,
     /// boundary): the thin classes cover a few percent of the grid, so they weigh more.
-    pub bev_class: [f32; CLASSES],
+    pub bev_class: [f32; NUM_CLASSES],
     /// Weights of background and marking in the perspective cross-entropy.
     pub pv_class: [f32; PV_CLASSES],
 }
@@ -59,7 +60,7 @@ impl Targets {
         for s in batch {
             for (&g, &c) in s.gt.iter().zip(&s.inputs.count) {
                 // Unlabelled cells (and anything that is not a class id) weigh nothing.
-                let known = usize::from(g) < CLASSES;
+                let known = usize::from(g) < NUM_CLASSES;
                 let v = f32::from(u8::from(c > 0 && known));
                 let class = if known { usize::from(g) } else { 0 };
                 gt.push(class as i64);
@@ -67,7 +68,7 @@ impl Targets {
                 valid.push(f32::from(u8::from(c > 0)));
                 if partial {
                     // Background of a dataset that leaves classes out: background or any of them.
-                    allowed.extend((0..CLASSES).map(|k| {
+                    allowed.extend((0..NUM_CLASSES).map(|k| {
                         let open = class == 0 && k > 0 && !s.labelled[k - 1];
                         f32::from(u8::from(k == class || open))
                     }));
@@ -102,7 +103,7 @@ impl Targets {
             .collect();
         Self {
             allowed: partial
-                .then(|| Tensor::from_data(TensorData::new(allowed, [b * n, CLASSES]), device)),
+                .then(|| Tensor::from_data(TensorData::new(allowed, [b * n, NUM_CLASSES]), device)),
             gt: Tensor::from_data(TensorData::new(gt, [b * n, 1]), device),
             cell_weight: Tensor::from_data(TensorData::new(cell_weight, [b * n, 1]), device),
             valid: Tensor::from_data(TensorData::new(valid, [b, 1, grid.rows, grid.cols]), device),

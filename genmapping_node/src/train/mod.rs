@@ -18,10 +18,11 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::classes::NUM_CLASSES;
 use crate::eval::metrics::{IouAccumulator, IouReport, score_cell};
 use crate::model::NetworkConfig;
 use crate::model::infer::{load_weights_file, save_weights, to_network_input};
-use crate::model::network::{CLASSES, GenMapping};
+use crate::model::network::GenMapping;
 use data::{AugmentPolicy, FrameRef, Loader, Sample, Source};
 use loss::{LossWeights, Targets, losses};
 
@@ -567,12 +568,12 @@ pub fn validate(
 /// Per-cell argmax of [1, 4, rows, cols] logits.
 pub fn argmax_classes(logits: Tensor<4>) -> Result<Vec<u8>, TrainError> {
     let [_, c, rows, cols] = logits.dims();
-    debug_assert_eq!(c, CLASSES);
+    debug_assert_eq!(c, NUM_CLASSES);
     let v: Vec<f32> = logits
         .into_data()
         .try_into_vec()
         .map_err(|e| TrainError::Options(format!("reading logits back: {e:?}")))?;
-    Ok(crate::eval::argmax(&v, c, rows * cols))
+    Ok(crate::classes::argmax(&v, c, rows * cols))
 }
 
 fn write_checkpoint(

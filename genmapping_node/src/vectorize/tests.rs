@@ -1,5 +1,6 @@
 use super::*;
-use crate::sim::{ElementClass, MapElement, rasterize_elements};
+use crate::classes::ElementClass;
+use crate::sim::{MapElement, rasterize_elements};
 
 fn element(id: u32, class: ElementClass, points: &[[f64; 2]], closed: bool) -> MapElement {
     MapElement {
@@ -52,8 +53,14 @@ fn straight_and_curved_lines_come_back_as_ordered_polylines() {
     ];
     let classes = rasterize_elements(&gt, &grid, 5.0);
     let out = vectorize(&classes, None, &grid, &VectorizeConfig::default());
-    let dividers: Vec<_> = out.iter().filter(|e| e.class == 1).collect();
-    let boundaries: Vec<_> = out.iter().filter(|e| e.class == 3).collect();
+    let dividers: Vec<_> = out
+        .iter()
+        .filter(|e| e.class == ElementClass::Divider)
+        .collect();
+    let boundaries: Vec<_> = out
+        .iter()
+        .filter(|e| e.class == ElementClass::Boundary)
+        .collect();
     assert_eq!(dividers.len(), 1, "{out:?}");
     assert_eq!(boundaries.len(), 1, "{out:?}");
     let d = chamfer(&dividers[0].points, &gt[0].points, false);
@@ -75,7 +82,7 @@ fn crossings_become_closed_outlines() {
     let classes = rasterize_elements(&gt, &grid, 5.0);
     let out = vectorize(&classes, None, &grid, &VectorizeConfig::default());
     assert_eq!(out.len(), 1, "{out:?}");
-    assert!(out[0].closed && out[0].class == 2);
+    assert!(out[0].closed && out[0].class == ElementClass::PedCrossing);
     let c = chamfer(&out[0].points, &rect, true);
     // The hull runs along the outside of the 5-cell stroke: within its half width.
     assert!(c < 0.45, "crossing chamfer {c}");

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
+use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, ReplayReport};
 use serde_json::json;
 
@@ -112,22 +113,24 @@ fn prepare(out: &Path) -> Result<()> {
 }
 
 /// The report as `demo.json`.
+/// One value per element class, keyed by class name.
+fn per_class(v: &[f64; 3]) -> serde_json::Value {
+    ELEMENT_CLASS_NAMES
+        .iter()
+        .zip(v)
+        .map(|(name, x)| ((*name).to_owned(), json!(x)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
 fn summary(r: &ReplayReport, seed: u64) -> serde_json::Value {
     let scores = r.scores.as_ref().map(|s| {
         json!({
             "frames": s.frames,
             "miou": s.iou.miou,
-            "iou": {
-                "divider": s.iou.iou[0],
-                "ped_crossing": s.iou.iou[1],
-                "boundary": s.iou.iou[2],
-            },
+            "iou": per_class(&s.iou.iou),
             "map": s.ap.map,
-            "class_ap": {
-                "divider": s.ap.class_ap[0],
-                "ped_crossing": s.ap.class_ap[1],
-                "boundary": s.ap.class_ap[2],
-            },
+            "class_ap": per_class(&s.ap.class_ap),
         })
     });
     json!({

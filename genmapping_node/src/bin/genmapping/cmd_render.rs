@@ -15,7 +15,8 @@ use genmapping::sim::Dataset;
 use image::{Rgb, RgbImage, imageops};
 
 use crate::out::write_png;
-use crate::render::{bev_panel, gt_color};
+use crate::render::bev_panel;
+use genmapping::classes::class_color;
 
 /// Arguments of `genmapping render`.
 #[derive(Debug, Args)]
@@ -105,14 +106,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
             let v = osm.data[r * cols + c];
             [v / 2, v, v / 2]
         }),
-        bev_panel(&grid, scale, |r, c| gt_color(gt[r * cols + c])),
+        bev_panel(&grid, scale, |r, c| class_color(gt[r * cols + c])),
         bev_panel(&grid, scale, |r, c| {
             let k = gt[r * cols + c];
             let p = ipm_px(r, c);
             if k == 0 {
                 p
             } else {
-                let q = gt_color(k);
+                let q = class_color(k);
                 [
                     ((p[0] as u16 + q[0] as u16) / 2) as u8,
                     ((p[1] as u16 + q[1] as u16) / 2) as u8,

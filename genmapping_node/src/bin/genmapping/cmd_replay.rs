@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use genmapping::classes::CLASS_NAMES;
 use genmapping::eval::score_cell;
 use genmapping::frontend::replay::{ReplayOptions, ReplayReport, replay};
 use genmapping::params::{ModelConfig, NODE_NAME, NodeParams, ParamsFile};
-use genmapping::pipeline::CLASS_NAMES;
 use genmapping::ros::launch::pipeline_waiting;
 use indicatif::{ProgressBar, ProgressStyle};
 

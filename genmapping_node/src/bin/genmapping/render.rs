@@ -1,24 +1,11 @@
 //! Bird's-eye pictures shared by the tools: grid-layout buffers turned so the ego's forward
 //! direction is up and its left is left, class colours, polylines.
 
+use genmapping::classes::class_color;
 use genmapping::grid::BevGrid;
 use genmapping::pipeline::MapOutput;
 use genmapping::vectorize::VectorElement;
 use image::{Rgb, RgbImage, imageops};
-
-/// Class colours: background, divider, ped_crossing, boundary.
-pub const CLASS_COLORS: [[u8; 3]; 4] = [[0, 0, 0], [255, 200, 0], [0, 160, 255], [255, 40, 40]];
-
-/// Colour of a ground-truth cell value: its class colour, grey where nothing is labelled.
-pub fn gt_color(v: u8) -> [u8; 3] {
-    CLASS_COLORS
-        .get(usize::from(v))
-        .copied()
-        .unwrap_or(UNLABELLED_COLOR)
-}
-
-/// Colour of ground-truth cells that are not labelled.
-pub const UNLABELLED_COLOR: [u8; 3] = [90, 90, 90];
 
 /// Gap between panels of a mosaic, pixels.
 const GAP: u32 = 10;
@@ -69,7 +56,7 @@ pub fn draw_elements(
     color: Option<[u8; 3]>,
 ) {
     for e in elements {
-        let color = color.unwrap_or(CLASS_COLORS[usize::from(e.class.min(3))]);
+        let color = color.unwrap_or(class_color(e.class.id()));
         let mut pts: Vec<[f64; 2]> = e.points.clone();
         if e.closed
             && let Some(&first) = pts.first()
@@ -131,7 +118,7 @@ pub fn map_mosaic(
         if v == 0 {
             ipm(r, c).map(|x| x / 2)
         } else {
-            gt_color(v)
+            class_color(v)
         }
     };
     let mut panels = vec![bev_panel(grid, scale, ipm)];

@@ -90,7 +90,7 @@ fn shapes_for_six_and_seven_camera_rigs() {
             }
             let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
             let grid = small_grid();
-            assert_eq!(out.logits.dims(), [1, CLASSES, grid.rows, grid.cols]);
+            assert_eq!(out.logits.dims(), [1, NUM_CLASSES, grid.rows, grid.cols]);
             assert_eq!(
                 out.pv_logits.unwrap().dims(),
                 [1, cams, PV_CLASSES, cfg.camera_height, cfg.camera_width]
@@ -289,7 +289,7 @@ fn the_head_ops_and_the_fused_host_head_equal_the_plain_head() {
     let random = |dims: usize| Tensor::<1>::random([dims], Distribution::Normal(0.0, 1.0), &device);
     net.final_expand.norm.gamma = burn::module::Param::from_tensor(random(c));
     net.final_expand.norm.beta = Some(burn::module::Param::from_tensor(random(c)));
-    net.head.bias = Some(burn::module::Param::from_tensor(random(CLASSES)));
+    net.head.bias = Some(burn::module::Param::from_tensor(random(NUM_CLASSES)));
     let x = Tensor::<4>::random([2, 3, 5, c], Distribution::Normal(0.0, 1.0), &device);
     let vals = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_into_vec().unwrap() };
     let plain = vals(

@@ -1,10 +1,14 @@
 """Launches genmapping_node with the shipped parameters.
 
-    ros2 launch launch_scripts/genmapping.launch.py
-    ros2 launch launch_scripts/genmapping.launch.py params_file:=my.yaml gps_topic:=/ublox/fix rviz:=true
+    ros2 launch genmapping_node genmapping.launch.py rviz:=true      # installed with colcon
+    ros2 launch launch_scripts/genmapping.launch.py                  # from the source tree
+    ros2 launch genmapping_node genmapping.launch.py params_file:=my.yaml gps_topic:=/ublox/fix
 
 Every parameter is in params/genmapping.yaml (table in params/README.md); remaps rename the
-inputs without editing it.
+inputs without editing it. The params file and the rviz config are the package's installed
+copies (<prefix>/share/genmapping_node/params/genmapping.yaml and
+<prefix>/share/genmapping_node/genmapping.rviz, found through the ament index) when
+genmapping_node is installed, else the source tree's.
 """
 
 import os
@@ -15,8 +19,32 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+PACKAGE = "genmapping_node"
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+
+
+def package_share():
+    """The package's share directory from the ament index, or None when it is not installed."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:
+        return None
+    try:
+        return get_package_share_directory(PACKAGE)
+    except (PackageNotFoundError, OSError):
+        # OSError: AMENT_PREFIX_PATH is not set.
+        return None
+
+
+def shipped_file(installed, source):
+    """<share>/genmapping_node/<installed> if the installed package has it, else <ROOT>/<source>."""
+    share = package_share()
+    if share is not None:
+        path = os.path.join(share, *installed)
+        if os.path.isfile(path):
+            return path
+    return os.path.join(ROOT, *source)
 
 
 def generate_launch_description():
@@ -24,11 +52,13 @@ def generate_launch_description():
     gps_topic = LaunchConfiguration("gps_topic")
     namespace = LaunchConfiguration("namespace")
     use_sim_time = LaunchConfiguration("use_sim_time")
+    params = ("params", "genmapping.yaml")
+    rviz_config = shipped_file(("genmapping.rviz",), ("launch_scripts", "genmapping.rviz"))
     return LaunchDescription(
         [
             DeclareLaunchArgument(
                 "params_file",
-                default_value=os.path.join(ROOT, "params", "genmapping.yaml"),
+                default_value=shipped_file(params, params),
                 description="ROS 2 params file of the node",
             ),
             DeclareLaunchArgument(
@@ -52,7 +82,7 @@ def generate_launch_description():
                 package="rviz2",
                 executable="rviz2",
                 name="rviz2",
-                arguments=["-d", os.path.join(HERE, "genmapping.rviz")],
+                arguments=["-d", rviz_config],
                 parameters=[{"use_sim_time": use_sim_time}],
                 condition=IfCondition(LaunchConfiguration("rviz")),
             ),

@@ -14,7 +14,7 @@ use mcap::records::Record;
 use memmap2::Mmap;
 
 use super::error::BagError;
-use super::reader::RawMessage;
+use super::raw::RawMessage;
 
 /// The 8 bytes that open and close every MCAP file.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";

@@ -21,6 +21,7 @@ mod error;
 mod mcap_read;
 mod metadata;
 mod qos;
+mod raw;
 mod reader;
 mod sqlite_read;
 mod writer;
@@ -32,5 +33,6 @@ pub use metadata::{
     TopicWithMessageCount,
 };
 pub use qos::{Durability, History, Liveliness, Qos, QosDuration, Reliability};
-pub use reader::{Bag, Messages, RawMessage, StorageKind, TopicInfo, TypedMessage, TypedMessages};
+pub use raw::RawMessage;
+pub use reader::{Bag, Messages, StorageKind, TopicInfo, TypedMessage, TypedMessages};
 pub use writer::{BagWriter, ChunkCompression, RawTopic, Topic, WriterOptions};

@@ -3,7 +3,6 @@
 use std::collections::VecDeque;
 use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use genmapping_msgs::RosMessage;
 use serde::de::DeserializeOwned;
@@ -12,6 +11,7 @@ use super::error::BagError;
 use super::mcap_read::{self, McapMessages};
 use super::metadata::BagMetadata;
 use super::qos::Qos;
+use super::raw::RawMessage;
 use super::sqlite_read::{self, Db3Messages};
 
 /// The storage plugin of a file.
@@ -68,38 +68,6 @@ pub struct TopicInfo {
     pub type_description_hash: String,
     /// Messages on this topic in the storage files.
     pub message_count: u64,
-}
-
-/// One serialized message as stored: CDR bytes with their encapsulation header.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RawMessage {
-    /// Topic name.
-    pub topic: Arc<str>,
-    /// Receive (log) time, ns since the epoch: what rosbag2 orders and plays by.
-    pub log_time_ns: u64,
-    /// Publish time, ns since the epoch (the log time for storage that does not keep it).
-    pub publish_time_ns: u64,
-    /// The serialized message.
-    pub data: Vec<u8>,
-    /// The storage file it came from.
-    pub(crate) file: Arc<Path>,
-}
-
-impl RawMessage {
-    /// The storage file this message was read from.
-    pub fn file(&self) -> &Path {
-        &self.file
-    }
-
-    /// Decodes the payload as `T` (CDR, either byte order).
-    pub fn decode<T: DeserializeOwned>(&self) -> Result<T, BagError> {
-        genmapping_msgs::cdr::decode(&self.data).map_err(|source| BagError::Decode {
-            path: self.file.to_path_buf(),
-            topic: self.topic.to_string(),
-            log_time_ns: self.log_time_ns,
-            source,
-        })
-    }
 }
 
 /// A decoded message of a typed topic read.

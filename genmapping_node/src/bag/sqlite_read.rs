@@ -12,7 +12,7 @@ use std::sync::Arc;
 use rusqlite::{Connection, OpenFlags, OptionalExtension};
 
 use super::error::BagError;
-use super::reader::RawMessage;
+use super::raw::RawMessage;
 
 /// A row of the `topics` table.
 #[derive(Debug, Clone)]

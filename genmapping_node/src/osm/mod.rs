@@ -12,6 +12,7 @@ pub mod overpass;
 mod raster;
 mod source;
 pub mod tile_cache;
+mod tile_error;
 pub mod tile_manager;
 pub mod tiles;
 
@@ -24,9 +25,10 @@ pub use geodesy::LatLon;
 pub use map::OsmMap;
 pub use raster::{OsmRaster, ROAD};
 pub use source::{Coverage, PriorRaster, PriorSource};
+pub use tile_error::TileError;
 pub use tile_manager::{
-    SourceKind, SourceReport, TileError, TileManager, TileOrigin, TileSourceConfig, TileState,
-    TileStatus, TileSummary, TiledRaster,
+    SourceKind, SourceReport, TileManager, TileOrigin, TileSourceConfig, TileState, TileStatus,
+    TileSummary, TiledRaster,
 };
 pub use tiles::{TileBbox, TileId};
 

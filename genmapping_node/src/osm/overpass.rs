@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use super::extract::{self, Extract};
-use super::tile_manager::TileError;
+use super::tile_error::TileError;
 use super::tiles::TileId;
 
 /// `User-Agent` of every request: project, version and where to find it.

@@ -4,7 +4,8 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::tile_manager::{TileError, TileManager};
+use super::tile_error::TileError;
+use super::tile_manager::TileManager;
 use super::{EgoPose, OsmPrior, OsmRaster};
 use crate::grid::BevGrid;
 

@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use super::tile_manager::TileError;
+use super::tile_error::TileError;
 use super::tiles::TileId;
 
 const MAGIC: &str = "genmapping-tile 1";

@@ -14,7 +14,7 @@ use crate::classes::{NUM_CLASSES, argmax};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
 use crate::ipm::{IpmImage, RgbView};
-use crate::model::MapModel;
+use crate::model::{MapModel, Prediction};
 use crate::osm::{Coverage, EgoPose, LatLon, OsmRaster, PriorSource};
 use crate::params::ModelParams;
 use crate::vectorize::{VectorElement, VectorizeConfig, vectorize};
@@ -50,19 +50,6 @@ pub enum PipelineError {
         /// Grid columns.
         cols: usize,
     },
-}
-
-/// What the network returns for one frame (plain data, the model facade's output).
-#[derive(Debug, Clone)]
-pub struct Prediction {
-    /// Softmax class probabilities, shape [4, rows, cols], row-major.
-    pub probs: Vec<f32>,
-    /// The IPM image the network saw.
-    pub ipm: IpmImage,
-    /// Cameras seeing each cell (0: unseen), grid layout.
-    pub count: Vec<u8>,
-    /// Time of the forward pass alone, milliseconds.
-    pub forward_ms: f64,
 }
 
 /// The network as the pipeline uses it: rig + images + prior in, class probabilities out.
@@ -268,24 +255,7 @@ impl MapPredictor for MapModel {
         images: &[Option<RgbView<'_>>],
         osm: Option<&OsmRaster>,
     ) -> Result<Prediction, PipelineError> {
-        let p = MapModel::predict(self, rig, images, osm)
-            .map_err(|e| PipelineError::Model(e.to_string()))?;
-        let mask = p
-            .count
-            .iter()
-            .map(|&c| if c > 0 { 255 } else { 0 })
-            .collect();
-        Ok(Prediction {
-            probs: p.probs,
-            ipm: IpmImage {
-                grid: p.grid,
-                rgb: p.ipm_rgb,
-                mask,
-                count: p.count.clone(),
-            },
-            count: p.count,
-            forward_ms: p.forward_ms,
-        })
+        MapModel::predict(self, rig, images, osm).map_err(|e| PipelineError::Model(e.to_string()))
     }
 }
 
@@ -407,17 +377,17 @@ impl Pipeline {
             .predict(frame.rig, &frame.images, raster.as_ref())?;
         let model_ms = ms(t);
         let n = grid.len();
-        if pred.probs.len() != NUM_CLASSES * n || pred.count.len() != n {
+        if pred.probs.len() != NUM_CLASSES * n || pred.ipm.count.len() != n {
             return Err(PipelineError::PredictionShape {
                 got: pred.probs.len(),
-                count: pred.count.len(),
+                count: pred.ipm.count.len(),
                 rows: grid.rows,
                 cols: grid.cols,
             });
         }
 
         let t = Instant::now();
-        let classes = argmax_classes(&pred.probs, &pred.count, n);
+        let classes = argmax_classes(&pred.probs, &pred.ipm.count, n);
         let planes = [1, 2, 3].map(|c| pred.probs[c * n..(c + 1) * n].to_vec());
         let elements = vectorize(&classes, Some(&planes), &grid, &self.config.vectorize);
         let vectorize_ms = ms(t);
@@ -435,7 +405,7 @@ impl Pipeline {
             stamp_ns: frame.stamp_ns,
             grid,
             probs: pred.probs,
-            count: pred.count,
+            count: pred.ipm.count.clone(),
             classes,
             elements,
             ipm: pred.ipm,

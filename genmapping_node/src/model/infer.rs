@@ -13,11 +13,11 @@ use super::ModelError;
 use super::config::NetworkConfig;
 use super::conv::read_vec;
 use super::gather::BevGather;
-use super::input::{FrameInputs, InputTables, prepare};
+use super::input::{FrameInputs, InputTables, prepare_with_ipm};
 use super::network::{GenMapping, NetworkInput};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
-use crate::ipm::RgbView;
+use crate::ipm::{IpmImage, RgbView};
 use crate::osm::OsmRaster;
 
 /// The weights built into the binaries: `params/weights/genmapping_lite.bpk`, trained by
@@ -30,15 +30,12 @@ pub const EMBEDDED_CONFIG: &str = "lite";
 /// What the network predicts for one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prediction {
-    /// The grid.
-    pub grid: BevGrid,
     /// Class probabilities [4, rows, cols] (softmax; background, divider, ped_crossing,
     /// boundary).
     pub probs: Vec<f32>,
-    /// Cameras that see each cell [rows, cols]; 0 marks cells no camera sees.
-    pub count: Vec<u8>,
-    /// The IPM image fed to the network [rows, cols, 3], RGB8, for debugging.
-    pub ipm_rgb: Vec<u8>,
+    /// The IPM image the network saw (RGB8, before normalisation), with the cameras that see
+    /// each cell; its grid is the prediction's.
+    pub ipm: IpmImage,
     /// Milliseconds preparing the inputs (IPM, resizing, tables).
     pub prepare_ms: f64,
     /// Milliseconds in the network.
@@ -148,7 +145,7 @@ impl MapModel {
         osm: Option<&OsmRaster>,
     ) -> Result<Prediction, ModelError> {
         let t0 = Instant::now();
-        let inputs = prepare(
+        let (inputs, ipm) = prepare_with_ipm(
             &self.config,
             &self.grid,
             self.plane_height,
@@ -162,12 +159,9 @@ impl MapModel {
         let t1 = Instant::now();
         let probs = self.forward_probs(&inputs)?;
         let forward_ms = t1.elapsed().as_secs_f64() * 1e3;
-        let ipm_rgb = denormalize_ipm(&inputs);
         Ok(Prediction {
-            grid: self.grid,
             probs,
-            count: inputs.count,
-            ipm_rgb,
+            ipm,
             prepare_ms,
             forward_ms,
         })
@@ -241,21 +235,6 @@ pub fn to_network_input(frames: &[&FrameInputs], device: &Device) -> NetworkInpu
         images,
         feature_ipm,
     }
-}
-
-fn denormalize_ipm(inputs: &FrameInputs) -> Vec<u8> {
-    let n = inputs.grid.len();
-    let mut rgb = vec![0u8; n * 3];
-    for cell in 0..n {
-        if inputs.count[cell] == 0 {
-            continue;
-        }
-        for ch in 0..3 {
-            let v = inputs.ipm[ch * n + cell] * super::input::PIXEL_STD + super::input::PIXEL_MEAN;
-            rgb[cell * 3 + ch] = (v * 255.0).round().clamp(0.0, 255.0) as u8;
-        }
-    }
-    rgb
 }
 
 /// Loads a burnpack file into `net`; the error names the file and why it does not fit.

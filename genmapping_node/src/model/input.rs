@@ -10,7 +10,7 @@ use super::config::{FEATURE_STRIDE, IpmNormalization, NetworkConfig};
 use super::view::{PLACEMENT_STRIDE, placement};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
-use crate::ipm::{IpmCache, RgbView, SparseIpm};
+use crate::ipm::{IpmCache, IpmImage, RgbView, SparseIpm};
 use crate::osm::OsmRaster;
 
 /// Mean subtracted from every colour channel (values in [0, 1]).
@@ -166,6 +166,32 @@ pub fn prepare(
     tables: &mut InputTables,
     with_map_ipm: bool,
 ) -> Result<FrameInputs, ModelError> {
+    prepare_with_ipm(
+        cfg,
+        grid,
+        plane_height,
+        rig,
+        images,
+        osm,
+        tables,
+        with_map_ipm,
+    )
+    .map(|(inputs, _)| inputs)
+}
+
+/// [`prepare`], also returning the IPM image (RGB8, before normalisation) the inputs were
+/// made from: what the node shows on its debug topic.
+#[allow(clippy::too_many_arguments)]
+pub fn prepare_with_ipm(
+    cfg: &NetworkConfig,
+    grid: &BevGrid,
+    plane_height: f64,
+    rig: &Rig,
+    images: &[Option<RgbView<'_>>],
+    osm: Option<&OsmRaster>,
+    tables: &mut InputTables,
+    with_map_ipm: bool,
+) -> Result<(FrameInputs, IpmImage), ModelError> {
     let n = rig.cameras.len();
     if images.len() != n {
         return Err(ModelError::Input(format!(
@@ -250,10 +276,10 @@ pub fn prepare(
         }
     };
     let map_ipm = with_map_ipm.then(|| tables.map.get(&small, grid, plane_height).sparse(&present));
-    Ok(FrameInputs {
+    let inputs = FrameInputs {
         grid: *grid,
         ipm,
-        count: ipm_img.count,
+        count: ipm_img.count.clone(),
         osm: osm_plane,
         images: cams,
         cameras: n,
@@ -261,7 +287,8 @@ pub fn prepare(
         feature_ipm,
         feature_grid,
         map_ipm,
-    })
+    };
+    Ok((inputs, ipm_img))
 }
 
 fn normalize(v: u8) -> f32 {

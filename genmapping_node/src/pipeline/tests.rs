@@ -53,8 +53,8 @@ impl MapPredictor for BrightnessModel {
         }
         Ok(Prediction {
             probs,
-            count: ipm.count.clone(),
             ipm,
+            prepare_ms: 0.0,
             forward_ms: 0.0,
         })
     }

@@ -1031,29 +1031,25 @@ fn bad_bag_files_are_refused_naming_the_file_and_the_fault() {
     }
 }
 
-/// Arguments out of range or malformed: refused before anything is read or written, naming
-/// the argument.
-#[test]
-fn bad_arguments_are_refused_naming_the_argument() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
-    let o = s(&out);
-    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
-    let map = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../params/osm/helsinki.osm.pbf"
-    );
+/// A refused command line and the needles its message must hold.
+type Refusal<'a> = (Vec<&'a str>, &'static [&'static str]);
+
+/// The shipped nuScenes rig.
+const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+/// The shipped Helsinki extract.
+const MAP: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../params/osm/helsinki.osm.pbf"
+);
+
+/// `sim` arguments that must be refused, writing to `o`.
+fn bad_sim_arguments(o: &str) -> Vec<Refusal<'_>> {
     let sim = |extra: &[&'static str]| {
-        let mut v: Vec<&str> = vec!["sim", "--rig", rig, "--out", o];
+        let mut v: Vec<&str> = vec!["sim", "--rig", RIG, "--out", o];
         v.extend_from_slice(extra);
         v
     };
-    let osm = |extra: &[&'static str]| {
-        let mut v: Vec<&str> = vec!["osm", "--map", map, "--out", o, "--lon", "24.94"];
-        v.extend_from_slice(extra);
-        v
-    };
-    let cases: Vec<(Vec<&str>, &[&str])> = vec![
+    vec![
         (sim(&["--frames", "0"]), &["--frames", "0"]),
         (
             sim(&["--image-size", "0x0"]),
@@ -1085,6 +1081,17 @@ fn bad_arguments_are_refused_naming_the_argument() {
             sim(&["--islands", "--world", "lanelet2"]),
             &["--islands", "procedural worlds only"],
         ),
+    ]
+}
+
+/// `osm` and `osm-tiles` arguments that must be refused, writing to `o`.
+fn bad_osm_arguments(o: &str) -> Vec<Refusal<'_>> {
+    let osm = |extra: &[&'static str]| {
+        let mut v: Vec<&str> = vec!["osm", "--map", MAP, "--out", o, "--lon", "24.94"];
+        v.extend_from_slice(extra);
+        v
+    };
+    vec![
         (
             osm(&["--lat", "91", "--yaw-deg", "0"]),
             &["latitude outside"],
@@ -1106,13 +1113,19 @@ fn bad_arguments_are_refused_naming_the_argument() {
             &["--highways", "empty value"],
         ),
         (
-            vec!["osm-tiles", "--map", map, "--out", o, "--z", "30"],
+            vec!["osm-tiles", "--map", MAP, "--out", o, "--z", "30"],
             &["--z 30"],
         ),
         (
-            vec!["osm-tiles", "--map", map, "--out", o, "--max-tiles", "0"],
+            vec!["osm-tiles", "--map", MAP, "--out", o, "--max-tiles", "0"],
             &["--max-tiles", "0"],
         ),
+    ]
+}
+
+/// `train`, `eval` and `replay` arguments that must be refused, writing to `o`.
+fn bad_train_eval_replay_arguments(o: &str) -> Vec<Refusal<'_>> {
+    vec![
         (
             vec![
                 "train", "--data", "nowhere", "--out", "w.bpk", "--epochs", "0",
@@ -1143,19 +1156,30 @@ fn bad_arguments_are_refused_naming_the_argument() {
             vec!["replay", "nowhere", "--out", o, "--rate", "NaN"],
             &["--rate", "between 0.01 and 100"],
         ),
-    ];
+    ]
+}
+
+/// Arguments out of range or malformed: refused before anything is read or written, naming
+/// the argument.
+#[test]
+fn bad_arguments_are_refused_naming_the_argument() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = s(&out);
+    let mut cases = bad_sim_arguments(o);
+    cases.extend(bad_osm_arguments(o));
+    cases.extend(bad_train_eval_replay_arguments(o));
     for (args, needles) in &cases {
         assert_refused(args, needles);
         assert!(!out.exists(), "{args:?} wrote {o}");
     }
 }
 
-/// Bad content in the files the tools read: each refused, naming the file and what is wrong.
-#[test]
-fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    let out = d.join("out.png");
+/// A refused command line (owned) and the needles its message must hold.
+type FileRefusal = (Vec<String>, Vec<&'static str>);
+
+/// Bad OSM files in `d` handed to `osm`, writing to `out`.
+fn bad_osm_files(d: &Path, out: &Path) -> Vec<FileRefusal> {
     let osm_of = |map: &Path| {
         vec![
             "osm".to_string(),
@@ -1168,7 +1192,7 @@ fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
             "--yaw-deg".into(),
             "0".into(),
             "--out".into(),
-            s(&out).into(),
+            s(out).into(),
         ]
     };
     let empty = write(d, "empty.osm", b"");
@@ -1183,7 +1207,7 @@ fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
         "overflow.osm",
         br#"<osm><node id="1" lat="1e400" lon="1"/></osm>"#,
     );
-    let mut cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+    vec![
         (osm_of(&empty), vec!["empty.osm", "the file is empty"]),
         (
             osm_of(&laughs),
@@ -1193,64 +1217,79 @@ fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
             osm_of(&overflow),
             vec!["overflow.osm", "1e400", "not a coordinate"],
         ),
-    ];
-    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../params/rigs/nuscenes.yaml");
+    ]
+}
+
+/// A bad image and a camera the rig lacks handed to `ipm`, writing to `out`.
+fn bad_ipm_images(d: &Path, out: &Path) -> Vec<FileRefusal> {
     let not_image = write(d, "front.jpg", b"x\n");
     let ipm = |image: &str| {
         vec![
             "ipm".to_string(),
             "--rig".into(),
-            rig.into(),
+            RIG.into(),
             "--image".into(),
             image.into(),
             "--out".into(),
-            s(&out).into(),
+            s(out).into(),
         ]
     };
-    cases.push((
-        ipm(&format!("CAM_FRONT={}", s(&not_image))),
-        vec!["CAM_FRONT", "front.jpg", "decoding Jpeg"],
-    ));
-    cases.push((
-        ipm(&format!("NOPE={}", s(&not_image))),
-        vec!["no camera \"NOPE\"", "CAM_FRONT"],
-    ));
+    vec![
+        (
+            ipm(&format!("CAM_FRONT={}", s(&not_image))),
+            vec!["CAM_FRONT", "front.jpg", "decoding Jpeg"],
+        ),
+        (
+            ipm(&format!("NOPE={}", s(&not_image))),
+            vec!["no camera \"NOPE\"", "CAM_FRONT"],
+        ),
+    ]
+}
+
+/// A config that is a rig, cut weights and weights of another network handed to `eval`.
+fn bad_eval_files(d: &Path) -> Vec<FileRefusal> {
     let eval = |extra: &[&str]| {
         let mut v = vec!["eval".to_string(), "--data".into(), "nowhere".into()];
         v.extend(extra.iter().map(|a| a.to_string()));
         v
     };
-    cases.push((
-        eval(&["--config", rig]),
-        vec!["nuscenes.yaml", "unknown field `rig`"],
-    ));
     let lite = std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../params/weights/genmapping_lite.bpk"
     ))
     .unwrap();
     let cut = write(d, "cut.bpk", &lite[..1000]);
-    cases.push((
-        eval(&["--weights", s(&cut)]),
-        vec!["cut.bpk", "Invalid header"],
-    ));
     let other = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../params/weights/baseline.bpk"
     );
-    cases.push((
-        eval(&["--weights", other]),
-        vec![
-            "baseline.bpk",
-            "does not fit the network",
-            "another --config",
-        ],
-    ));
+    vec![
+        (
+            eval(&["--config", RIG]),
+            vec!["nuscenes.yaml", "unknown field `rig`"],
+        ),
+        (
+            eval(&["--weights", s(&cut)]),
+            vec!["cut.bpk", "Invalid header"],
+        ),
+        (
+            eval(&["--weights", other]),
+            vec![
+                "baseline.bpk",
+                "does not fit the network",
+                "another --config",
+            ],
+        ),
+    ]
+}
+
+/// An empty folder handed to the dataset converters, writing to `d/data`.
+fn bad_dataset_folders(d: &Path) -> Vec<FileRefusal> {
     let empty_dir = d.join("empty");
     std::fs::create_dir(&empty_dir).unwrap();
     let e = s(&empty_dir).to_string();
     let o = s(&d.join("data")).to_string();
-    for (args, needles) in [
+    [
         (
             vec!["nuscenes", "--dataroot", &e, "--out", &o],
             vec!["v1.0-trainval is not a folder"],
@@ -1263,9 +1302,22 @@ fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
             vec!["openlane", "--images", &e, "--lane3d", &e, "--out", &o],
             vec!["no .json file"],
         ),
-    ] {
-        cases.push((args.iter().map(|a| a.to_string()).collect(), needles));
-    }
+    ]
+    .into_iter()
+    .map(|(args, needles)| (args.iter().map(|a| a.to_string()).collect(), needles))
+    .collect()
+}
+
+/// Bad content in the files the tools read: each refused, naming the file and what is wrong.
+#[test]
+fn bad_input_files_are_refused_naming_the_file_and_the_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("out.png");
+    let mut cases = bad_osm_files(d, &out);
+    cases.extend(bad_ipm_images(d, &out));
+    cases.extend(bad_eval_files(d));
+    cases.extend(bad_dataset_folders(d));
     for (args, needles) in &cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         assert_refused(&args, needles);

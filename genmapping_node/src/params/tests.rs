@@ -229,11 +229,13 @@ fn integers_are_accepted_for_doubles_but_not_the_reverse() {
     );
 }
 
-/// Every key, one bad value each (type and value problems): the error names exactly that key.
-#[test]
-fn every_bad_value_names_its_key() {
+/// A key, a bad value for it, and what the error must say.
+type BadValue = (&'static str, ParamValue, &'static str);
+
+/// Bad values of the camera list, transport, topics, frames and rig file.
+fn bad_names_and_topics() -> Vec<BadValue> {
     use ParamValue as V;
-    let cases: Vec<(&str, ParamValue, &str)> = vec![
+    vec![
         ("cameras", s("cam_front"), "expected string[]"),
         ("cameras", strs(&[]), "empty"),
         (
@@ -270,6 +272,13 @@ fn every_bad_value_names_its_key() {
         ("frames.heading", s("my map"), "whitespace"),
         ("frames.heading", s("base_link"), "must differ"),
         ("rig_file", V::Integer(0), "expected string"),
+    ]
+}
+
+/// Bad values of the grid and the IPM plane.
+fn bad_grid_and_ipm() -> Vec<BadValue> {
+    use ParamValue as V;
+    vec![
         (
             "grid.range_x",
             V::DoubleArray(vec![30.0, -30.0]),
@@ -314,6 +323,13 @@ fn every_bad_value_names_its_key() {
         ("grid.resolution", s("0.15"), "expected double"),
         ("ipm.plane_height", V::Double(f64::INFINITY), "finite"),
         ("ipm.plane_height", V::Bool(false), "expected double"),
+    ]
+}
+
+/// Bad values of the OSM prior's keys.
+fn bad_osm() -> Vec<BadValue> {
+    use ParamValue as V;
+    vec![
         ("osm.map_file", V::StringArray(vec![]), "expected string"),
         ("osm.tiles_dir", V::Integer(1), "expected string"),
         (
@@ -345,6 +361,13 @@ fn every_bad_value_names_its_key() {
         ("osm.thickness_cells", V::Integer(0), "1 to 50"),
         ("osm.thickness_cells", V::Integer(51), "1 to 50"),
         ("osm.thickness_cells", V::Integer(-5), "1 to 50"),
+    ]
+}
+
+/// Bad values of heading, sync, model, publish, limits, DDS and sim time.
+fn bad_heading_sync_and_the_rest() -> Vec<BadValue> {
+    use ParamValue as V;
+    vec![
         ("heading.min_course_distance", V::Double(0.0), "> 0"),
         ("heading.min_course_distance", V::Double(-2.0), "> 0"),
         ("heading.min_course_distance", s("2 m"), "expected double"),
@@ -371,7 +394,16 @@ fn every_bad_value_names_its_key() {
         ("dds.interfaces", strs(&["lo", "lo"]), "more than once"),
         ("dds.interfaces", s("lo"), "expected string[]"),
         ("use_sim_time", V::Integer(0), "expected bool"),
-    ];
+    ]
+}
+
+/// Every key, one bad value each (type and value problems): the error names exactly that key.
+#[test]
+fn every_bad_value_names_its_key() {
+    let mut cases = bad_names_and_topics();
+    cases.extend(bad_grid_and_ipm());
+    cases.extend(bad_osm());
+    cases.extend(bad_heading_sync_and_the_rest());
     let mut covered = std::collections::BTreeSet::new();
     for (key, value, reason) in cases {
         let e = NodeParams::from_values(&map(&[(key, value.clone())])).unwrap_err();

@@ -48,10 +48,8 @@ fn count(gt: &[u8], v: u8) -> usize {
     gt.iter().filter(|&&c| c == v).count()
 }
 
-#[test]
-fn the_fixture_converts_into_two_front_camera_frames_with_partial_ground_truth() {
-    let tmp = tempfile::tempdir().unwrap();
-    let ds = converted(tmp.path());
+/// The dataset's size, labelled classes, provenance and camera list.
+fn check_manifest(ds: &Dataset) {
     assert_eq!(ds.len(), 2);
     assert_eq!(
         ds.labelled(),
@@ -70,108 +68,137 @@ fn the_fixture_converts_into_two_front_camera_frames_with_partial_ground_truth()
     );
     let names: Vec<&str> = m.cameras.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["FRONT"]);
+}
+
+/// Frame `k`'s stamps come from its file stem, it has no pose, and its JPEG is the source's.
+fn check_stamps_and_image(ds: &Dataset, base: &Path, f: &LoadedFrame, k: usize, stem: &str) {
+    // Stems are Waymo microseconds × 100.
+    let stamp = stem.parse::<i64>().unwrap() * 10;
+    assert_eq!(f.meta.stamp_ns, Some(stamp));
+    assert_eq!(f.meta.camera_stamps_ns, Some(vec![stamp]));
+    assert_eq!(
+        (f.frame.pose.x, f.frame.pose.y, f.frame.pose.yaw),
+        (0.0, 0.0, 0.0),
+        "no pose in these files"
+    );
+    let img = &f.frame.images[0];
+    assert_eq!((img.width, img.height), (1920, 1280));
+    // The JPEG is the source's bytes.
+    let ours = fs::read(ds_dir(ds, base, k).join("images/FRONT.jpg")).unwrap();
+    let theirs = fs::read(images().join(SEGMENT).join(format!("{stem}.jpg"))).unwrap();
+    assert!(ours == theirs, "frame {k}: the JPEG was re-encoded");
+}
+
+/// Frame `k`'s front camera: its intrinsics, where it sits on the car and where it looks.
+fn check_front_camera(f: &LoadedFrame, k: usize) {
+    let cam = &f.rig.cameras[0];
+    assert_eq!(cam.model.frame_id, "front_optical_frame");
+    assert!((cam.model.fx - 2059.047).abs() < 0.01, "{}", cam.model.fx);
+    let pos = cam.position();
+    assert!(
+        (1.5..2.5).contains(&pos.z),
+        "frame {k}: camera {:.2} m above base_link",
+        pos.z
+    );
+    // Waymo: the front camera sits ~1.5 m ahead of the rear axle, on the centre line.
+    assert!((1.0..2.0).contains(&pos.x) && pos.y.abs() < 0.2, "{pos:?}");
+    let r = cam.base_link_from_camera.rotation;
+    let forward = r * Vector3::z();
+    let right = r * Vector3::x();
+    let down = r * Vector3::y();
+    assert!(
+        forward.x > 0.99,
+        "frame {k}: optical z is {forward:?} in base_link"
+    );
+    assert!(forward.z.abs() < 0.05, "small pitch: {forward:?}");
+    assert!(right.y < -0.99, "optical x is the car's right: {right:?}");
+    assert!(down.z < -0.99, "optical y is down: {down:?}");
+}
+
+/// Frame `k`'s ground truth: unlabelled behind the car and outside the view, and enough
+/// divider, boundary and background cells in front, with no crossings.
+fn check_ground_truth_cells(f: &LoadedFrame, grid: &BevGrid, k: usize) {
+    let gt = &f.frame.gt;
+    assert_eq!(gt.len(), grid.len());
+    for row in 0..grid.rows {
+        for col in 0..grid.cols {
+            let (x, _) = grid.cell_center(row, col);
+            if x < 3.0 {
+                assert_eq!(
+                    gt[row * grid.cols + col],
+                    GT_UNLABELLED,
+                    "({x}) behind or under the car"
+                );
+            }
+        }
+    }
+    // Outside the camera's field of view (far left at 5 m ahead) nothing is labelled.
+    assert_eq!(gt_at(gt, grid, 5.0, 14.0), GT_UNLABELLED);
+    let divider = count(gt, 1);
+    let boundary = count(gt, 3);
+    let background = count(gt, 0);
+    assert!(divider > 300, "frame {k}: {divider} divider cells");
+    assert!(boundary > 100, "frame {k}: {boundary} boundary cells");
+    assert!(
+        background > 5000,
+        "frame {k}: {background} background cells"
+    );
+    assert_eq!(count(gt, 2), 0, "no crossing labels");
+    assert!(
+        count(gt, GT_UNLABELLED) > grid.len() / 2,
+        "the front camera sees less than half the grid"
+    );
+}
+
+/// The ground-truth class of the cell holding `(x, y)`.
+fn gt_at(gt: &[u8], grid: &BevGrid, x: f64, y: f64) -> u8 {
+    let (r, c) = grid.cell_of(x, y).unwrap();
+    gt[r * grid.cols + c]
+}
+
+/// Frame `k`'s elements: the ego lane's right-hand line where the annotation has it, drawn
+/// into the grid, nothing behind 3 m and no crossings.
+fn check_elements(f: &LoadedFrame, grid: &BevGrid, k: usize) {
+    // The right-hand lane line of the ego lane, ~1.8 m right of the car at 20 m (the
+    // annotation): a divider cell there, none 1 m further right.
+    let ahead: Vec<_> = f
+        .frame
+        .elements
+        .iter()
+        .filter(|e| e.class == ElementClass::Divider)
+        .flat_map(|e| e.points.iter())
+        .filter(|p| (19.0..21.0).contains(&p[0]) && (-2.5..-1.0).contains(&p[1]))
+        .collect();
+    assert!(!ahead.is_empty(), "frame {k}: no divider near (20, −1.8)");
+    let y = ahead[0][1];
+    assert_eq!(gt_at(&f.frame.gt, grid, ahead[0][0], y), 1);
+    assert!(
+        f.frame
+            .elements
+            .iter()
+            .all(|e| e.points.iter().all(|p| p[0] > 3.0))
+    );
+    assert!(
+        f.frame
+            .elements
+            .iter()
+            .all(|e| e.class != ElementClass::PedCrossing),
+        "OpenLane has no crossings"
+    );
+}
+
+#[test]
+fn the_fixture_converts_into_two_front_camera_frames_with_partial_ground_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = converted(tmp.path());
+    check_manifest(&ds);
     let grid = ds.grid().unwrap();
     for (k, stem) in STEMS.iter().enumerate() {
         let f = ds.load(k).unwrap();
-        // Stems are Waymo microseconds × 100.
-        let stamp = stem.parse::<i64>().unwrap() * 10;
-        assert_eq!(f.meta.stamp_ns, Some(stamp));
-        assert_eq!(f.meta.camera_stamps_ns, Some(vec![stamp]));
-        assert_eq!(
-            (f.frame.pose.x, f.frame.pose.y, f.frame.pose.yaw),
-            (0.0, 0.0, 0.0),
-            "no pose in these files"
-        );
-        let img = &f.frame.images[0];
-        assert_eq!((img.width, img.height), (1920, 1280));
-        // The JPEG is the source's bytes.
-        let ours = fs::read(ds_dir(&ds, tmp.path(), k).join("images/FRONT.jpg")).unwrap();
-        let theirs = fs::read(images().join(SEGMENT).join(format!("{stem}.jpg"))).unwrap();
-        assert!(ours == theirs, "frame {k}: the JPEG was re-encoded");
-
-        let cam = &f.rig.cameras[0];
-        assert_eq!(cam.model.frame_id, "front_optical_frame");
-        assert!((cam.model.fx - 2059.047).abs() < 0.01, "{}", cam.model.fx);
-        let pos = cam.position();
-        assert!(
-            (1.5..2.5).contains(&pos.z),
-            "frame {k}: camera {:.2} m above base_link",
-            pos.z
-        );
-        // Waymo: the front camera sits ~1.5 m ahead of the rear axle, on the centre line.
-        assert!((1.0..2.0).contains(&pos.x) && pos.y.abs() < 0.2, "{pos:?}");
-        let r = cam.base_link_from_camera.rotation;
-        let forward = r * Vector3::z();
-        let right = r * Vector3::x();
-        let down = r * Vector3::y();
-        assert!(
-            forward.x > 0.99,
-            "frame {k}: optical z is {forward:?} in base_link"
-        );
-        assert!(forward.z.abs() < 0.05, "small pitch: {forward:?}");
-        assert!(right.y < -0.99, "optical x is the car's right: {right:?}");
-        assert!(down.z < -0.99, "optical y is down: {down:?}");
-
-        let gt = &f.frame.gt;
-        assert_eq!(gt.len(), grid.len());
-        let cell = |x: f64, y: f64| {
-            let (r, c) = grid.cell_of(x, y).unwrap();
-            gt[r * grid.cols + c]
-        };
-        for row in 0..grid.rows {
-            for col in 0..grid.cols {
-                let (x, _) = grid.cell_center(row, col);
-                if x < 3.0 {
-                    assert_eq!(
-                        gt[row * grid.cols + col],
-                        GT_UNLABELLED,
-                        "({x}) behind or under the car"
-                    );
-                }
-            }
-        }
-        // Outside the camera's field of view (far left at 5 m ahead) nothing is labelled.
-        assert_eq!(cell(5.0, 14.0), GT_UNLABELLED);
-        let divider = count(gt, 1);
-        let boundary = count(gt, 3);
-        let background = count(gt, 0);
-        assert!(divider > 300, "frame {k}: {divider} divider cells");
-        assert!(boundary > 100, "frame {k}: {boundary} boundary cells");
-        assert!(
-            background > 5000,
-            "frame {k}: {background} background cells"
-        );
-        assert_eq!(count(gt, 2), 0, "no crossing labels");
-        assert!(
-            count(gt, GT_UNLABELLED) > grid.len() / 2,
-            "the front camera sees less than half the grid"
-        );
-        // The right-hand lane line of the ego lane, ~1.8 m right of the car at 20 m (the
-        // annotation): a divider cell there, none 1 m further right.
-        let ahead: Vec<_> = f
-            .frame
-            .elements
-            .iter()
-            .filter(|e| e.class == ElementClass::Divider)
-            .flat_map(|e| e.points.iter())
-            .filter(|p| (19.0..21.0).contains(&p[0]) && (-2.5..-1.0).contains(&p[1]))
-            .collect();
-        assert!(!ahead.is_empty(), "frame {k}: no divider near (20, −1.8)");
-        let y = ahead[0][1];
-        assert_eq!(cell(ahead[0][0], y), 1);
-        assert!(
-            f.frame
-                .elements
-                .iter()
-                .all(|e| e.points.iter().all(|p| p[0] > 3.0))
-        );
-        assert!(
-            f.frame
-                .elements
-                .iter()
-                .all(|e| e.class != ElementClass::PedCrossing),
-            "OpenLane has no crossings"
-        );
+        check_stamps_and_image(&ds, tmp.path(), &f, k, stem);
+        check_front_camera(&f, k);
+        check_ground_truth_cells(&f, &grid, k);
+        check_elements(&f, &grid, k);
     }
 }
 

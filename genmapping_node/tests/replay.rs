@@ -69,12 +69,8 @@ fn untrained_weights(dir: &Path) -> PathBuf {
     path
 }
 
-#[test]
-fn replay_writes_the_pipelines_maps_and_scores_them() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (data, bag) = drive(tmp.path());
-    let weights = untrained_weights(tmp.path());
-    let (out_bag, png) = (tmp.path().join("map_bag"), tmp.path().join("png"));
+/// Replays `bag` with `weights` into `out_bag` and `png`; returns its standard output.
+fn replay(bag: &Path, weights: &Path, out_bag: &Path, png: &Path) -> String {
     let out = genmapping(&[
         os("replay"),
         bag.as_os_str(),
@@ -94,9 +90,12 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
         "replay: {stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    stdout
+}
 
-    // One message per frame on every output topic; the inputs' TF carried over.
-    let written = Bag::open(&out_bag).expect("the output bag opens");
+/// One message per frame on every output topic, the input's TF carried over, one render per
+/// frame.
+fn check_topics_and_renders(written: &Bag, input_bag: &Path, png: &Path) {
     let count = |t: &str| written.topic(t).map_or(0, |i| i.message_count);
     for t in [
         "/genmapping_node/map/divider",
@@ -109,19 +108,19 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
     ] {
         assert_eq!(count(t), FRAMES as u64, "{t}");
     }
-    let input = Bag::open(&bag).unwrap();
+    let input = Bag::open(input_bag).unwrap();
     for t in ["/tf", "/tf_static"] {
         assert_eq!(count(t), input.topic(t).unwrap().message_count, "{t}");
     }
-    let pngs = std::fs::read_dir(&png).unwrap().count();
+    let pngs = std::fs::read_dir(png).unwrap().count();
     assert_eq!(pngs, FRAMES, "one render per frame");
+}
 
-    // The same frames offline, from the dataset's own calibration, without the prior (the
-    // replay had no --osm either).
-    let ds = Dataset::open(&data).unwrap();
+/// The pipeline on the dataset's frames, from its own calibration, without the prior.
+fn offline_pipeline(ds: &Dataset, weights: &Path) -> Pipeline {
     let mut params = NodeParams::default();
-    params.model.weights = Some(weights.clone());
-    let mut pipeline = Pipeline::load(
+    params.model.weights = Some(weights.to_path_buf());
+    Pipeline::load(
         &params.model,
         ds.grid().unwrap(),
         0.0,
@@ -130,7 +129,16 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
             vectorize: VectorizeConfig::default(),
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// The bag's divider grids are the offline pipeline's, to a percent point on a percent of the
+/// cells; returns the offline mIoU against the dataset's ground truth.
+fn check_grids_match_offline(written: &Bag, data: &Path, weights: &Path) -> f64 {
+    // The same frames offline, from the dataset's own calibration, without the prior (the
+    // replay had no --osm either).
+    let ds = Dataset::open(data).unwrap();
+    let mut pipeline = offline_pipeline(&ds, weights);
     let grids: Vec<OccupancyGrid> = written
         .typed::<OccupancyGrid>("/genmapping_node/map/divider")
         .unwrap()
@@ -171,14 +179,11 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
             "frame {k}: {moved} cells differ, by up to {worst}"
         );
     }
-    let miou = iou.report().miou;
-    assert!(
-        stdout.contains(&format!("ground truth ({FRAMES} frames): mIoU {miou:.3}")),
-        "the replay scores the bag's ground truth as the offline pipeline does (mIoU {miou:.3}):\n{stdout}"
-    );
-    assert!(stdout.contains("latency per frame: median"), "{stdout}");
+    iou.report().miou
+}
 
-    // Markers: one LINE_STRIP per element, ids kept within each frame unique per namespace.
+/// Markers: one LINE_STRIP per element, ids kept within each frame unique per namespace.
+fn check_marker_ids_unique(written: &Bag) {
     for m in written
         .typed::<MarkerArray>("/genmapping_node/map/markers")
         .unwrap()
@@ -194,6 +199,25 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
         ids.dedup();
         assert_eq!(ids.len(), n, "marker ids repeat within a frame");
     }
+}
+
+#[test]
+fn replay_writes_the_pipelines_maps_and_scores_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, bag) = drive(tmp.path());
+    let weights = untrained_weights(tmp.path());
+    let (out_bag, png) = (tmp.path().join("map_bag"), tmp.path().join("png"));
+    let stdout = replay(&bag, &weights, &out_bag, &png);
+
+    let written = Bag::open(&out_bag).expect("the output bag opens");
+    check_topics_and_renders(&written, &bag, &png);
+    let miou = check_grids_match_offline(&written, &data, &weights);
+    assert!(
+        stdout.contains(&format!("ground truth ({FRAMES} frames): mIoU {miou:.3}")),
+        "the replay scores the bag's ground truth as the offline pipeline does (mIoU {miou:.3}):\n{stdout}"
+    );
+    assert!(stdout.contains("latency per frame: median"), "{stdout}");
+    check_marker_ids_unique(&written);
 }
 
 #[test]

@@ -253,6 +253,54 @@ pub fn train(
     mut on_step: impl FnMut(&StepInfo),
     mut on_epoch: impl FnMut(&EpochRow),
 ) -> Result<TrainReport, TrainError> {
+    check_options(opts)?;
+    let cfg = NetworkConfig::named(&opts.config)?;
+    let split = Split::open(opts)?;
+    let steps_per_epoch = {
+        let full = split.train_frames.len().div_ceil(opts.batch);
+        opts.steps_per_epoch.map_or(full, |s| s.min(full).max(1))
+    };
+    let total_steps = steps_per_epoch * opts.epochs;
+    let run = Run {
+        opts,
+        cfg,
+        split,
+        steps_per_epoch,
+        total_steps,
+        device: Device::default().autodiff(),
+        plain: Device::default(),
+    };
+    let (mut net, mut optim, mut state) = run.start()?;
+
+    let csv_path = sidecar(&opts.out, ".csv");
+    let last_epoch = opts.stop_after.map_or(opts.epochs, |e| e.min(opts.epochs));
+    for epoch in state.epoch + 1..=last_epoch {
+        let t0 = Instant::now();
+        let (trained, sums) = run.train_epoch(epoch, net, &mut optim, &mut state, &mut on_step)?;
+        net = trained;
+        let report = validate(
+            &run.cfg,
+            &net.valid(),
+            &run.split.val_sources,
+            &run.split.val_refs,
+            &run.plain,
+        )?;
+        let row = sums.row(epoch, &report, t0.elapsed().as_secs_f64());
+        state.epoch = epoch;
+        state.log.push(row.clone());
+        write_checkpoint(&net, &optim, &state, &opts.out)?;
+        write_csv(&state.log, &csv_path)?;
+        on_epoch(&row);
+    }
+    Ok(TrainReport {
+        log: state.log,
+        validated_on_training_frames: run.split.on_train,
+        split: (run.split.train_frames.len(), run.split.val_refs.len()),
+    })
+}
+
+/// Refuses options that cannot make a run, before any dataset is opened.
+fn check_options(opts: &TrainOptions) -> Result<(), TrainError> {
     if opts.data.is_empty() {
         return Err(TrainError::Options("no --data given".into()));
     }
@@ -267,101 +315,183 @@ pub fn train(
             opts.out.display()
         )));
     }
-    let cfg = NetworkConfig::named(&opts.config)?;
-    let sources: Vec<Source> = opts
-        .data
-        .iter()
-        .map(|d| Source::open(d, opts.no_osm))
-        .collect::<Result<_, _>>()?;
-    let val_sources: Vec<Source> = opts
-        .val_data
-        .iter()
-        .map(|d| Source::open(d, opts.no_osm))
-        .collect::<Result<_, _>>()?;
-    check_same_rig(&sources)?;
-    let all = frames_of(&sources);
-    if all.is_empty() {
-        return Err(TrainError::Options("the datasets hold no frames".into()));
-    }
-    let (train_frames, val_frames, on_train) = if !val_sources.is_empty() {
-        (all.clone(), Vec::new(), false)
-    } else if all.len() <= 4 {
-        tracing::warn!(
-            frames = all.len(),
-            "too few frames to hold any out: validation uses the training frames"
-        );
-        (all.clone(), all.clone(), true)
-    } else {
-        let (val, train): (Vec<_>, Vec<_>) = all.iter().partition(|f| f.frame % 10 == 9);
-        let val = if val.is_empty() { vec![all[0]] } else { val };
-        (train, val, false)
-    };
-    let val_refs: Vec<FrameRef> = if val_sources.is_empty() {
-        val_frames
-    } else {
-        frames_of(&val_sources)
-    };
-    let sources = Arc::new(sources);
-    let val_sources = if val_sources.is_empty() {
-        sources.clone()
-    } else {
-        Arc::new(val_sources)
-    };
+    Ok(())
+}
 
-    let steps_per_epoch = {
-        let full = train_frames.len().div_ceil(opts.batch);
-        opts.steps_per_epoch.map_or(full, |s| s.min(full).max(1))
-    };
-    let total_steps = steps_per_epoch * opts.epochs;
-    let device = Device::default().autodiff();
-    let plain = Device::default();
+/// The opened datasets and which of their frames train and which validate.
+struct Split {
+    /// Training sources.
+    sources: Arc<Vec<Source>>,
+    /// Validation sources (the training ones when no `val_data` is given).
+    val_sources: Arc<Vec<Source>>,
+    /// Frames trained on.
+    train_frames: Vec<FrameRef>,
+    /// Frames validated on, in `val_sources`.
+    val_refs: Vec<FrameRef>,
+    /// Whether validation runs on the training frames.
+    on_train: bool,
+}
 
-    // Fresh or resumed. Seeding first makes the initial weights (and dropout) a function of
-    // `--seed`, so a run can be repeated.
-    device.seed(opts.seed);
-    let mut net = GenMapping::new(&cfg, &device);
-    let mut optim = AdamWConfig::new()
-        .with_weight_decay(opts.weight_decay)
-        .init();
-    let mut state = TrainState {
-        epoch: 0,
-        step: 0,
-        total_steps,
-        config: opts.config.clone(),
-        seed: opts.seed,
-        data: opts.data.clone(),
-        log: Vec::new(),
-    };
-    if let Some(init) = &opts.init {
-        if opts.resume.is_some() {
-            return Err(TrainError::Options(
-                "--init and --resume exclude each other (a resumed run has its weights)".into(),
-            ));
+impl Split {
+    /// Opens the training and validation datasets and splits their frames.
+    fn open(opts: &TrainOptions) -> Result<Self, TrainError> {
+        let sources: Vec<Source> = opts
+            .data
+            .iter()
+            .map(|d| Source::open(d, opts.no_osm))
+            .collect::<Result<_, _>>()?;
+        let val_sources: Vec<Source> = opts
+            .val_data
+            .iter()
+            .map(|d| Source::open(d, opts.no_osm))
+            .collect::<Result<_, _>>()?;
+        check_same_rig(&sources)?;
+        let all = frames_of(&sources);
+        if all.is_empty() {
+            return Err(TrainError::Options("the datasets hold no frames".into()));
         }
-        net = load_weights_file(net, init)?;
-        tracing::info!("starting from the weights in {}", init.display());
+        let (train_frames, val_frames, on_train) = if !val_sources.is_empty() {
+            (all.clone(), Vec::new(), false)
+        } else if all.len() <= 4 {
+            tracing::warn!(
+                frames = all.len(),
+                "too few frames to hold any out: validation uses the training frames"
+            );
+            (all.clone(), all.clone(), true)
+        } else {
+            let (val, train): (Vec<_>, Vec<_>) = all.iter().partition(|f| f.frame % 10 == 9);
+            let val = if val.is_empty() { vec![all[0]] } else { val };
+            (train, val, false)
+        };
+        let val_refs: Vec<FrameRef> = if val_sources.is_empty() {
+            val_frames
+        } else {
+            frames_of(&val_sources)
+        };
+        let sources = Arc::new(sources);
+        let val_sources = if val_sources.is_empty() {
+            sources.clone()
+        } else {
+            Arc::new(val_sources)
+        };
+        Ok(Self {
+            sources,
+            val_sources,
+            train_frames,
+            val_refs,
+            on_train,
+        })
     }
-    if let Some(ckpt) = &opts.resume {
+}
+
+/// What every epoch of a run shares.
+struct Run<'a> {
+    /// The caller's options.
+    opts: &'a TrainOptions,
+    /// Network configuration.
+    cfg: NetworkConfig,
+    /// Datasets and frames.
+    split: Split,
+    /// Optimizer steps per epoch.
+    steps_per_epoch: usize,
+    /// Steps of the whole schedule.
+    total_steps: usize,
+    /// Device that records gradients.
+    device: Device,
+    /// Device for validation.
+    plain: Device,
+}
+
+/// Loss sums of an epoch's steps, and the learning rate of its last one.
+struct EpochSums {
+    /// Sums of total, BEV, perspective and CVML loss.
+    sums: [f64; 4],
+    /// Steps taken.
+    steps: usize,
+    /// Learning rate at the last step.
+    lr: f64,
+}
+
+impl EpochSums {
+    /// The epoch's log row: mean losses and the validation scores.
+    fn row(&self, epoch: usize, report: &IouReport, seconds: f64) -> EpochRow {
+        let mean = |s: f64| s / self.steps.max(1) as f64;
+        EpochRow {
+            epoch,
+            loss: mean(self.sums[0]),
+            loss_bev: mean(self.sums[1]),
+            loss_pv: mean(self.sums[2]),
+            loss_cvml: mean(self.sums[3]),
+            lr: self.lr,
+            val_miou: report.miou,
+            val_iou: report.iou,
+            seconds,
+        }
+    }
+}
+
+impl Run<'_> {
+    /// The network, optimizer and state to start from: fresh, from `init` or resumed.
+    fn start(&self) -> Result<(GenMapping, ModuleOptimizer, TrainState), TrainError> {
+        let opts = self.opts;
+        // Seeding first makes the initial weights (and dropout) a function of `--seed`, so a
+        // run can be repeated.
+        self.device.seed(opts.seed);
+        let mut net = GenMapping::new(&self.cfg, &self.device);
+        let optim = AdamWConfig::new()
+            .with_weight_decay(opts.weight_decay)
+            .init();
+        let state = TrainState {
+            epoch: 0,
+            step: 0,
+            total_steps: self.total_steps,
+            config: opts.config.clone(),
+            seed: opts.seed,
+            data: opts.data.clone(),
+            log: Vec::new(),
+        };
+        if let Some(init) = &opts.init {
+            if opts.resume.is_some() {
+                return Err(TrainError::Options(
+                    "--init and --resume exclude each other (a resumed run has its weights)".into(),
+                ));
+            }
+            net = load_weights_file(net, init)?;
+            tracing::info!("starting from the weights in {}", init.display());
+        }
+        match &opts.resume {
+            Some(ckpt) => self.resume(ckpt, net, optim),
+            None => Ok((net, optim, state)),
+        }
+    }
+
+    /// Loads the weights, optimizer and state of checkpoint `ckpt`.
+    fn resume(
+        &self,
+        ckpt: &Path,
+        net: GenMapping,
+        optim: ModuleOptimizer,
+    ) -> Result<(GenMapping, ModuleOptimizer, TrainState), TrainError> {
         let state_path = sidecar(ckpt, ".state.json");
         let text =
             std::fs::read_to_string(&state_path).map_err(|e| io_err(&state_path)(e.to_string()))?;
         let prev: TrainState =
             serde_json::from_str(&text).map_err(|e| io_err(&state_path)(e.to_string()))?;
-        if prev.config != opts.config {
+        if prev.config != self.opts.config {
             return Err(TrainError::Options(format!(
                 "checkpoint {} is of config {}, not {}",
                 ckpt.display(),
                 prev.config,
-                opts.config
+                self.opts.config
             )));
         }
-        net = load_weights_file(net, ckpt)?;
+        let net = load_weights_file(net, ckpt)?;
         let optim_path = sidecar(ckpt, ".optim.bpk");
-        optim = optim
+        let optim = optim
             .load(&optim_path)
             .map_err(|e| io_err(&optim_path)(format!("{e:?}")))?;
-        state = TrainState {
-            total_steps,
+        let state = TrainState {
+            total_steps: self.total_steps,
             ..prev
         };
         tracing::info!(
@@ -370,20 +500,27 @@ pub fn train(
             "resumed from {}",
             ckpt.display()
         );
+        Ok((net, optim, state))
     }
 
-    let csv_path = sidecar(&opts.out, ".csv");
-    let last_epoch = opts.stop_after.map_or(opts.epochs, |e| e.min(opts.epochs));
-    for epoch in state.epoch + 1..=last_epoch {
-        let t0 = Instant::now();
-        let mut order = train_frames.clone();
+    /// Trains one epoch over a fresh shuffle of the training frames.
+    fn train_epoch(
+        &self,
+        epoch: usize,
+        mut net: GenMapping,
+        optim: &mut ModuleOptimizer,
+        state: &mut TrainState,
+        on_step: &mut impl FnMut(&StepInfo),
+    ) -> Result<(GenMapping, EpochSums), TrainError> {
+        let opts = self.opts;
+        let mut order = self.split.train_frames.clone();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(
             opts.seed ^ (epoch as u64) << 32,
         ));
-        order.truncate(steps_per_epoch * opts.batch);
+        order.truncate(self.steps_per_epoch * opts.batch);
         let loader = Loader::start(
-            cfg.clone(),
-            sources.clone(),
+            self.cfg.clone(),
+            self.split.sources.clone(),
             order,
             AugmentPolicy {
                 bida: opts.augment,
@@ -393,10 +530,12 @@ pub fn train(
             opts.seed.wrapping_add(epoch as u64 * 7919),
             opts.loader_threads,
         );
-        let mut sums = [0.0f64; 4];
-        let mut steps = 0usize;
-        let mut lr = opts.lr;
-        'steps: for _ in 0..steps_per_epoch {
+        let mut sums = EpochSums {
+            sums: [0.0; 4],
+            steps: 0,
+            lr: opts.lr,
+        };
+        'steps: for _ in 0..self.steps_per_epoch {
             let mut batch = Vec::with_capacity(opts.batch);
             for _ in 0..opts.batch {
                 match loader.next_sample() {
@@ -407,19 +546,20 @@ pub fn train(
             if batch.is_empty() {
                 break 'steps;
             }
-            lr = cosine_lr(opts.lr, opts.min_lr, state.step, total_steps);
+            let lr = cosine_lr(opts.lr, opts.min_lr, state.step, self.total_steps);
+            sums.lr = lr;
             let parts;
             state.step += 1;
             (net, parts) =
-                train_step(net, &mut optim, &batch, lr, &opts.loss, &device, state.step)?;
-            steps += 1;
-            for (s, p) in sums.iter_mut().zip(parts) {
+                train_step(net, optim, &batch, lr, &opts.loss, &self.device, state.step)?;
+            sums.steps += 1;
+            for (s, p) in sums.sums.iter_mut().zip(parts) {
                 *s += f64::from(p);
             }
             on_step(&StepInfo {
                 epoch,
                 step: state.step,
-                total_steps,
+                total_steps: self.total_steps,
                 loss: parts[0],
                 loss_bev: parts[1],
                 loss_pv: parts[2],
@@ -428,30 +568,8 @@ pub fn train(
             });
         }
         drop(loader);
-        let report = validate(&cfg, &net.valid(), &val_sources, &val_refs, &plain)?;
-        let mean = |s: f64| s / steps.max(1) as f64;
-        let row = EpochRow {
-            epoch,
-            loss: mean(sums[0]),
-            loss_bev: mean(sums[1]),
-            loss_pv: mean(sums[2]),
-            loss_cvml: mean(sums[3]),
-            lr,
-            val_miou: report.miou,
-            val_iou: report.iou,
-            seconds: t0.elapsed().as_secs_f64(),
-        };
-        state.epoch = epoch;
-        state.log.push(row.clone());
-        write_checkpoint(&net, &optim, &state, &opts.out)?;
-        write_csv(&state.log, &csv_path)?;
-        on_epoch(&row);
+        Ok((net, sums))
     }
-    Ok(TrainReport {
-        log: state.log,
-        validated_on_training_frames: on_train,
-        split: (train_frames.len(), val_refs.len()),
-    })
 }
 
 /// One optimisation step on `batch`: forward, the three losses, backward, AdamW at `lr`.

@@ -896,28 +896,23 @@ impl Reader<'_> {
     }
 }
 
-impl NodeParams {
-    /// Builds the typed config from flat parameters; keys not given keep their default.
-    ///
-    /// Every problem is reported, each naming its key: unknown keys (except `use_sim_time`,
-    /// `start_type_description_service` and `qos_overrides.*`, which ROS tools set), wrong types
-    /// (an integer is accepted where a double is expected, not the reverse), and bad values.
-    pub fn from_values(values: &BTreeMap<String, ParamValue>) -> Result<Self, ConfigError> {
-        let d = Self::default();
-        let mut r = Reader {
-            values,
-            errors: Vec::new(),
-        };
-        for key in values.keys() {
+/// One reader per section of the config, each reporting its problems into `errors`.
+impl Reader<'_> {
+    /// Reports every key that is neither in the table nor set by ROS tools.
+    fn unknown_keys(&mut self) {
+        for key in self.values.keys() {
             if !TABLE.iter().any(|(name, ..)| name == key) && !is_ignored_key(key) {
-                r.errors.push(ParamError::Unknown {
+                self.errors.push(ParamError::Unknown {
                     key: key.clone(),
                     suggestion: suggest(key),
                 });
             }
         }
+    }
 
-        let cameras = r.names("cameras", &d.cameras, false);
+    /// The camera names, each usable as a relative topic name.
+    fn cameras(&mut self, d: &NodeParams) -> Vec<String> {
+        let cameras = self.names("cameras", &d.cameras, false);
         for camera in &cameras {
             // A camera name becomes part of topic names, so it must be a relative name itself.
             let bad = if camera.starts_with(['/', '~']) {
@@ -928,7 +923,7 @@ impl NodeParams {
                     .map(|e| e.problem.to_string())
             };
             if let Some(reason) = bad {
-                r.invalid(
+                self.invalid(
                     "cameras",
                     ParamValue::StringArray(cameras.clone()),
                     format!("camera {camera:?}: {reason}"),
@@ -937,9 +932,14 @@ impl NodeParams {
             }
         }
 
-        let image_transport = match r.string("image_transport") {
+        cameras
+    }
+
+    /// The image transport (raw or compressed).
+    fn image_transport(&mut self, d: &NodeParams) -> ImageTransport {
+        match self.string("image_transport") {
             Some(s) => ImageTransport::parse(&s).unwrap_or_else(|| {
-                r.invalid(
+                self.invalid(
                     "image_transport",
                     ParamValue::String(s),
                     "unknown transport; expected raw or compressed",
@@ -947,55 +947,73 @@ impl NodeParams {
                 d.image_transport
             }),
             None => d.image_transport,
-        };
+        }
+    }
+
+    /// The topic names; the image pattern gets the transport's suffix.
+    fn topics(
+        &mut self,
+        d: &NodeParams,
+        cameras: &[String],
+        image_transport: ImageTransport,
+    ) -> TopicParams {
         let suffix = match image_transport {
             ImageTransport::Raw => "",
             ImageTransport::Compressed => "/compressed",
         };
-        let topics = TopicParams {
-            image: r.pattern("topics.image", &d.topics.image, &cameras, suffix),
-            camera_info: r.pattern("topics.camera_info", &d.topics.camera_info, &cameras, ""),
-            gps: match r.string("topics.gps") {
-                Some(gps) => {
-                    let problem = if gps.contains(CAMERA_PLACEHOLDER) {
-                        Some(format!("{CAMERA_PLACEHOLDER} is not substituted here"))
-                    } else {
-                        validate_topic_name(&gps)
-                            .err()
-                            .map(|e| e.problem.to_string())
-                    };
-                    match problem {
-                        Some(p) => {
-                            r.invalid("topics.gps", ParamValue::String(gps), p);
-                            d.topics.gps.clone()
-                        }
-                        None => gps,
-                    }
-                }
-                None => d.topics.gps.clone(),
-            },
-        };
+        TopicParams {
+            image: self.pattern("topics.image", &d.topics.image, cameras, suffix),
+            camera_info: self.pattern("topics.camera_info", &d.topics.camera_info, cameras, ""),
+            gps: self.gps_topic(d),
+        }
+    }
 
-        let base_link = r.frame("frames.base_link", &d.frames.base_link);
-        let mut heading = r.frame("frames.heading", &d.frames.heading);
+    /// The GPS topic, which takes no camera placeholder.
+    fn gps_topic(&mut self, d: &NodeParams) -> String {
+        match self.string("topics.gps") {
+            Some(gps) => {
+                let problem = if gps.contains(CAMERA_PLACEHOLDER) {
+                    Some(format!("{CAMERA_PLACEHOLDER} is not substituted here"))
+                } else {
+                    validate_topic_name(&gps)
+                        .err()
+                        .map(|e| e.problem.to_string())
+                };
+                match problem {
+                    Some(p) => {
+                        self.invalid("topics.gps", ParamValue::String(gps), p);
+                        d.topics.gps.clone()
+                    }
+                    None => gps,
+                }
+            }
+            None => d.topics.gps.clone(),
+        }
+    }
+
+    /// The frame names; the heading frame must differ from base_link.
+    fn frames(&mut self, d: &NodeParams) -> FrameParams {
+        let base_link = self.frame("frames.base_link", &d.frames.base_link);
+        let mut heading = self.frame("frames.heading", &d.frames.heading);
         if heading == base_link {
-            r.invalid(
+            self.invalid(
                 "frames.heading",
                 ParamValue::String(heading),
                 "must differ from frames.base_link (the heading is base_link's yaw in it)",
             );
             heading = d.frames.heading.clone();
         }
-        let frames = FrameParams { base_link, heading };
+        FrameParams { base_link, heading }
+    }
 
-        let rig_file = r.path("rig_file", &d.rig_file);
-
-        let range_x = r.range("grid.range_x");
-        let range_y = r.range("grid.range_y");
-        let resolution = r.double("grid.resolution");
+    /// The BEV grid: ranges, resolution, and a size the network can take.
+    fn grid(&mut self, d: &NodeParams) -> GridParams {
+        let range_x = self.range("grid.range_x");
+        let range_y = self.range("grid.range_y");
+        let resolution = self.double("grid.resolution");
         let res_ok = resolution.is_none_or(|x| x.is_finite() && x > 0.0);
         if let (Some(x), false) = (resolution, res_ok) {
-            r.invalid(
+            self.invalid(
                 "grid.resolution",
                 ParamValue::Double(x),
                 "must be a finite number > 0",
@@ -1013,7 +1031,7 @@ impl NodeParams {
             } else {
                 ("grid.range_y", grid.range_y)
             };
-            r.invalid(
+            self.invalid(
                 key,
                 ParamValue::DoubleArray(range.to_vec()),
                 format!(
@@ -1023,6 +1041,139 @@ impl NodeParams {
             );
         }
 
+        grid
+    }
+
+    /// The OSM source, cache and rasterisation settings.
+    fn osm(&mut self, d: &NodeParams) -> OsmParams {
+        let allow_http = self.bool("osm.allow_http").unwrap_or(d.osm.allow_http);
+        let overpass_url = match self.string("osm.overpass_url") {
+            Some(u) if u.is_empty() => None,
+            Some(u) => match crate::osm::overpass::check_url(&u, allow_http) {
+                Ok(()) => Some(u),
+                Err(reason) => {
+                    self.invalid("osm.overpass_url", ParamValue::String(u), reason);
+                    d.osm.overpass_url.clone()
+                }
+            },
+            None => d.osm.overpass_url.clone(),
+        };
+        OsmParams {
+            map_file: self.path("osm.map_file", &d.osm.map_file),
+            tiles_dir: self.path("osm.tiles_dir", &d.osm.tiles_dir),
+            overpass_url,
+            allow_http,
+            cache_dir: self.path("osm.cache_dir", &d.osm.cache_dir),
+            zoom: match self.int("osm.zoom") {
+                Some(z) if OSM_ZOOMS.contains(&z) => z as u8,
+                Some(z) => {
+                    self.invalid(
+                        "osm.zoom",
+                        ParamValue::Integer(z),
+                        format!("must be {} to {}", OSM_ZOOMS.start(), OSM_ZOOMS.end()),
+                    );
+                    d.osm.zoom
+                }
+                None => d.osm.zoom,
+            },
+            timeout: self.checked_double(
+                "osm.timeout",
+                d.osm.timeout,
+                |x| x > 0.0 && x <= MAX_OSM_TIMEOUT_S,
+                "must be finite, > 0 and at most 600 s",
+            ),
+            prefetch_ahead: self.checked_double(
+                "osm.prefetch_ahead",
+                d.osm.prefetch_ahead,
+                |x| (0.0..=MAX_PREFETCH_AHEAD_M).contains(&x),
+                "must be finite, >= 0 and at most 5000 m",
+            ),
+            highways: self.names("osm.highways", &d.osm.highways, false),
+            thickness_cells: match self.int("osm.thickness_cells") {
+                Some(t) if (1..=MAX_THICKNESS_CELLS).contains(&t) => t as u32,
+                Some(t) => {
+                    self.invalid(
+                        "osm.thickness_cells",
+                        ParamValue::Integer(t),
+                        format!("must be 1 to {MAX_THICKNESS_CELLS} cells"),
+                    );
+                    d.osm.thickness_cells
+                }
+                None => d.osm.thickness_cells,
+            },
+        }
+    }
+
+    /// The network configuration name (lite or paper).
+    fn model_config(&mut self, d: &NodeParams) -> ModelConfig {
+        match self.string("model.config") {
+            Some(s) => ModelConfig::parse(&s).unwrap_or_else(|| {
+                self.invalid(
+                    "model.config",
+                    ParamValue::String(s),
+                    "unknown config; expected lite or paper",
+                );
+                d.model.config
+            }),
+            None => d.model.config,
+        }
+    }
+
+    /// The input limits.
+    fn limits(&mut self, d: &NodeParams) -> LimitParams {
+        LimitParams {
+            max_image_pixels: match self.int("limits.max_image_pixels") {
+                Some(n) if (1..=MAX_IMAGE_PIXELS_LIMIT).contains(&n) => n as u64,
+                Some(n) => {
+                    self.invalid(
+                        "limits.max_image_pixels",
+                        ParamValue::Integer(n),
+                        "must be 1 to 268435456 (16384²) pixels",
+                    );
+                    d.limits.max_image_pixels
+                }
+                None => d.limits.max_image_pixels,
+            },
+        }
+    }
+
+    /// Every problem found, or none.
+    fn finish(self) -> Result<(), ConfigError> {
+        if !self.errors.is_empty() {
+            // Report in table order so the output reads like the params file.
+            let rank = |k: &str| {
+                TABLE
+                    .iter()
+                    .position(|(n, ..)| *n == k)
+                    .unwrap_or(TABLE.len())
+            };
+            let mut errors = self.errors;
+            errors.sort_by_key(|e| rank(e.key()));
+            return Err(ConfigError { errors });
+        }
+        Ok(())
+    }
+}
+
+impl NodeParams {
+    /// Builds the typed config from flat parameters; keys not given keep their default.
+    ///
+    /// Every problem is reported, each naming its key: unknown keys (except `use_sim_time`,
+    /// `start_type_description_service` and `qos_overrides.*`, which ROS tools set), wrong types
+    /// (an integer is accepted where a double is expected, not the reverse), and bad values.
+    pub fn from_values(values: &BTreeMap<String, ParamValue>) -> Result<Self, ConfigError> {
+        let d = Self::default();
+        let mut r = Reader {
+            values,
+            errors: Vec::new(),
+        };
+        r.unknown_keys();
+        let cameras = r.cameras(&d);
+        let image_transport = r.image_transport(&d);
+        let topics = r.topics(&d, &cameras, image_transport);
+        let frames = r.frames(&d);
+        let rig_file = r.path("rig_file", &d.rig_file);
+        let grid = r.grid(&d);
         let ipm = IpmParams {
             plane_height: r.checked_double(
                 "ipm.plane_height",
@@ -1032,63 +1183,7 @@ impl NodeParams {
             ),
         };
 
-        let allow_http = r.bool("osm.allow_http").unwrap_or(d.osm.allow_http);
-        let overpass_url = match r.string("osm.overpass_url") {
-            Some(u) if u.is_empty() => None,
-            Some(u) => match crate::osm::overpass::check_url(&u, allow_http) {
-                Ok(()) => Some(u),
-                Err(reason) => {
-                    r.invalid("osm.overpass_url", ParamValue::String(u), reason);
-                    d.osm.overpass_url.clone()
-                }
-            },
-            None => d.osm.overpass_url.clone(),
-        };
-        let osm = OsmParams {
-            map_file: r.path("osm.map_file", &d.osm.map_file),
-            tiles_dir: r.path("osm.tiles_dir", &d.osm.tiles_dir),
-            overpass_url,
-            allow_http,
-            cache_dir: r.path("osm.cache_dir", &d.osm.cache_dir),
-            zoom: match r.int("osm.zoom") {
-                Some(z) if OSM_ZOOMS.contains(&z) => z as u8,
-                Some(z) => {
-                    r.invalid(
-                        "osm.zoom",
-                        ParamValue::Integer(z),
-                        format!("must be {} to {}", OSM_ZOOMS.start(), OSM_ZOOMS.end()),
-                    );
-                    d.osm.zoom
-                }
-                None => d.osm.zoom,
-            },
-            timeout: r.checked_double(
-                "osm.timeout",
-                d.osm.timeout,
-                |x| x > 0.0 && x <= MAX_OSM_TIMEOUT_S,
-                "must be finite, > 0 and at most 600 s",
-            ),
-            prefetch_ahead: r.checked_double(
-                "osm.prefetch_ahead",
-                d.osm.prefetch_ahead,
-                |x| (0.0..=MAX_PREFETCH_AHEAD_M).contains(&x),
-                "must be finite, >= 0 and at most 5000 m",
-            ),
-            highways: r.names("osm.highways", &d.osm.highways, false),
-            thickness_cells: match r.int("osm.thickness_cells") {
-                Some(t) if (1..=MAX_THICKNESS_CELLS).contains(&t) => t as u32,
-                Some(t) => {
-                    r.invalid(
-                        "osm.thickness_cells",
-                        ParamValue::Integer(t),
-                        format!("must be 1 to {MAX_THICKNESS_CELLS} cells"),
-                    );
-                    d.osm.thickness_cells
-                }
-                None => d.osm.thickness_cells,
-            },
-        };
-
+        let osm = r.osm(&d);
         let heading = HeadingParams {
             min_course_distance: r.checked_double(
                 "heading.min_course_distance",
@@ -1114,57 +1209,22 @@ impl NodeParams {
         };
 
         let model = ModelParams {
-            config: match r.string("model.config") {
-                Some(s) => ModelConfig::parse(&s).unwrap_or_else(|| {
-                    r.invalid(
-                        "model.config",
-                        ParamValue::String(s),
-                        "unknown config; expected lite or paper",
-                    );
-                    d.model.config
-                }),
-                None => d.model.config,
-            },
+            config: r.model_config(&d),
             weights: r.path("model.weights", &d.model.weights),
         };
-
         let publish = PublishParams {
             debug_ipm: r.bool("publish.debug_ipm").unwrap_or(d.publish.debug_ipm),
             debug_osm_prior: r
                 .bool("publish.debug_osm_prior")
                 .unwrap_or(d.publish.debug_osm_prior),
         };
-        let limits = LimitParams {
-            max_image_pixels: match r.int("limits.max_image_pixels") {
-                Some(n) if (1..=MAX_IMAGE_PIXELS_LIMIT).contains(&n) => n as u64,
-                Some(n) => {
-                    r.invalid(
-                        "limits.max_image_pixels",
-                        ParamValue::Integer(n),
-                        "must be 1 to 268435456 (16384²) pixels",
-                    );
-                    d.limits.max_image_pixels
-                }
-                None => d.limits.max_image_pixels,
-            },
-        };
+        let limits = r.limits(&d);
         let dds = DdsParams {
             interfaces: r.names("dds.interfaces", &d.dds.interfaces, true),
         };
         let use_sim_time = r.bool("use_sim_time").unwrap_or(d.use_sim_time);
 
-        if !r.errors.is_empty() {
-            // Report in table order so the output reads like the params file.
-            let rank = |k: &str| {
-                TABLE
-                    .iter()
-                    .position(|(n, ..)| *n == k)
-                    .unwrap_or(TABLE.len())
-            };
-            let mut errors = r.errors;
-            errors.sort_by_key(|e| rank(e.key()));
-            return Err(ConfigError { errors });
-        }
+        r.finish()?;
         Ok(Self {
             cameras,
             image_transport,

@@ -179,115 +179,130 @@ impl Corruption {
                     rgb.fill(0);
                 }
             }
-            CorruptionKind::Brightness => {
-                let g: f32 = if hard { 2.0 } else { 1.35 };
-                let g = if unit(mix(ctx.seed, 0xB41, ctx.camera as u64)) < 0.5 {
-                    g
-                } else {
-                    1.0 / g
-                };
-                for p in rgb.iter_mut() {
-                    *p = (*p as f32 * g).round().clamp(0.0, 255.0) as u8;
-                }
-            }
-            CorruptionKind::ColorQuant => {
-                let levels: f32 = if hard { 4.0 } else { 16.0 };
-                let step = 255.0 / (levels - 1.0);
-                for p in rgb.iter_mut() {
-                    *p = ((*p as f32 / step).round() * step).round() as u8;
-                }
-            }
-            CorruptionKind::Fog => {
-                let beta: f32 = if hard { 0.08 } else { 0.02 };
-                let a = 0.8 * 255.0;
-                for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
-                    let d = depth
-                        .and_then(|d| d.get(i))
-                        .copied()
-                        .unwrap_or(f32::INFINITY);
-                    let tr = if d.is_finite() {
-                        (-beta * d).exp()
-                    } else {
-                        0.0
-                    };
-                    for c in px {
-                        *c = (*c as f32 * tr + a * (1.0 - tr)).round().clamp(0.0, 255.0) as u8;
+            CorruptionKind::Brightness => brightness(rgb, hard, ctx),
+            CorruptionKind::ColorQuant => color_quant(rgb, hard),
+            CorruptionKind::Fog => fog(rgb, depth, hard),
+            CorruptionKind::Snow => snow(rgb, width, height, hard, h),
+            CorruptionKind::MotionBlur => motion_blur(rgb, width, height, hard, h),
+        }
+    }
+}
+
+/// Brightens or darkens the whole image, the direction drawn per camera.
+fn brightness(rgb: &mut [u8], hard: bool, ctx: &CorruptionContext) {
+    let g: f32 = if hard { 2.0 } else { 1.35 };
+    let g = if unit(mix(ctx.seed, 0xB41, ctx.camera as u64)) < 0.5 {
+        g
+    } else {
+        1.0 / g
+    };
+    for p in rgb.iter_mut() {
+        *p = (*p as f32 * g).round().clamp(0.0, 255.0) as u8;
+    }
+}
+
+/// Quantises every channel to a few levels.
+fn color_quant(rgb: &mut [u8], hard: bool) {
+    let levels: f32 = if hard { 4.0 } else { 16.0 };
+    let step = 255.0 / (levels - 1.0);
+    for p in rgb.iter_mut() {
+        *p = ((*p as f32 / step).round() * step).round() as u8;
+    }
+}
+
+/// Blends towards a grey airlight by transmission through fog of the pixel's depth.
+fn fog(rgb: &mut [u8], depth: Option<&[f32]>, hard: bool) {
+    let beta: f32 = if hard { 0.08 } else { 0.02 };
+    let a = 0.8 * 255.0;
+    for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
+        let d = depth
+            .and_then(|d| d.get(i))
+            .copied()
+            .unwrap_or(f32::INFINITY);
+        let tr = if d.is_finite() {
+            (-beta * d).exp()
+        } else {
+            0.0
+        };
+        for c in px {
+            *c = (*c as f32 * tr + a * (1.0 - tr)).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+}
+
+/// Lowers the contrast and scatters snowflakes drawn from `h`.
+fn snow(rgb: &mut [u8], width: usize, height: usize, hard: bool, h: u64) {
+    let (density, rmax, contrast) = if hard {
+        (1500.0, 0.0035, 0.65)
+    } else {
+        (300.0, 0.002, 0.85)
+    };
+    let grey = 0.8 * 255.0 * (1.0 - contrast);
+    for p in rgb.iter_mut() {
+        *p = (*p as f32 * contrast + grey).round().clamp(0.0, 255.0) as u8;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(h ^ 0x5404);
+    let n = (density * (width * height) as f64 / 1e6).round() as usize;
+    let rmax = (rmax * width as f64).max(1.0);
+    for _ in 0..n {
+        let cx: f64 = rng.random_range(0.0..width as f64);
+        let cy: f64 = rng.random_range(0.0..height as f64);
+        let r: f64 = rng.random_range(0.5..rmax);
+        let alpha: f32 = rng.random_range(0.6..0.95);
+        let (x0, x1) = (
+            (cx - r).floor().max(0.0) as usize,
+            ((cx + r).ceil() as usize).min(width),
+        );
+        let (y0, y1) = (
+            (cy - r).floor().max(0.0) as usize,
+            ((cy + r).ceil() as usize).min(height),
+        );
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                if dx * dx + dy * dy <= r * r {
+                    for c in &mut rgb[(y * width + x) * 3..(y * width + x) * 3 + 3] {
+                        *c = (*c as f32 * (1.0 - alpha) + 250.0 * alpha).round() as u8;
                     }
                 }
-            }
-            CorruptionKind::Snow => {
-                let (density, rmax, contrast) = if hard {
-                    (1500.0, 0.0035, 0.65)
-                } else {
-                    (300.0, 0.002, 0.85)
-                };
-                let grey = 0.8 * 255.0 * (1.0 - contrast);
-                for p in rgb.iter_mut() {
-                    *p = (*p as f32 * contrast + grey).round().clamp(0.0, 255.0) as u8;
-                }
-                let mut rng = ChaCha8Rng::seed_from_u64(h ^ 0x5404);
-                let n = (density * (width * height) as f64 / 1e6).round() as usize;
-                let rmax = (rmax * width as f64).max(1.0);
-                for _ in 0..n {
-                    let cx: f64 = rng.random_range(0.0..width as f64);
-                    let cy: f64 = rng.random_range(0.0..height as f64);
-                    let r: f64 = rng.random_range(0.5..rmax);
-                    let alpha: f32 = rng.random_range(0.6..0.95);
-                    let (x0, x1) = (
-                        (cx - r).floor().max(0.0) as usize,
-                        ((cx + r).ceil() as usize).min(width),
-                    );
-                    let (y0, y1) = (
-                        (cy - r).floor().max(0.0) as usize,
-                        ((cy + r).ceil() as usize).min(height),
-                    );
-                    for y in y0..y1 {
-                        for x in x0..x1 {
-                            let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
-                            if dx * dx + dy * dy <= r * r {
-                                for c in &mut rgb[(y * width + x) * 3..(y * width + x) * 3 + 3] {
-                                    *c = (*c as f32 * (1.0 - alpha) + 250.0 * alpha).round() as u8;
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            CorruptionKind::MotionBlur => {
-                let len = ((if hard { 0.04 } else { 0.015 }) * width as f64)
-                    .round()
-                    .max(3.0) as i64;
-                let ang = unit(h) * std::f64::consts::PI;
-                let (dx, dy) = (ang.cos(), ang.sin());
-                let src = rgb.to_vec();
-                use rayon::prelude::*;
-                rgb.par_chunks_mut(width * 3)
-                    .enumerate()
-                    .for_each(|(y, row)| {
-                        for x in 0..width {
-                            let mut acc = [0u32; 3];
-                            let mut n = 0u32;
-                            for k in 0..len {
-                                let t = k as f64 - (len - 1) as f64 / 2.0;
-                                let sx = (x as f64 + dx * t).round() as i64;
-                                let sy = (y as f64 + dy * t).round() as i64;
-                                if sx < 0 || sy < 0 || sx >= width as i64 || sy >= height as i64 {
-                                    continue;
-                                }
-                                let i = (sy as usize * width + sx as usize) * 3;
-                                for c in 0..3 {
-                                    acc[c] += src[i + c] as u32;
-                                }
-                                n += 1;
-                            }
-                            for c in 0..3 {
-                                if let Some(q) = (acc[c] + n / 2).checked_div(n) {
-                                    row[x * 3 + c] = q as u8;
-                                }
-                            }
-                        }
-                    });
             }
         }
     }
+}
+
+/// Smears the image along a line whose angle is drawn from `h`.
+fn motion_blur(rgb: &mut [u8], width: usize, height: usize, hard: bool, h: u64) {
+    let len = ((if hard { 0.04 } else { 0.015 }) * width as f64)
+        .round()
+        .max(3.0) as i64;
+    let ang = unit(h) * std::f64::consts::PI;
+    let (dx, dy) = (ang.cos(), ang.sin());
+    let src = rgb.to_vec();
+    use rayon::prelude::*;
+    rgb.par_chunks_mut(width * 3)
+        .enumerate()
+        .for_each(|(y, row)| {
+            for x in 0..width {
+                let mut acc = [0u32; 3];
+                let mut n = 0u32;
+                for k in 0..len {
+                    let t = k as f64 - (len - 1) as f64 / 2.0;
+                    let sx = (x as f64 + dx * t).round() as i64;
+                    let sy = (y as f64 + dy * t).round() as i64;
+                    if sx < 0 || sy < 0 || sx >= width as i64 || sy >= height as i64 {
+                        continue;
+                    }
+                    let i = (sy as usize * width + sx as usize) * 3;
+                    for c in 0..3 {
+                        acc[c] += src[i + c] as u32;
+                    }
+                    n += 1;
+                }
+                for c in 0..3 {
+                    if let Some(q) = (acc[c] + n / 2).checked_div(n) {
+                        row[x * 3 + c] = q as u8;
+                    }
+                }
+            }
+        });
 }

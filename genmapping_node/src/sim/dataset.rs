@@ -461,6 +461,25 @@ impl DatasetWriter {
     /// manifest (atomically) to list it.
     pub fn write_files(&mut self, frame: &FrameFiles<'_>) -> Result<(), SimError> {
         let index = frame.meta.index;
+        self.check_frame(frame)?;
+        let frames = self.dir.join("frames");
+        let name = format!("{index:06}");
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".tmp-{name}-"))
+            .tempdir_in(&frames)
+            .map_err(io(&frames))?;
+        self.fill_frame_dir(frame, tmp.path())?;
+        let entry = FrameEntry {
+            index,
+            dir: format!("frames/{name}"),
+            stamp_s: frame.meta.stamp_s,
+        };
+        self.move_into_place(tmp, frames.join(&name), entry)
+    }
+
+    /// Refuses a frame that does not fit the dataset's cameras, grid or calibration.
+    fn check_frame(&self, frame: &FrameFiles<'_>) -> Result<(), SimError> {
+        let index = frame.meta.index;
         let cams = &self.manifest.cameras;
         if frame.images.len() != cams.len() {
             return Err(SimError::BadArgument(format!(
@@ -484,38 +503,13 @@ impl DatasetWriter {
                  has per-frame calibration"
             )));
         }
-        let frames = self.dir.join("frames");
-        let name = format!("{index:06}");
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".tmp-{name}-"))
-            .tempdir_in(&frames)
-            .map_err(io(&frames))?;
-        let t = tmp.path();
-        fs::create_dir(t.join("images")).map_err(io(t))?;
-        let mut pngs: Vec<(PathBuf, usize, usize, image::ExtendedColorType, &[u8])> = Vec::new();
-        for (im, cam) in frame.images.iter().zip(cams) {
-            let ext = self.manifest.image_format.extension();
-            let path = t.join("images").join(format!("{}.{ext}", cam.name));
-            match (*im, self.manifest.image_format) {
-                (
-                    ImageData::Rgb {
-                        width, height, rgb, ..
-                    },
-                    ImageFileFormat::Png,
-                ) => {
-                    pngs.push((path, width, height, image::ExtendedColorType::Rgb8, rgb));
-                }
-                (ImageData::Jpeg { bytes, .. }, ImageFileFormat::Jpeg) => {
-                    fs::write(&path, bytes).map_err(io(&path))?;
-                }
-                _ => {
-                    return Err(SimError::BadArgument(format!(
-                        "frame {index}: camera {} is not stored as {:?}",
-                        cam.name, self.manifest.image_format
-                    )));
-                }
-            }
-        }
+        Ok(())
+    }
+
+    /// Writes the frame's images, ground truth, calibration and metadata into folder `t`.
+    fn fill_frame_dir(&self, frame: &FrameFiles<'_>, t: &Path) -> Result<(), SimError> {
+        let g = self.manifest.grid;
+        let mut pngs = self.camera_images(frame, t)?;
         if let Some(pv) = frame.perspective_gt {
             fs::create_dir(t.join("pv_gt")).map_err(io(t))?;
             for (im, p) in frame.images.iter().zip(pv) {
@@ -559,7 +553,52 @@ impl DatasetWriter {
         };
         json(&t.join("frame.json"), &frame.meta)?;
         json(&t.join("gt.json"), &polylines)?;
-        let dest = frames.join(&name);
+        Ok(())
+    }
+
+    /// Writes the JPEG camera images into `t/images` and returns the PNG ones to encode.
+    fn camera_images<'f>(
+        &self,
+        frame: &FrameFiles<'f>,
+        t: &Path,
+    ) -> Result<Vec<PngJob<'f>>, SimError> {
+        let index = frame.meta.index;
+        let cams = &self.manifest.cameras;
+        fs::create_dir(t.join("images")).map_err(io(t))?;
+        let mut pngs: Vec<PngJob<'f>> = Vec::new();
+        for (im, cam) in frame.images.iter().zip(cams) {
+            let ext = self.manifest.image_format.extension();
+            let path = t.join("images").join(format!("{}.{ext}", cam.name));
+            match (*im, self.manifest.image_format) {
+                (
+                    ImageData::Rgb {
+                        width, height, rgb, ..
+                    },
+                    ImageFileFormat::Png,
+                ) => {
+                    pngs.push((path, width, height, image::ExtendedColorType::Rgb8, rgb));
+                }
+                (ImageData::Jpeg { bytes, .. }, ImageFileFormat::Jpeg) => {
+                    fs::write(&path, bytes).map_err(io(&path))?;
+                }
+                _ => {
+                    return Err(SimError::BadArgument(format!(
+                        "frame {index}: camera {} is not stored as {:?}",
+                        cam.name, self.manifest.image_format
+                    )));
+                }
+            }
+        }
+        Ok(pngs)
+    }
+
+    /// Renames the finished temporary folder to `dest` and lists the frame in the manifest.
+    fn move_into_place(
+        &mut self,
+        tmp: tempfile::TempDir,
+        dest: PathBuf,
+        entry: FrameEntry,
+    ) -> Result<(), SimError> {
         let kept = tmp.keep();
         #[cfg(unix)]
         {
@@ -570,14 +609,13 @@ impl DatasetWriter {
             let _ = fs::remove_dir_all(&kept);
             return Err(SimError::Io { path: dest, source });
         }
-        self.manifest.frames.push(FrameEntry {
-            index,
-            dir: format!("frames/{name}"),
-            stamp_s: frame.meta.stamp_s,
-        });
+        self.manifest.frames.push(entry);
         self.write_manifest()
     }
 }
+
+/// A PNG to encode: path, width, height, colour type and pixels.
+type PngJob<'a> = (PathBuf, usize, usize, image::ExtendedColorType, &'a [u8]);
 
 /// Serializing our own plain structs to JSON cannot fail; one helper for both kinds.
 mod erased {
@@ -691,20 +729,7 @@ impl Dataset {
 
     /// Reads the `k`-th frame with its calibration and metadata.
     pub fn load(&self, k: usize) -> Result<LoadedFrame, SimError> {
-        let entry = self.manifest.frames.get(k).ok_or_else(|| {
-            SimError::BadArgument(format!(
-                "frame {k} not in {} ({} frames)",
-                self.dir.display(),
-                self.len()
-            ))
-        })?;
-        if entry.dir.split('/').any(|part| part == "..") || Path::new(&entry.dir).is_absolute() {
-            return Err(SimError::Format {
-                path: self.dir.join("manifest.json"),
-                reason: format!("frame folder {:?} is outside the dataset", entry.dir),
-            });
-        }
-        let fdir = self.dir.join(&entry.dir);
+        let fdir = self.frame_dir(k)?;
         let read_json = |name: &str| -> Result<String, SimError> {
             let p = fdir.join(name);
             fs::read_to_string(&p).map_err(io(&p))
@@ -718,47 +743,73 @@ impl Dataset {
         let polys: GtPolylines =
             serde_json::from_str(&read_json("gt.json")?).map_err(|e| fmt_err("gt.json", e))?;
         let grid = self.grid()?;
-        let gt_path = fdir.join("gt.png");
-        let gt = read_png(&gt_path)?.into_luma8();
-        if (gt.width() as usize, gt.height() as usize) != (grid.cols, grid.rows) {
-            return Err(SimError::Format {
-                path: gt_path,
-                reason: format!(
-                    "{}×{} is not the grid's {}×{}",
-                    gt.width(),
-                    gt.height(),
-                    grid.cols,
-                    grid.rows
-                ),
-            });
-        }
-        let gt = gt.into_raw();
-        if let Some(bad) = gt.iter().find(|&&v| v > 3 && v != GT_UNLABELLED) {
-            return Err(SimError::Format {
-                path: gt_path,
-                reason: format!("cell value {bad} is neither a class id 0–3 nor {GT_UNLABELLED}"),
-            });
-        }
-        let rig = if self.manifest.per_frame_calibration {
-            let p = fdir.join(FRAME_CALIBRATION_FILE);
-            let rig = Rig::load(&p)?;
-            let names: Vec<&str> = rig.cameras.iter().map(|c| c.model.name.as_str()).collect();
-            let want: Vec<&str> = self
-                .manifest
-                .cameras
-                .iter()
-                .map(|c| c.name.as_str())
-                .collect();
-            if names != want {
-                return Err(SimError::Format {
-                    path: p,
-                    reason: format!("cameras {names:?} are not the manifest's {want:?}"),
-                });
-            }
-            rig
-        } else {
-            self.rig.clone()
+        let gt = read_gt(&fdir.join("gt.png"), &grid)?;
+        let rig = self.frame_rig(&fdir)?;
+        let (images, pv) = self.read_images(&fdir, &rig, &meta)?;
+        let frame = SimFrame {
+            index: meta.index,
+            stamp_s: meta.stamp_s,
+            pose: meta.pose,
+            gps: meta.gps,
+            images,
+            grid,
+            gt,
+            elements: polys.elements,
+            perspective_gt: pv,
         };
+        Ok(LoadedFrame { frame, rig, meta })
+    }
+
+    /// The folder of the `k`-th frame, refused when the manifest points outside the dataset.
+    fn frame_dir(&self, k: usize) -> Result<PathBuf, SimError> {
+        let entry = self.manifest.frames.get(k).ok_or_else(|| {
+            SimError::BadArgument(format!(
+                "frame {k} not in {} ({} frames)",
+                self.dir.display(),
+                self.len()
+            ))
+        })?;
+        if entry.dir.split('/').any(|part| part == "..") || Path::new(&entry.dir).is_absolute() {
+            return Err(SimError::Format {
+                path: self.dir.join("manifest.json"),
+                reason: format!("frame folder {:?} is outside the dataset", entry.dir),
+            });
+        }
+        Ok(self.dir.join(&entry.dir))
+    }
+
+    /// The calibration of the frame in `fdir`: its own, checked against the manifest's
+    /// cameras, or the dataset's.
+    fn frame_rig(&self, fdir: &Path) -> Result<Rig, SimError> {
+        if !self.manifest.per_frame_calibration {
+            return Ok(self.rig.clone());
+        }
+        let p = fdir.join(FRAME_CALIBRATION_FILE);
+        let rig = Rig::load(&p)?;
+        let names: Vec<&str> = rig.cameras.iter().map(|c| c.model.name.as_str()).collect();
+        let want: Vec<&str> = self
+            .manifest
+            .cameras
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect();
+        if names != want {
+            return Err(SimError::Format {
+                path: p,
+                reason: format!("cameras {names:?} are not the manifest's {want:?}"),
+            });
+        }
+        Ok(rig)
+    }
+
+    /// The camera images of the frame in `fdir` and, when stored, their perspective ground
+    /// truth, each checked against the calibration's image size.
+    fn read_images(
+        &self,
+        fdir: &Path,
+        rig: &Rig,
+        meta: &FrameMeta,
+    ) -> Result<(Vec<CameraImage>, Vec<Vec<u8>>), SimError> {
         let (format, ext) = match self.manifest.image_format {
             ImageFileFormat::Png => (image::ImageFormat::Png, "png"),
             ImageFileFormat::Jpeg => (image::ImageFormat::Jpeg, "jpg"),
@@ -799,19 +850,33 @@ impl Dataset {
                 dropped: meta.dropped.get(i).copied().unwrap_or(false),
             });
         }
-        let frame = SimFrame {
-            index: meta.index,
-            stamp_s: meta.stamp_s,
-            pose: meta.pose,
-            gps: meta.gps,
-            images,
-            grid,
-            gt,
-            elements: polys.elements,
-            perspective_gt: pv,
-        };
-        Ok(LoadedFrame { frame, rig, meta })
+        Ok((images, pv))
     }
+}
+
+/// The BEV ground truth in `gt_path`, checked against `grid` and the class ids.
+fn read_gt(gt_path: &Path, grid: &BevGrid) -> Result<Vec<u8>, SimError> {
+    let gt = read_png(gt_path)?.into_luma8();
+    if (gt.width() as usize, gt.height() as usize) != (grid.cols, grid.rows) {
+        return Err(SimError::Format {
+            path: gt_path.to_path_buf(),
+            reason: format!(
+                "{}×{} is not the grid's {}×{}",
+                gt.width(),
+                gt.height(),
+                grid.cols,
+                grid.rows
+            ),
+        });
+    }
+    let gt = gt.into_raw();
+    if let Some(bad) = gt.iter().find(|&&v| v > 3 && v != GT_UNLABELLED) {
+        return Err(SimError::Format {
+            path: gt_path.to_path_buf(),
+            reason: format!("cell value {bad} is neither a class id 0–3 nor {GT_UNLABELLED}"),
+        });
+    }
+    Ok(gt)
 }
 
 /// A frame as read back, with what version 2 adds to it.

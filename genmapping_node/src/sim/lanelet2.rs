@@ -26,7 +26,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::SimError;
 use super::world::{
-    BoxKind, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel, World,
+    BoxKind, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel,
+    World,
 };
 use crate::classes::ElementClass;
 use crate::geometry::polyline::{V2, arc_lengths, densify, offset, point_at};
@@ -57,6 +58,7 @@ enum DashMark {
 }
 
 /// The parsed file: nodes (lat, lon), ways, lanelet relations and multipolygon areas.
+#[derive(Default)]
 struct Parsed {
     nodes: HashMap<i64, (f64, f64)>,
     dash_marks: HashMap<i64, DashMark>,
@@ -73,69 +75,93 @@ fn attr(e: &quick_xml::events::BytesStart<'_>, key: &[u8]) -> Option<String> {
 }
 
 fn parse(path: &Path) -> Result<Parsed, SimError> {
-    let err = |reason: String| SimError::Lanelet {
-        path: path.to_path_buf(),
-        reason,
-    };
+    let err = lanelet_err(path);
     let text = crate::files::read_text(path).map_err(|source| SimError::Io {
         path: path.to_path_buf(),
         source,
     })?;
     let mut reader = Reader::from_str(&text);
-    let mut nodes = HashMap::new();
-    let mut ways = HashMap::new();
-    let mut lanelets = Vec::new();
-    let mut areas = Vec::new();
-    let mut dash_marks = HashMap::new();
-    let mut cur_node: Option<i64> = None;
-    let mut cur_way: Option<(i64, Way)> = None;
-    let mut cur_rel: Option<Relation> = None;
+    let mut state = ParseState::default();
     loop {
         let ev = reader
             .read_event()
             .map_err(|e| err(format!("XML at byte {}: {e}", reader.buffer_position())))?;
-        let (e, empty) = match &ev {
-            Event::Start(e) => (e.clone(), false),
-            Event::Empty(e) => (e.clone(), true),
-            Event::End(e) => {
-                match e.name().as_ref() {
-                    b"way" => {
-                        if let Some((id, w)) = cur_way.take() {
-                            ways.insert(id, w);
-                        }
-                    }
-                    b"node" => cur_node = None,
-                    b"relation" => {
-                        if let Some(r) = cur_rel.take() {
-                            match r.tags.get("type").map(String::as_str) {
-                                Some("lanelet") => lanelets.push(r),
-                                Some("multipolygon") => areas.push(r),
-                                _ => {}
-                            }
-                        }
-                    }
-                    _ => {}
-                }
-                continue;
-            }
+        match &ev {
+            Event::Start(e) => state.open(e, false, &err)?,
+            Event::Empty(e) => state.open(e, true, &err)?,
+            Event::End(e) => state.close(e.name().as_ref()),
             Event::Eof => break,
-            _ => continue,
-        };
+            _ => {}
+        }
+    }
+    if state.parsed.nodes.is_empty() {
+        return Err(err("no nodes".into()));
+    }
+    Ok(state.parsed)
+}
+
+/// A [`SimError::Lanelet`] about the map in `path`.
+fn lanelet_err(path: &Path) -> impl Fn(String) -> SimError + '_ {
+    move |reason| SimError::Lanelet {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// What has been read so far, and the element whose children are being read.
+#[derive(Default)]
+struct ParseState {
+    parsed: Parsed,
+    cur_node: Option<i64>,
+    cur_way: Option<(i64, Way)>,
+    cur_rel: Option<Relation>,
+}
+
+impl ParseState {
+    /// Files the element that `name` closes.
+    fn close(&mut self, name: &[u8]) {
+        match name {
+            b"way" => {
+                if let Some((id, w)) = self.cur_way.take() {
+                    self.parsed.ways.insert(id, w);
+                }
+            }
+            b"node" => self.cur_node = None,
+            b"relation" => {
+                if let Some(r) = self.cur_rel.take() {
+                    match r.tags.get("type").map(String::as_str) {
+                        Some("lanelet") => self.parsed.lanelets.push(r),
+                        Some("multipolygon") => self.parsed.areas.push(r),
+                        _ => {}
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Reads an opening (or, with `empty`, self-closing) element.
+    fn open(
+        &mut self,
+        e: &quick_xml::events::BytesStart<'_>,
+        empty: bool,
+        err: &impl Fn(String) -> SimError,
+    ) -> Result<(), SimError> {
         let id = || -> Result<i64, SimError> {
-            attr(&e, b"id")
+            attr(e, b"id")
                 .and_then(|v| v.parse().ok())
                 .ok_or_else(|| err("element without a numeric id".into()))
         };
         match e.name().as_ref() {
             b"node" => {
-                let lat = attr(&e, b"lat").and_then(|v| v.parse::<f64>().ok());
-                let lon = attr(&e, b"lon").and_then(|v| v.parse::<f64>().ok());
+                let lat = attr(e, b"lat").and_then(|v| v.parse::<f64>().ok());
+                let lon = attr(e, b"lon").and_then(|v| v.parse::<f64>().ok());
                 match (lat, lon) {
                     (Some(a), Some(o)) if a.abs() <= 90.0 && o.abs() <= 180.0 => {
                         let nid = id()?;
-                        nodes.insert(nid, (a, o));
+                        self.parsed.nodes.insert(nid, (a, o));
                         if !empty {
-                            cur_node = Some(nid);
+                            self.cur_node = Some(nid);
                         }
                     }
                     _ => return Err(err(format!("node {} without valid lat/lon", id()?))),
@@ -144,24 +170,24 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
             b"way" => {
                 let w = (id()?, Way::default());
                 if empty {
-                    ways.insert(w.0, w.1);
+                    self.parsed.ways.insert(w.0, w.1);
                 } else {
-                    cur_way = Some(w);
+                    self.cur_way = Some(w);
                 }
             }
-            b"relation" if !empty => cur_rel = Some(Relation::default()),
+            b"relation" if !empty => self.cur_rel = Some(Relation::default()),
             b"nd" => {
                 if let (Some((_, w)), Some(r)) = (
-                    cur_way.as_mut(),
-                    attr(&e, b"ref").and_then(|v| v.parse().ok()),
+                    self.cur_way.as_mut(),
+                    attr(e, b"ref").and_then(|v| v.parse().ok()),
                 ) {
                     w.nodes.push(r);
                 }
             }
             b"member" => {
-                if let Some(rel) = cur_rel.as_mut() {
-                    let r = attr(&e, b"ref").and_then(|v| v.parse().ok());
-                    match attr(&e, b"role").as_deref() {
+                if let Some(rel) = self.cur_rel.as_mut() {
+                    let r = attr(e, b"ref").and_then(|v| v.parse().ok());
+                    match attr(e, b"role").as_deref() {
                         Some("left") => rel.left = r,
                         Some("right") => rel.right = r,
                         Some("outer") => rel.outer.extend(r),
@@ -169,41 +195,35 @@ fn parse(path: &Path) -> Result<Parsed, SimError> {
                     }
                 }
             }
-            b"tag" => {
-                let (Some(k), Some(v)) = (attr(&e, b"k"), attr(&e, b"v")) else {
-                    continue;
-                };
-                if let Some((_, w)) = cur_way.as_mut() {
-                    w.tags.insert(k, v);
-                } else if let Some(r) = cur_rel.as_mut() {
-                    r.tags.insert(k, v);
-                } else if let Some(n) = cur_node
-                    && k == "type"
-                {
-                    match v.as_str() {
-                        "start" | "begin" => {
-                            dash_marks.insert(n, DashMark::Start);
-                        }
-                        "end" => {
-                            dash_marks.insert(n, DashMark::End);
-                        }
-                        _ => {}
-                    }
-                }
-            }
+            b"tag" => self.tag(e),
             _ => {}
         }
+        Ok(())
     }
-    if nodes.is_empty() {
-        return Err(err("no nodes".into()));
+
+    /// Files a `tag` on the open way, relation or (dash marks only) node.
+    fn tag(&mut self, e: &quick_xml::events::BytesStart<'_>) {
+        let (Some(k), Some(v)) = (attr(e, b"k"), attr(e, b"v")) else {
+            return;
+        };
+        if let Some((_, w)) = self.cur_way.as_mut() {
+            w.tags.insert(k, v);
+        } else if let Some(r) = self.cur_rel.as_mut() {
+            r.tags.insert(k, v);
+        } else if let Some(n) = self.cur_node
+            && k == "type"
+        {
+            match v.as_str() {
+                "start" | "begin" => {
+                    self.parsed.dash_marks.insert(n, DashMark::Start);
+                }
+                "end" => {
+                    self.parsed.dash_marks.insert(n, DashMark::End);
+                }
+                _ => {}
+            }
+        }
     }
-    Ok(Parsed {
-        nodes,
-        dash_marks,
-        ways,
-        lanelets,
-        areas,
-    })
 }
 
 /// A lanelet with resolved, direction-aligned bounds.
@@ -332,10 +352,7 @@ fn outer_ring(outer: &[i64], ways: &HashMap<i64, Way>) -> Vec<i64> {
 
 /// Loads the Lanelet2 map at `path` as a world; `seed` picks the route, traffic and colours.
 pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
-    let err = |reason: String| SimError::Lanelet {
-        path: path.to_path_buf(),
-        reason,
-    };
+    let err = lanelet_err(path);
     let parsed = parse(path)?;
     let n = parsed.nodes.len() as f64;
     let (sa, so) = parsed
@@ -352,249 +369,357 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
             (*id, V2::new(p.x, p.y))
         })
         .collect();
-    let way_pts =
-        |w: &Way| -> Vec<V2> { w.nodes.iter().filter_map(|i| xy.get(i).copied()).collect() };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1A2E_1E72);
 
-    let mut elements = Vec::new();
-    let mut paint = Vec::new();
-    let brightness: f32 = rng.random_range(0.8..0.92);
-    let quad = |paint: &mut Vec<PaintQuad>, a: (V2, V2), b: (V2, V2), w: f64| {
+    let mut map = MapBuild {
+        parsed: &parsed,
+        xy: &xy,
+        elements: Vec::new(),
+        paint: Painter {
+            quads: Vec::new(),
+            brightness: rng.random_range(0.8..0.92),
+        },
+        road_polys: Vec::new(),
+        grass_polys: Vec::new(),
+    };
+    map.ways();
+    let lanelets = map.lanelets();
+    map.crossings(&lanelets);
+    map.areas();
+
+    let chains = Chains::new(&lanelets);
+    let (best, route) = chains
+        .route(&mut rng)
+        .ok_or_else(|| err("no road lanelets to drive along".into()))?;
+    let roads = chains.roads(&best, &route, &mut rng);
+
+    // Traffic: a lead car on the route, parked cars on other drivable lanelets.
+    let ego_speed: f64 = rng.random_range(5.0..9.0);
+    let ego_s0 = 5.0;
+    let boxes = traffic(&chains, &best, &route, (ego_s0, ego_speed), &mut rng);
+    let palette = palette(&mut rng);
+    Ok(World::new(
+        "lanelet2",
+        seed,
+        origin,
+        map.elements,
+        SurfaceModel::Polygons {
+            road: map.road_polys,
+            grass: map.grass_polys,
+        },
+        map.paint.quads,
+        boxes,
+        roads,
+        route,
+        ego_s0,
+        ego_speed,
+        palette,
+    ))
+}
+
+/// The points of the nodes `ids` that the map has.
+fn points_of(ids: &[i64], xy: &HashMap<i64, V2>) -> Vec<V2> {
+    ids.iter().filter_map(|i| xy.get(i).copied()).collect()
+}
+
+/// Paint quads being laid, all of one brightness.
+struct Painter {
+    quads: Vec<PaintQuad>,
+    brightness: f32,
+}
+
+impl Painter {
+    /// A quad `w` wide from `a` to `b`, each a point and its unit tangent.
+    fn quad(&mut self, a: (V2, V2), b: (V2, V2), w: f64) {
         let na = V2::new(-a.1.y, a.1.x) * (w / 2.0);
         let nb = V2::new(-b.1.y, b.1.x) * (w / 2.0);
-        paint.push(PaintQuad {
+        self.quads.push(PaintQuad {
             corners: [a.0 + na, b.0 + nb, b.0 - nb, a.0 - na].map(|p| [p.x, p.y]),
-            brightness,
+            brightness: self.brightness,
         });
-    };
-    // Paint along `line` over the arc-length intervals `spans`, in pieces of ≤ 1 m so that
-    // curved lines stay within their width.
-    let paint_spans =
-        |paint: &mut Vec<PaintQuad>, line: &[V2], width: f64, spans: &[(f64, f64)]| {
-            let s = arc_lengths(line);
-            for &(lo, hi) in spans {
-                if hi - lo < 1e-3 {
-                    continue;
-                }
-                let k = ((hi - lo) / 1.0).ceil().max(1.0) as usize;
-                let pts: Vec<(V2, V2)> = (0..=k)
-                    .map(|i| point_at(line, &s, lo + (hi - lo) * i as f64 / k as f64))
-                    .collect();
-                for w in pts.windows(2) {
-                    quad(paint, w[0], w[1], width);
-                }
-            }
-        };
-    let paint_line =
-        |paint: &mut Vec<PaintQuad>, line: &[V2], width: f64, dash: Option<(f64, f64)>| {
-            let total = *arc_lengths(line).last().unwrap_or(&0.0);
-            paint_spans(paint, line, width, &pattern_spans(total, dash));
-        };
+    }
 
-    // Ways: dividers and boundaries, with their paint.
-    let bound_ways: std::collections::HashSet<i64> = parsed
-        .lanelets
-        .iter()
-        .flat_map(|r| [r.left, r.right])
-        .flatten()
-        .collect();
-    // Asphalt under and beside every lane line: a line on the outer bound of the mapped
-    // lanelets (the neighbouring lane or parking strip is not mapped) or on no lanelet at all
-    // is still paint on a road, not on paving.
-    let mut line_road: Vec<Vec<V2>> = Vec::new();
-    let mut ids: Vec<&i64> = parsed.ways.keys().collect();
-    ids.sort();
-    // Element ids are way ids; ids that do not fit below 2^30 (this map has 64-bit ones) get
-    // the next free id from 2^30 on, in id order, so ids stay unique and stable.
-    let mut big_id = 1u32 << 30;
-    for id in ids {
-        let w = &parsed.ways[id];
-        let pts = way_pts(w);
-        if pts.len() < 2 {
-            continue;
-        }
-        let ty = w.tags.get("type").map(String::as_str).unwrap_or("");
-        let sub = w.tags.get("subtype").map(String::as_str).unwrap_or("");
-        let eid = match u32::try_from(*id) {
-            Ok(v) if v < 1 << 30 => v,
-            _ => {
-                big_id += 1;
-                big_id - 1
+    /// Paint along `line` over the arc-length intervals `spans`.
+    fn spans(&mut self, line: &[V2], width: f64, spans: &[(f64, f64)]) {
+        // In pieces of ≤ 1 m so that curved lines stay within their width.
+        let s = arc_lengths(line);
+        for &(lo, hi) in spans {
+            if hi - lo < 1e-3 {
+                continue;
             }
-        };
-        let push = |elements: &mut Vec<MapElement>, class, p: &[V2], closed| {
-            elements.push(MapElement {
+            let k = ((hi - lo) / 1.0).ceil().max(1.0) as usize;
+            let pts: Vec<(V2, V2)> = (0..=k)
+                .map(|i| point_at(line, &s, lo + (hi - lo) * i as f64 / k as f64))
+                .collect();
+            for w in pts.windows(2) {
+                self.quad(w[0], w[1], width);
+            }
+        }
+    }
+
+    /// Paint along the whole of `line`, solid or with the `dash` pattern.
+    fn line(&mut self, line: &[V2], width: f64, dash: Option<(f64, f64)>) {
+        let total = *arc_lengths(line).last().unwrap_or(&0.0);
+        self.spans(line, width, &pattern_spans(total, dash));
+    }
+}
+
+/// The map elements, paint and surfaces of a world being built from a parsed map.
+struct MapBuild<'a> {
+    parsed: &'a Parsed,
+    xy: &'a HashMap<i64, V2>,
+    elements: Vec<MapElement>,
+    paint: Painter,
+    road_polys: Vec<Vec<V2>>,
+    grass_polys: Vec<Vec<V2>>,
+}
+
+impl MapBuild<'_> {
+    /// Ways: dividers and boundaries, with their paint and the asphalt around lane lines.
+    fn ways(&mut self) {
+        let bound_ways: std::collections::HashSet<i64> = self
+            .parsed
+            .lanelets
+            .iter()
+            .flat_map(|r| [r.left, r.right])
+            .flatten()
+            .collect();
+        let mut ids: Vec<&i64> = self.parsed.ways.keys().collect();
+        ids.sort();
+        // Element ids are way ids; ids that do not fit below 2^30 (this map has 64-bit ones) get
+        // the next free id from 2^30 on, in id order, so ids stay unique and stable.
+        let mut big_id = 1u32 << 30;
+        for id in ids {
+            let w = &self.parsed.ways[id];
+            let pts = points_of(&w.nodes, self.xy);
+            if pts.len() < 2 {
+                continue;
+            }
+            let ty = w.tags.get("type").map(String::as_str).unwrap_or("");
+            let eid = match u32::try_from(*id) {
+                Ok(v) if v < 1 << 30 => v,
+                _ => {
+                    big_id += 1;
+                    big_id - 1
+                }
+            };
+            let class = match ty {
+                "line_thin" | "line_thick" => ElementClass::Divider,
+                "curbstone" | "road_border" => ElementClass::Boundary,
+                _ => continue,
+            };
+            self.elements.push(MapElement {
                 id: eid,
                 class,
-                points: p.iter().map(|q| [q.x, q.y]).collect(),
-                closed,
-            })
-        };
-        match ty {
-            "line_thin" | "line_thick" => {
-                push(&mut elements, ElementClass::Divider, &pts, false);
-                // Half a lane of asphalt each side of a line that bounds no lanelet, 0.3 m for
-                // lanelet bounds (more could cover a curb beside an edge line).
-                let margin = if bound_ways.contains(id) { 0.3 } else { 1.5 };
-                let piece = densify(&pts, 2.0);
-                let (l, r) = (offset(&piece, margin), offset(&piece, -margin));
-                for k in 0..piece.len() - 1 {
-                    line_road.push(vec![l[k], l[k + 1], r[k + 1], r[k]]);
-                }
-                // Narrow and broad lines (German practice: 0.12 m and 0.25 m); a map `width` tag
-                // wins.
-                let width = w
-                    .tags
-                    .get("width")
-                    .and_then(|v| v.parse::<f64>().ok())
-                    .filter(|v| (0.05..=0.6).contains(v))
-                    .unwrap_or(if ty == "line_thin" { 0.12 } else { 0.25 });
-                let dashed = Some(DEFAULT_DASH);
-                match sub {
-                    "dashed" => match marked_spans(w, &xy, &parsed.dash_marks) {
-                        // The map places the dashes itself on some lines.
-                        Some(spans) => paint_spans(&mut paint, &pts, width, &spans),
-                        None => paint_line(&mut paint, &pts, width, dashed),
-                    },
-                    "solid_solid" | "dashed_solid" | "solid_dashed" => {
-                        // Lanelet2: `dashed_solid` is dashed on the right and solid on the
-                        // left of the line's direction; `solid_dashed` the other way round.
-                        let (l, r) = match sub {
-                            "solid_solid" => (None, None),
-                            "dashed_solid" => (None, dashed),
-                            _ => (dashed, None),
-                        };
-                        paint_line(&mut paint, &offset(&pts, 0.1 + width / 2.0), width, l);
-                        paint_line(&mut paint, &offset(&pts, -0.1 - width / 2.0), width, r);
-                    }
-                    _ => paint_line(&mut paint, &pts, width, None),
-                }
-            }
-            "curbstone" | "road_border" => push(&mut elements, ElementClass::Boundary, &pts, false),
-            _ => {}
-        }
-    }
-
-    // Lanelets with aligned bounds.
-    let mut lanelets = Vec::new();
-    for r in &parsed.lanelets {
-        let (Some(l), Some(rr)) = (r.left, r.right) else {
-            continue;
-        };
-        let (Some(wl), Some(wr)) = (parsed.ways.get(&l), parsed.ways.get(&rr)) else {
-            continue;
-        };
-        let (left, mut right) = (way_pts(wl), way_pts(wr));
-        let mut right_ids = wr.nodes.clone();
-        if left.len() < 2 || right.len() < 2 {
-            continue;
-        }
-        let (l0, l1) = (left[0], left[left.len() - 1]);
-        let (r0, r1) = (right[0], right[right.len() - 1]);
-        if (l0 - r0).norm() + (l1 - r1).norm() > (l0 - r1).norm() + (l1 - r0).norm() {
-            right.reverse();
-            right_ids.reverse();
-        }
-        let ty = |w: &Way| w.tags.get("type").cloned().unwrap_or_default();
-        lanelets.push(Lanelet {
-            left,
-            right,
-            left_ids: wl.nodes.clone(),
-            right_ids,
-            subtype: r.tags.get("subtype").cloned().unwrap_or_default(),
-            bound_types: (ty(wl), ty(wr)),
-        });
-    }
-    let mut next_id = 1u32 << 31;
-    let mut road_polys = line_road;
-    for ll in &lanelets {
-        let bounds = (ll.bound_types.0.as_str(), ll.bound_types.1.as_str());
-        let marked = bounds == ("pedestrian_marking", "pedestrian_marking");
-        let zebra = ll.is_zebra();
-        if (ll.subtype == "crosswalk" && marked) || zebra {
-            let p = ll.polygon();
-            elements.push(MapElement {
-                id: next_id,
-                class: ElementClass::PedCrossing,
-                points: p.iter().map(|q| [q.x, q.y]).collect(),
-                closed: true,
+                points: pts.iter().map(|q| [q.x, q.y]).collect(),
+                closed: false,
             });
-            next_id += 1;
-        }
-        if zebra {
-            // The bounds run along the walking direction and are the ends of the stripes:
-            // 0.5 m stripes with 0.5 m gaps from one bound to the other, 0.25 m clear of
-            // the curbs at both ends.
-            let (sl, sr) = (arc_lengths(&ll.left), arc_lengths(&ll.right));
-            let (ll_, lr_) = (*sl.last().unwrap_or(&0.0), *sr.last().unwrap_or(&0.0));
-            let len = (ll_ + lr_) / 2.0;
-            let (stripe, gap, margin) = (0.5, 0.5, 0.25);
-            let count = ((len - 2.0 * margin + gap) / (stripe + gap))
-                .floor()
-                .max(0.0) as usize;
-            let start = (len - (count as f64 * (stripe + gap) - gap)) / 2.0;
-            for k in 0..count {
-                let (f0, f1) = (
-                    (start + k as f64 * (stripe + gap)) / len,
-                    (start + k as f64 * (stripe + gap) + stripe) / len,
-                );
-                let a = point_at(&ll.left, &sl, f0 * ll_).0;
-                let b = point_at(&ll.left, &sl, f1 * ll_).0;
-                let c = point_at(&ll.right, &sr, f1 * lr_).0;
-                let d = point_at(&ll.right, &sr, f0 * lr_).0;
-                paint.push(PaintQuad {
-                    corners: [a, b, c, d].map(|p| [p.x, p.y]),
-                    brightness,
-                });
+            if class == ElementClass::Divider {
+                self.lane_line(w, &pts, bound_ways.contains(id));
             }
-        } else if ll.subtype == "crosswalk" && marked {
-            // The edges of a signalled crossing: broken broad lines.
-            paint_line(&mut paint, &ll.left, 0.25, Some((0.5, 0.2)));
-            paint_line(&mut paint, &ll.right, 0.25, Some((0.5, 0.2)));
-        }
-        if ll.subtype != "walkway" && (ll.subtype != "crosswalk" || marked) {
-            road_polys.push(ll.polygon());
         }
     }
 
-    // Areas: parking lots and exits are asphalt too, vegetation is grass; the rest (walkways,
-    // traffic islands, keep-out areas, buildings) stays raised paving.
-    let mut grass_polys = Vec::new();
-    for a in &parsed.areas {
-        let ring = outer_ring(&a.outer, &parsed.ways);
-        let poly: Vec<V2> = ring.iter().filter_map(|i| xy.get(i).copied()).collect();
-        if poly.len() < 3 {
-            continue;
+    /// A lane line's paint, and asphalt under and beside it; `bound`: it bounds a lanelet.
+    fn lane_line(&mut self, w: &Way, pts: &[V2], bound: bool) {
+        let ty = w.tags.get("type").map(String::as_str).unwrap_or("");
+        let sub = w.tags.get("subtype").map(String::as_str).unwrap_or("");
+        // Asphalt under and beside every lane line: a line on the outer bound of the mapped
+        // lanelets (the neighbouring lane or parking strip is not mapped) or on no lanelet at
+        // all is still paint on a road, not on paving. Half a lane of asphalt each side of a
+        // line that bounds no lanelet, 0.3 m for lanelet bounds (more could cover a curb
+        // beside an edge line).
+        let margin = if bound { 0.3 } else { 1.5 };
+        let piece = densify(pts, 2.0);
+        let (l, r) = (offset(&piece, margin), offset(&piece, -margin));
+        for k in 0..piece.len() - 1 {
+            self.road_polys.push(vec![l[k], l[k + 1], r[k + 1], r[k]]);
         }
-        match a.tags.get("subtype").map(String::as_str) {
-            Some("parking" | "exit" | "freespace") => road_polys.push(poly),
-            Some("vegetation") => grass_polys.push(poly),
-            _ => {}
+        // Narrow and broad lines (German practice: 0.12 m and 0.25 m); a map `width` tag
+        // wins.
+        let width = w
+            .tags
+            .get("width")
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|v| (0.05..=0.6).contains(v))
+            .unwrap_or(if ty == "line_thin" { 0.12 } else { 0.25 });
+        let dashed = Some(DEFAULT_DASH);
+        match sub {
+            "dashed" => match marked_spans(w, self.xy, &self.parsed.dash_marks) {
+                // The map places the dashes itself on some lines.
+                Some(spans) => self.paint.spans(pts, width, &spans),
+                None => self.paint.line(pts, width, dashed),
+            },
+            "solid_solid" | "dashed_solid" | "solid_dashed" => {
+                // Lanelet2: `dashed_solid` is dashed on the right and solid on the
+                // left of the line's direction; `solid_dashed` the other way round.
+                let (l, r) = match sub {
+                    "solid_solid" => (None, None),
+                    "dashed_solid" => (None, dashed),
+                    _ => (dashed, None),
+                };
+                self.paint.line(&offset(pts, 0.1 + width / 2.0), width, l);
+                self.paint.line(&offset(pts, -0.1 - width / 2.0), width, r);
+            }
+            _ => self.paint.line(pts, width, None),
         }
     }
-    // The ego's route: the longest chain of road lanelets linked by shared end nodes.
-    // Zebra crossings are `road` lanelets for pedestrians, not a way for the ego.
-    let drivable: Vec<usize> = (0..lanelets.len())
-        .filter(|&i| {
-            matches!(lanelets[i].subtype.as_str(), "road" | "highway") && !lanelets[i].is_zebra()
-        })
-        .collect();
-    let mut starts: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for &i in &drivable {
-        let l = &lanelets[i];
-        if let (Some(a), Some(b)) = (l.left_ids.first(), l.right_ids.first()) {
-            starts.entry((*a, *b)).or_default().push(i);
+
+    /// Lanelets with aligned bounds.
+    fn lanelets(&self) -> Vec<Lanelet> {
+        let mut lanelets = Vec::new();
+        for r in &self.parsed.lanelets {
+            let (Some(l), Some(rr)) = (r.left, r.right) else {
+                continue;
+            };
+            let (Some(wl), Some(wr)) = (self.parsed.ways.get(&l), self.parsed.ways.get(&rr)) else {
+                continue;
+            };
+            let (left, mut right) = (points_of(&wl.nodes, self.xy), points_of(&wr.nodes, self.xy));
+            let mut right_ids = wr.nodes.clone();
+            if left.len() < 2 || right.len() < 2 {
+                continue;
+            }
+            let (l0, l1) = (left[0], left[left.len() - 1]);
+            let (r0, r1) = (right[0], right[right.len() - 1]);
+            if (l0 - r0).norm() + (l1 - r1).norm() > (l0 - r1).norm() + (l1 - r0).norm() {
+                right.reverse();
+                right_ids.reverse();
+            }
+            let ty = |w: &Way| w.tags.get("type").cloned().unwrap_or_default();
+            lanelets.push(Lanelet {
+                left,
+                right,
+                left_ids: wl.nodes.clone(),
+                right_ids,
+                subtype: r.tags.get("subtype").cloned().unwrap_or_default(),
+                bound_types: (ty(wl), ty(wr)),
+            });
+        }
+        lanelets
+    }
+
+    /// Crossings (elements and paint) and the road surface of the lanelets.
+    fn crossings(&mut self, lanelets: &[Lanelet]) {
+        let mut next_id = 1u32 << 31;
+        for ll in lanelets {
+            let bounds = (ll.bound_types.0.as_str(), ll.bound_types.1.as_str());
+            let marked = bounds == ("pedestrian_marking", "pedestrian_marking");
+            let zebra = ll.is_zebra();
+            if (ll.subtype == "crosswalk" && marked) || zebra {
+                let p = ll.polygon();
+                self.elements.push(MapElement {
+                    id: next_id,
+                    class: ElementClass::PedCrossing,
+                    points: p.iter().map(|q| [q.x, q.y]).collect(),
+                    closed: true,
+                });
+                next_id += 1;
+            }
+            if zebra {
+                self.zebra_stripes(ll);
+            } else if ll.subtype == "crosswalk" && marked {
+                // The edges of a signalled crossing: broken broad lines.
+                self.paint.line(&ll.left, 0.25, Some((0.5, 0.2)));
+                self.paint.line(&ll.right, 0.25, Some((0.5, 0.2)));
+            }
+            if ll.subtype != "walkway" && (ll.subtype != "crosswalk" || marked) {
+                self.road_polys.push(ll.polygon());
+            }
         }
     }
-    let chain_from = |s: usize, rng: &mut ChaCha8Rng| {
+
+    /// The stripes of zebra crossing `ll`.
+    fn zebra_stripes(&mut self, ll: &Lanelet) {
+        // The bounds run along the walking direction and are the ends of the stripes:
+        // 0.5 m stripes with 0.5 m gaps from one bound to the other, 0.25 m clear of
+        // the curbs at both ends.
+        let (sl, sr) = (arc_lengths(&ll.left), arc_lengths(&ll.right));
+        let (ll_, lr_) = (*sl.last().unwrap_or(&0.0), *sr.last().unwrap_or(&0.0));
+        let len = (ll_ + lr_) / 2.0;
+        let (stripe, gap, margin) = (0.5, 0.5, 0.25);
+        let count = ((len - 2.0 * margin + gap) / (stripe + gap))
+            .floor()
+            .max(0.0) as usize;
+        let start = (len - (count as f64 * (stripe + gap) - gap)) / 2.0;
+        for k in 0..count {
+            let (f0, f1) = (
+                (start + k as f64 * (stripe + gap)) / len,
+                (start + k as f64 * (stripe + gap) + stripe) / len,
+            );
+            let a = point_at(&ll.left, &sl, f0 * ll_).0;
+            let b = point_at(&ll.left, &sl, f1 * ll_).0;
+            let c = point_at(&ll.right, &sr, f1 * lr_).0;
+            let d = point_at(&ll.right, &sr, f0 * lr_).0;
+            self.paint.quads.push(PaintQuad {
+                corners: [a, b, c, d].map(|p| [p.x, p.y]),
+                brightness: self.paint.brightness,
+            });
+        }
+    }
+
+    /// Areas: parking lots and exits are asphalt too, vegetation is grass; the rest
+    /// (walkways, traffic islands, keep-out areas, buildings) stays raised paving.
+    fn areas(&mut self) {
+        for a in &self.parsed.areas {
+            let ring = outer_ring(&a.outer, &self.parsed.ways);
+            let poly = points_of(&ring, self.xy);
+            if poly.len() < 3 {
+                continue;
+            }
+            match a.tags.get("subtype").map(String::as_str) {
+                Some("parking" | "exit" | "freespace") => self.road_polys.push(poly),
+                Some("vegetation") => self.grass_polys.push(poly),
+                _ => {}
+            }
+        }
+    }
+}
+
+/// The drivable lanelets and how they chain by shared end nodes.
+struct Chains<'a> {
+    lanelets: &'a [Lanelet],
+    /// Road lanelets, in map order; zebra crossings are `road` lanelets for pedestrians, not
+    /// a way for the ego.
+    drivable: Vec<usize>,
+    /// Drivable lanelets by their first (left, right) bound nodes.
+    starts: HashMap<(i64, i64), Vec<usize>>,
+}
+
+impl<'a> Chains<'a> {
+    /// Indexes the drivable ones of `lanelets`.
+    fn new(lanelets: &'a [Lanelet]) -> Self {
+        let drivable: Vec<usize> = (0..lanelets.len())
+            .filter(|&i| {
+                matches!(lanelets[i].subtype.as_str(), "road" | "highway")
+                    && !lanelets[i].is_zebra()
+            })
+            .collect();
+        let mut starts: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        for &i in &drivable {
+            let l = &lanelets[i];
+            if let (Some(a), Some(b)) = (l.left_ids.first(), l.right_ids.first()) {
+                starts.entry((*a, *b)).or_default().push(i);
+            }
+        }
+        Self {
+            lanelets,
+            drivable,
+            starts,
+        }
+    }
+
+    /// A chain of successive lanelets from `s`, a random successor at every fork.
+    fn chain_from(&self, s: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
         let mut chain = vec![s];
         loop {
-            let l = &lanelets[*chain.last().unwrap_or(&s)];
+            let l = &self.lanelets[*chain.last().unwrap_or(&s)];
             let key = (
                 *l.left_ids.last().unwrap_or(&0),
                 *l.right_ids.last().unwrap_or(&0),
             );
-            let next: Vec<usize> = starts
+            let next: Vec<usize> = self
+                .starts
                 .get(&key)
                 .map(|v| v.iter().copied().filter(|i| !chain.contains(i)).collect())
                 .unwrap_or_default();
@@ -604,77 +729,94 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
             chain.push(next[rng.random_range(0..next.len())]);
         }
         chain
-    };
-    let length = |c: &[usize]| -> f64 {
-        c.iter()
-            .map(|&i| {
-                *arc_lengths(&lanelets[i].centreline())
-                    .last()
-                    .unwrap_or(&0.0)
-            })
-            .sum()
-    };
-    let mut best: Vec<usize> = Vec::new();
-    let mut best_len = 0.0;
-    for &s in &drivable {
-        let c = chain_from(s, &mut rng);
-        let l = length(&c);
-        if l > best_len {
-            best_len = l;
-            best = c;
-        }
     }
-    if best.is_empty() {
-        return Err(err("no road lanelets to drive along".into()));
-    }
-    let mut route: Vec<V2> = Vec::new();
-    for &i in &best {
-        for p in lanelets[i].centreline() {
-            if route.last().is_none_or(|q: &V2| (q - p).norm() > 0.05) {
-                route.push(p);
+
+    /// The ego's route: the longest chain, as lanelet indices and as a densified
+    /// centreline; `None` without road lanelets.
+    fn route(&self, rng: &mut ChaCha8Rng) -> Option<(Vec<usize>, Vec<V2>)> {
+        let length = |c: &[usize]| -> f64 {
+            c.iter()
+                .map(|&i| {
+                    *arc_lengths(&self.lanelets[i].centreline())
+                        .last()
+                        .unwrap_or(&0.0)
+                })
+                .sum()
+        };
+        let mut best: Vec<usize> = Vec::new();
+        let mut best_len = 0.0;
+        for &s in &self.drivable {
+            let c = self.chain_from(s, rng);
+            let l = length(&c);
+            if l > best_len {
+                best_len = l;
+                best = c;
             }
         }
-    }
-    let route = densify(&route, 1.0);
-
-    // Roads for osm.osm: the route, and every other drivable lanelet chain as a residential way.
-    let mut roads = vec![RoadWay {
-        id: 1,
-        highway: "secondary".into(),
-        name: "Lanelet route".into(),
-        points: route.clone(),
-    }];
-    let mut used: Vec<bool> = vec![false; lanelets.len()];
-    for &i in &best {
-        used[i] = true;
-    }
-    for &s in &drivable {
-        if used[s] {
-            continue;
+        if best.is_empty() {
+            return None;
         }
-        let c: Vec<usize> = chain_from(s, &mut rng)
-            .into_iter()
-            .filter(|&i| !used[i])
-            .collect();
-        let mut pts = Vec::new();
-        for &i in &c {
+        let mut route: Vec<V2> = Vec::new();
+        for &i in &best {
+            for p in self.lanelets[i].centreline() {
+                if route.last().is_none_or(|q: &V2| (q - p).norm() > 0.05) {
+                    route.push(p);
+                }
+            }
+        }
+        Some((best, densify(&route, 1.0)))
+    }
+
+    /// Roads for osm.osm: the route, and every other drivable lanelet chain as a residential
+    /// way.
+    fn roads(&self, best: &[usize], route: &[V2], rng: &mut ChaCha8Rng) -> Vec<RoadWay> {
+        let mut roads = vec![RoadWay {
+            id: 1,
+            highway: "secondary".into(),
+            name: "Lanelet route".into(),
+            points: route.to_vec(),
+        }];
+        let mut used: Vec<bool> = vec![false; self.lanelets.len()];
+        for &i in best {
             used[i] = true;
-            pts.extend(lanelets[i].centreline());
         }
-        if pts.len() >= 2 {
-            let id = roads.len() as u32 + 1;
-            roads.push(RoadWay {
-                id,
-                highway: "residential".into(),
-                name: format!("Lanelet chain {id}"),
-                points: pts,
-            });
+        for &s in &self.drivable {
+            if used[s] {
+                continue;
+            }
+            let c: Vec<usize> = self
+                .chain_from(s, rng)
+                .into_iter()
+                .filter(|&i| !used[i])
+                .collect();
+            let mut pts = Vec::new();
+            for &i in &c {
+                used[i] = true;
+                pts.extend(self.lanelets[i].centreline());
+            }
+            if pts.len() >= 2 {
+                let id = roads.len() as u32 + 1;
+                roads.push(RoadWay {
+                    id,
+                    highway: "residential".into(),
+                    name: format!("Lanelet chain {id}"),
+                    points: pts,
+                });
+            }
         }
+        roads
     }
+}
 
-    // Traffic: a lead car on the route, parked cars on other drivable lanelets.
-    let ego_speed: f64 = rng.random_range(5.0..9.0);
-    let ego_s0 = 5.0;
+/// A lead car on the route (with the ego's `(s0, speed)`), parked cars on other drivable
+/// lanelets.
+fn traffic(
+    chains: &Chains<'_>,
+    best: &[usize],
+    route: &[V2],
+    (ego_s0, ego_speed): (f64, f64),
+    rng: &mut ChaCha8Rng,
+) -> Vec<SimBox> {
     let mut boxes = Vec::new();
     let car = |rng: &mut ChaCha8Rng, c: V2, yaw: f64, motion: Option<Motion>| SimBox {
         center: c,
@@ -693,60 +835,47 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
         kind: BoxKind::Vehicle,
         motion,
     };
-    let rs = arc_lengths(&route);
+    let rs = arc_lengths(route);
     if rng.random_bool(0.7) {
         let s0 = ego_s0 + rng.random_range(14.0..25.0);
-        let (c, t) = point_at(&route, &rs, s0);
+        let (c, t) = point_at(route, &rs, s0);
         let m = Motion {
-            path: route.clone(),
+            path: route.to_vec(),
             s: rs.clone(),
             s0,
             speed: ego_speed,
         };
-        boxes.push(car(&mut rng, c, t.y.atan2(t.x), Some(m)));
+        boxes.push(car(rng, c, t.y.atan2(t.x), Some(m)));
     }
-    for &i in &drivable {
+    for &i in &chains.drivable {
         if best.contains(&i) || !rng.random_bool(0.3) {
             continue;
         }
-        let c = lanelets[i].centreline();
+        let c = chains.lanelets[i].centreline();
         let s = arc_lengths(&c);
         let (p, t) = point_at(
             &c,
             &s,
             s.last().unwrap_or(&0.0) * rng.random_range(0.2..0.8),
         );
-        if crate::geometry::polyline::polyline_distance(p, &route) > 3.5 {
-            boxes.push(car(&mut rng, p, t.y.atan2(t.x), None));
+        if crate::geometry::polyline::polyline_distance(p, route) > 3.5 {
+            boxes.push(car(rng, p, t.y.atan2(t.x), None));
         }
     }
+    boxes
+}
 
+/// The world's colours, drawn from `rng`.
+fn palette(rng: &mut ChaCha8Rng) -> Palette {
     // Albedos: asphalt dark (0.08–0.14), concrete paving lighter but far below paint (0.8–0.92).
     let a: f32 = rng.random_range(0.08..0.14);
     let side: f32 = rng.random_range(0.22..0.28);
-    let palette = Palette {
+    Palette {
         asphalt: [a, a, a * 1.03],
         sidewalk: [side, side * 0.97, side * 0.94],
         grass: [0.2, 0.33, 0.13],
         curb: [0.62, 0.62, 0.6],
         sky: [0.62, 0.72, 0.88],
         asphalt_noise: rng.random_range(0.08..0.18),
-    };
-    Ok(World::new(
-        "lanelet2",
-        seed,
-        origin,
-        elements,
-        SurfaceModel::Polygons {
-            road: road_polys,
-            grass: grass_polys,
-        },
-        paint,
-        boxes,
-        roads,
-        route,
-        ego_s0,
-        ego_speed,
-        palette,
-    ))
+    }
 }

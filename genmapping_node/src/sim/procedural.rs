@@ -157,22 +157,144 @@ pub fn generate(seed: u64, route_m: f64) -> World {
 /// edges draws a lane line. The islands come from their own random stream, so a seed's world
 /// without them is the same as [`generate`]'s.
 pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991);
-    let mut irng = ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00);
-    let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
-    let lane_w: f64 = rng.random_range(3.0..3.6);
-    let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
-    // Half-width of the median (0: none), from the island stream.
-    let median: f64 = if islands && irng.random_bool(0.4) {
-        irng.random_range(0.5..2.0)
-    } else {
-        0.0
+    let mut st = Streams {
+        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991),
+        irng: ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00),
+        islands,
     };
-    let hw = lanes as f64 * lane_w + strip + median;
-    let sidewalk: f64 = rng.random_range(2.0..3.5);
-    let need = EGO_START + route_m + 60.0;
+    let road = MainRoad::draw(&mut st, EGO_START + route_m + 60.0);
+    let mut b = Builder {
+        next_id: 0,
+        elements: Vec::new(),
+        paint: Vec::new(),
+        paint_brightness: st.rng.random_range(0.82..0.92),
+        islands: Vec::new(),
+        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
+    };
+    let net = Network::lay_out(&road, &mut st, &mut b);
+    let dashed = main_dividers(&road, &net, &mut st.rng, &mut b);
+    if road.median > 0.0 {
+        median_islands(&road, &net, &mut b);
+    }
+    side_centre_lines(&net, dashed, &mut b);
+    curbs(&net.corridors, &mut b);
 
-    // Main centreline from straight and curved pieces, 1 m apart.
+    // Ego lane: right-hand traffic, a lane right of the centre line.
+    let ego_lane = if road.lanes == 2 && st.rng.random_bool(0.5) {
+        0.5
+    } else {
+        road.lanes as f64 - 0.5
+    };
+    let ego_path = offset(&road.points, -road.median - ego_lane * road.lane_w);
+    let ego_speed: f64 = st.rng.random_range(6.0..11.0);
+
+    let rng = &mut st.rng;
+    let mut boxes = Vec::new();
+    if road.strip > 2.0 {
+        parked_cars(&road, &net, rng, &mut boxes);
+    }
+    moving_cars(&road, (ego_lane, ego_speed), rng, &mut boxes);
+    pedestrians(&road, rng, &mut boxes);
+    buildings(&road, &net, rng, &mut boxes);
+
+    let palette = palette(rng);
+    let origin = LatLon::new(rng.random_range(47.0..54.0), rng.random_range(6.0..14.0));
+    World::new(
+        "procedural",
+        seed,
+        origin,
+        b.elements,
+        SurfaceModel::Corridors(net.corridors),
+        b.paint,
+        boxes,
+        net.roads,
+        ego_path,
+        EGO_START,
+        ego_speed,
+        palette,
+    )
+    .with_islands(b.islands)
+}
+
+/// The world's random streams: the main one, and the islands' own.
+struct Streams {
+    rng: ChaCha8Rng,
+    irng: ChaCha8Rng,
+    /// Whether the world has islands; without, the island stream is never drawn from.
+    islands: bool,
+}
+
+impl Streams {
+    /// Whether to place an island, with probability `p`; false, drawing nothing, without
+    /// islands.
+    fn island(&mut self, p: f64) -> bool {
+        self.islands && self.irng.random_bool(p)
+    }
+}
+
+/// The main road: its cross-section and its centreline.
+struct MainRoad {
+    lanes: usize,
+    lane_w: f64,
+    /// Width of the strip beside the outer lane (parking when wide).
+    strip: f64,
+    /// Half-width of the median (0: none).
+    median: f64,
+    /// Half-width of the asphalt.
+    hw: f64,
+    sidewalk: f64,
+    /// Centreline, 1 m apart, and its arc lengths.
+    points: Vec<V2>,
+    s: Vec<f64>,
+    /// Length of the centreline as drawn.
+    len: f64,
+    /// (start, end) arc lengths of the straight pieces.
+    straights: Vec<(f64, f64)>,
+}
+
+impl MainRoad {
+    /// Draws the cross-section and a centreline at least `need` metres long.
+    fn draw(st: &mut Streams, need: f64) -> Self {
+        let rng = &mut st.rng;
+        let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
+        let lane_w: f64 = rng.random_range(3.0..3.6);
+        let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
+        // The median comes from the island stream.
+        let median: f64 = if st.island(0.4) {
+            st.irng.random_range(0.5..2.0)
+        } else {
+            0.0
+        };
+        let rng = &mut st.rng;
+        let hw = lanes as f64 * lane_w + strip + median;
+        let sidewalk: f64 = rng.random_range(2.0..3.5);
+        let (points, straights, len) = centreline(rng, need);
+        let s = arc_lengths(&points);
+        Self {
+            lanes,
+            lane_w,
+            strip,
+            median,
+            hw,
+            sidewalk,
+            points,
+            s,
+            len,
+            straights,
+        }
+    }
+
+    /// The line `off` metres left of the centreline, with its arc lengths.
+    fn lane(&self, off: f64) -> (Vec<V2>, Vec<f64>) {
+        let p = offset(&self.points, off);
+        let s = arc_lengths(&p);
+        (p, s)
+    }
+}
+
+/// Main centreline from straight and curved pieces, 1 m apart, at least `need` long; with
+/// the straight pieces' arc-length spans and the length drawn.
+fn centreline(rng: &mut ChaCha8Rng, need: f64) -> (Vec<V2>, Vec<(f64, f64)>, f64) {
     let mut pts = vec![V2::zeros()];
     let mut heading: f64 = rng.random_range(0.0..2.0 * PI);
     let mut straights: Vec<(f64, f64)> = Vec::new();
@@ -209,126 +331,183 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             len += r * ang.abs();
         }
     }
-    let main = pts;
-    let main_s = arc_lengths(&main);
+    (pts, straights, len)
+}
 
-    let mut b = Builder {
-        next_id: 0,
-        elements: Vec::new(),
-        paint: Vec::new(),
-        paint_brightness: rng.random_range(0.82..0.92),
-        islands: Vec::new(),
-        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
-    };
+/// The road network around the main road: corridors, OSM ways, junctions and crossings.
+struct Network {
+    corridors: Vec<Corridor>,
+    roads: Vec<RoadWay>,
+    junctions: Vec<Junction>,
+    /// (s, length) of mid-block crossings.
+    crossings_s: Vec<(f64, f64)>,
+    /// Side roads with the distance from the junction where their centre line starts.
+    side_paths: Vec<(Vec<V2>, f64)>,
+}
 
-    // Junctions and mid-block crossings on straight pieces.
-    let mut corridors = vec![Corridor {
-        points: main.clone(),
-        half_width: hw,
-        sidewalk,
-    }];
-    let mut roads = vec![RoadWay {
-        id: 1,
-        highway: if lanes == 2 {
-            "secondary"
-        } else {
-            "residential"
+impl Network {
+    /// Junctions and mid-block crossings on the straight pieces of `road`.
+    fn lay_out(road: &MainRoad, st: &mut Streams, b: &mut Builder) -> Self {
+        let mut net = Self {
+            corridors: vec![Corridor {
+                points: road.points.clone(),
+                half_width: road.hw,
+                sidewalk: road.sidewalk,
+            }],
+            roads: vec![RoadWay {
+                id: 1,
+                highway: if road.lanes == 2 {
+                    "secondary"
+                } else {
+                    "residential"
+                }
+                .into(),
+                name: "Main Street".into(),
+                points: road.points.clone(),
+            }],
+            junctions: Vec::new(),
+            crossings_s: Vec::new(),
+            side_paths: Vec::new(),
+        };
+        for &(a, z) in &road.straights {
+            // The first junction may come soon after the start, never behind the ego.
+            if z - a < 70.0 || (a + z) / 2.0 < EGO_START + 20.0 {
+                continue;
+            }
+            let s_mid = (a + z) / 2.0 + st.rng.random_range(-5.0..5.0);
+            if st.rng.random_bool(0.75) {
+                net.junction(road, s_mid, st, b);
+            } else if st.rng.random_bool(0.5) {
+                net.mid_block_crossing(road, s_mid, st, b);
+            }
         }
-        .into(),
-        name: "Main Street".into(),
-        points: main.clone(),
-    }];
-    let mut junctions: Vec<Junction> = Vec::new();
-    let mut crossings_s: Vec<(f64, f64)> = Vec::new(); // (s, length) of mid-block crossings
-    // Side roads with the distance from the junction where their centre line starts.
-    let mut side_paths: Vec<(Vec<V2>, f64)> = Vec::new();
-    for &(a, z) in &straights {
-        // The first junction may come soon after the start, never behind the ego.
-        if z - a < 70.0 || (a + z) / 2.0 < EGO_START + 20.0 {
-            continue;
-        }
-        let s_mid = (a + z) / 2.0 + rng.random_range(-5.0..5.0);
-        if rng.random_bool(0.75) {
-            let (c, t) = point_at(&main, &main_s, s_mid);
-            let n = V2::new(-t.y, t.x);
-            let kind = rng.random_range(0..3); // 0: T left, 1: T right, 2: X
-            let side_lane: f64 = rng.random_range(2.9..3.4);
-            let cross_len: f64 = rng.random_range(3.0..4.5);
-            for dir in [1.0, -1.0] {
-                if (kind == 0 && dir < 0.0) || (kind == 1 && dir > 0.0) {
-                    continue;
-                }
-                let side_len: f64 = rng.random_range(50.0..90.0);
-                let path = densify(&[c, c + n * dir * side_len], 1.0);
-                corridors.push(Corridor {
-                    points: path.clone(),
-                    half_width: side_lane,
-                    sidewalk,
-                });
-                let id = roads.len() as u32 + 1;
-                roads.push(RoadWay {
-                    id,
-                    highway: "residential".into(),
-                    name: format!("Side Street {id}"),
-                    points: path.clone(),
-                });
-                let mut line_start = hw + 1.0 + 4.5 + 0.5;
-                if islands && irng.random_bool(0.5) {
-                    let from = hw + 1.0 + cross_len + 1.0;
-                    let length: f64 = irng.random_range(6.0..14.0);
-                    let half: f64 = irng.random_range(0.5..1.0);
-                    b.island(splitter(c, n * dir, from, length, half), Surface::Sidewalk);
-                    line_start = line_start.max(from + length + 0.5);
-                }
-                side_paths.push((path, line_start));
-                // The side road's own crossing at its mouth.
-                let d = hw + 1.0 + cross_len / 2.0;
-                b.zebra(c + n * dir * d, n * dir, cross_len, side_lane);
+        net
+    }
+
+    /// A T or X junction at `s_mid`: side roads, their crossings, and maybe a central island.
+    fn junction(&mut self, road: &MainRoad, s_mid: f64, st: &mut Streams, b: &mut Builder) {
+        let hw = road.hw;
+        let (c, t) = point_at(&road.points, &road.s, s_mid);
+        let n = V2::new(-t.y, t.x);
+        let kind = st.rng.random_range(0..3); // 0: T left, 1: T right, 2: X
+        let side_lane: f64 = st.rng.random_range(2.9..3.4);
+        let cross_len: f64 = st.rng.random_range(3.0..4.5);
+        for dir in [1.0, -1.0] {
+            if (kind == 0 && dir < 0.0) || (kind == 1 && dir > 0.0) {
+                continue;
             }
-            for dir in [1.0, -1.0] {
-                let sc = s_mid + dir * (side_lane + 1.0 + cross_len / 2.0);
-                let (cc, tc) = point_at(&main, &main_s, sc);
-                b.zebra(cc, tc, cross_len, hw);
-            }
-            // A central island where the inner lanes pass it with room to spare.
-            if islands && kind == 2 && irng.random_bool(0.5) {
-                let room = median + 0.5 * lane_w - 1.3;
-                let r = irng.random_range(1.5..5.0f64).min(room);
-                if r >= 1.0 {
-                    let outline: Vec<V2> = (0..32)
-                        .map(|k| {
-                            let a = k as f64 * std::f64::consts::TAU / 32.0;
-                            c + V2::new(a.cos(), a.sin()) * r
-                        })
-                        .collect();
-                    b.island(outline, Surface::Grass);
-                }
-            }
-            junctions.push(Junction {
-                s: s_mid,
-                side_half_width: side_lane,
-                crossing_len: cross_len,
+            let side_len: f64 = st.rng.random_range(50.0..90.0);
+            let path = densify(&[c, c + n * dir * side_len], 1.0);
+            self.corridors.push(Corridor {
+                points: path.clone(),
+                half_width: side_lane,
+                sidewalk: road.sidewalk,
             });
-        } else if rng.random_bool(0.5) {
-            let cross_len: f64 = rng.random_range(3.0..4.5);
-            let (cc, tc) = point_at(&main, &main_s, s_mid);
+            let id = self.roads.len() as u32 + 1;
+            self.roads.push(RoadWay {
+                id,
+                highway: "residential".into(),
+                name: format!("Side Street {id}"),
+                points: path.clone(),
+            });
+            let mut line_start = hw + 1.0 + 4.5 + 0.5;
+            if st.island(0.5) {
+                let from = hw + 1.0 + cross_len + 1.0;
+                let length: f64 = st.irng.random_range(6.0..14.0);
+                let half: f64 = st.irng.random_range(0.5..1.0);
+                b.island(splitter(c, n * dir, from, length, half), Surface::Sidewalk);
+                line_start = line_start.max(from + length + 0.5);
+            }
+            self.side_paths.push((path, line_start));
+            // The side road's own crossing at its mouth.
+            let d = hw + 1.0 + cross_len / 2.0;
+            b.zebra(c + n * dir * d, n * dir, cross_len, side_lane);
+        }
+        for dir in [1.0, -1.0] {
+            let sc = s_mid + dir * (side_lane + 1.0 + cross_len / 2.0);
+            let (cc, tc) = point_at(&road.points, &road.s, sc);
             b.zebra(cc, tc, cross_len, hw);
-            crossings_s.push((s_mid, cross_len));
-            // A refuge island on the centre line, clear of the inner lanes.
-            if islands && median == 0.0 && irng.random_bool(0.5) {
-                let half = irng.random_range(0.5..1.2f64).min(0.5 * lane_w - 1.1);
-                if half >= 0.35 {
-                    let nc = V2::new(-tc.y, tc.x);
-                    let h = tc * ((cross_len + 0.8) / 2.0);
-                    let w = nc * half;
-                    let outline = vec![cc - h - w, cc + h - w, cc + h + w, cc - h + w];
-                    b.island(outline, Surface::Sidewalk);
-                }
+        }
+        // A central island where the inner lanes pass it with room to spare.
+        if kind == 2 && st.island(0.5) {
+            let room = road.median + 0.5 * road.lane_w - 1.3;
+            let r = st.irng.random_range(1.5..5.0f64).min(room);
+            if r >= 1.0 {
+                let outline: Vec<V2> = (0..32)
+                    .map(|k| {
+                        let a = k as f64 * std::f64::consts::TAU / 32.0;
+                        c + V2::new(a.cos(), a.sin()) * r
+                    })
+                    .collect();
+                b.island(outline, Surface::Grass);
+            }
+        }
+        self.junctions.push(Junction {
+            s: s_mid,
+            side_half_width: side_lane,
+            crossing_len: cross_len,
+        });
+    }
+
+    /// A zebra crossing at `s_mid` between junctions, maybe with a refuge island.
+    fn mid_block_crossing(
+        &mut self,
+        road: &MainRoad,
+        s_mid: f64,
+        st: &mut Streams,
+        b: &mut Builder,
+    ) {
+        let cross_len: f64 = st.rng.random_range(3.0..4.5);
+        let (cc, tc) = point_at(&road.points, &road.s, s_mid);
+        b.zebra(cc, tc, cross_len, road.hw);
+        self.crossings_s.push((s_mid, cross_len));
+        // A refuge island on the centre line, clear of the inner lanes.
+        if road.median == 0.0 && st.island(0.5) {
+            let half = st
+                .irng
+                .random_range(0.5..1.2f64)
+                .min(0.5 * road.lane_w - 1.1);
+            if half >= 0.35 {
+                let nc = V2::new(-tc.y, tc.x);
+                let h = tc * ((cross_len + 0.8) / 2.0);
+                let w = nc * half;
+                let outline = vec![cc - h - w, cc + h - w, cc + h + w, cc - h + w];
+                b.island(outline, Surface::Sidewalk);
             }
         }
     }
 
-    // Main-road dividers, interrupted through junctions and crossings.
+    /// Whether main-road lines run at arc length `s`: clear of junctions and crossings.
+    fn keep_s(&self, s: f64) -> bool {
+        self.junctions
+            .iter()
+            .all(|j| (s - j.s).abs() > j.side_half_width + 1.0 + j.crossing_len + 0.5)
+            && self
+                .crossings_s
+                .iter()
+                .all(|&(c, l)| (s - c).abs() > l / 2.0 + 0.5)
+    }
+
+    /// Whether arc length `s` is within `margin` of a junction or crossing.
+    fn near_junction(&self, s: f64, margin: f64) -> bool {
+        self.junctions
+            .iter()
+            .any(|j| (s - j.s).abs() < j.side_half_width + j.crossing_len + margin)
+            || self
+                .crossings_s
+                .iter()
+                .any(|&(c, l)| (s - c).abs() < l + margin)
+    }
+}
+
+/// Main-road dividers, interrupted through junctions and crossings; returns the dashed
+/// style, which the side roads use too.
+fn main_dividers(
+    road: &MainRoad,
+    net: &Network,
+    rng: &mut ChaCha8Rng,
+    b: &mut Builder,
+) -> LineStyle {
     let dash = if rng.random_bool(0.5) {
         (3.0, 6.0)
     } else {
@@ -342,31 +521,23 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
         width: rng.random_range(0.12..0.15),
         dash: None,
     };
-    let centre_style = if lanes == 2 || rng.random_bool(0.4) {
+    let centre_style = if road.lanes == 2 || rng.random_bool(0.4) {
         solid
     } else {
         dashed
     };
     // With a median its curbs take the centre line's place.
     let mut lines: Vec<(f64, LineStyle)> = Vec::new();
-    if median == 0.0 {
+    if road.median == 0.0 {
         lines.push((0.0, centre_style));
     }
-    if lanes == 2 {
-        lines.push((lane_w + median, dashed));
-        lines.push((-lane_w - median, dashed));
+    if road.lanes == 2 {
+        lines.push((road.lane_w + road.median, dashed));
+        lines.push((-road.lane_w - road.median, dashed));
     }
-    let keep_s = |s: f64| {
-        junctions
-            .iter()
-            .all(|j| (s - j.s).abs() > j.side_half_width + 1.0 + j.crossing_len + 0.5)
-            && crossings_s
-                .iter()
-                .all(|&(c, l)| (s - c).abs() > l / 2.0 + 0.5)
-    };
     for (off, style) in lines {
-        let line = offset(&main, off);
-        for (p, s0) in runs_where(&line, &main_s, keep_s)
+        let line = offset(&road.points, off);
+        for (p, s0) in runs_where(&line, &road.s, |s| net.keep_s(s))
             .into_iter()
             .filter(|(p, _)| p.len() >= 2)
         {
@@ -374,37 +545,43 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             b.paint_line(&p, style, s0);
         }
     }
-    if median > 0.0 {
-        // The median between junctions and crossings, where the centre line would be.
-        let surface = if median > 1.0 {
-            Surface::Grass
-        } else {
-            Surface::Sidewalk
-        };
-        let pieces = runs_where(&main, &main_s, keep_s);
-        for (p, _) in pieces.into_iter().filter(|(p, _)| p.len() >= 5) {
-            let (left, right) = (offset(&p, median), offset(&p, -median));
-            let mut outline = left.clone();
-            outline.extend(right.iter().rev());
-            b.element(ElementClass::Boundary, &outline, true);
-            // The raised ground in pieces of 8 m that share their seams exactly: every road
-            // pixel of a render asks whether it is on an island, and a short outline is a
-            // short question.
-            let mut i = 0;
-            while i + 1 < left.len() {
-                let j = (i + 8).min(left.len() - 1);
-                let mut chunk = left[i..=j].to_vec();
-                chunk.extend(right[i..=j].iter().rev());
-                b.islands.push(Island {
-                    outline: chunk,
-                    surface,
-                });
-                i = j;
-            }
+    dashed
+}
+
+/// The median between junctions and crossings, where the centre line would be.
+fn median_islands(road: &MainRoad, net: &Network, b: &mut Builder) {
+    let median = road.median;
+    let surface = if median > 1.0 {
+        Surface::Grass
+    } else {
+        Surface::Sidewalk
+    };
+    let pieces = runs_where(&road.points, &road.s, |s| net.keep_s(s));
+    for (p, _) in pieces.into_iter().filter(|(p, _)| p.len() >= 5) {
+        let (left, right) = (offset(&p, median), offset(&p, -median));
+        let mut outline = left.clone();
+        outline.extend(right.iter().rev());
+        b.element(ElementClass::Boundary, &outline, true);
+        // The raised ground in pieces of 8 m that share their seams exactly: every road
+        // pixel of a render asks whether it is on an island, and a short outline is a
+        // short question.
+        let mut i = 0;
+        while i + 1 < left.len() {
+            let j = (i + 8).min(left.len() - 1);
+            let mut chunk = left[i..=j].to_vec();
+            chunk.extend(right[i..=j].iter().rev());
+            b.islands.push(Island {
+                outline: chunk,
+                surface,
+            });
+            i = j;
         }
     }
-    // Side-road centre lines (dashed), from beyond their crossing (or island) outwards.
-    for (path, start) in &side_paths {
+}
+
+/// Side-road centre lines (dashed), from beyond their crossing (or island) outwards.
+fn side_centre_lines(net: &Network, dashed: LineStyle, b: &mut Builder) {
+    for (path, start) in &net.side_paths {
         let start = *start;
         let s = arc_lengths(path);
         let p: Vec<V2> = path
@@ -418,8 +595,10 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             b.paint_line(&p, dashed, 0.0);
         }
     }
+}
 
-    // Curbs: each corridor's edges, minus what lies on another corridor's asphalt.
+/// Curbs: each corridor's edges, minus what lies on another corridor's asphalt.
+fn curbs(corridors: &[Corridor], b: &mut Builder) {
     for (ci, c) in corridors.iter().enumerate() {
         for side in [1.0, -1.0] {
             let edge = densify(&offset(&c.points, side * c.half_width), 0.5);
@@ -434,78 +613,70 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             }
         }
     }
+}
 
-    // Ego lane: right-hand traffic, a lane right of the centre line.
-    let ego_lane = if lanes == 2 && rng.random_bool(0.5) {
-        0.5
-    } else {
-        lanes as f64 - 0.5
-    };
-    let ego_path = offset(&main, -median - ego_lane * lane_w);
-    let ego_speed: f64 = rng.random_range(6.0..11.0);
+/// Car body reflectances: white paint ≈ 0.65, well below fresh road paint (≈ 0.85).
+const CAR_COLORS: [[f32; 3]; 7] = [
+    [0.65, 0.65, 0.66],
+    [0.06, 0.06, 0.07],
+    [0.35, 0.04, 0.04],
+    [0.06, 0.12, 0.3],
+    [0.42, 0.42, 0.44],
+    [0.5, 0.46, 0.36],
+    [0.1, 0.22, 0.12],
+];
 
-    let near_junction = |s: f64, margin: f64| {
-        junctions
-            .iter()
-            .any(|j| (s - j.s).abs() < j.side_half_width + j.crossing_len + margin)
-            || crossings_s.iter().any(|&(c, l)| (s - c).abs() < l + margin)
-    };
-    let mut boxes = Vec::new();
-    // Car body reflectances: white paint ≈ 0.65, well below fresh road paint (≈ 0.85).
-    let car_colors = [
-        [0.65, 0.65, 0.66],
-        [0.06, 0.06, 0.07],
-        [0.35, 0.04, 0.04],
-        [0.06, 0.12, 0.3],
-        [0.42, 0.42, 0.44],
-        [0.5, 0.46, 0.36],
-        [0.1, 0.22, 0.12],
-    ];
-    let car = |rng: &mut ChaCha8Rng, center: V2, yaw: f64, motion: Option<Motion>| {
-        let van = rng.random_bool(0.15);
-        let color = car_colors[rng.random_range(0..car_colors.len())];
-        SimBox {
-            center,
-            z0: 0.0,
-            size: [
-                rng.random_range(4.0..4.9) + if van { 0.6 } else { 0.0 },
-                rng.random_range(1.7..1.95),
-                if van {
-                    rng.random_range(2.0..2.5)
-                } else {
-                    rng.random_range(1.4..1.65)
-                },
-            ],
-            yaw,
-            color,
-            kind: BoxKind::Vehicle,
-            motion,
-        }
-    };
-    // Parked cars in the parking strips.
-    if strip > 2.0 {
-        for side in [1.0, -1.0] {
-            let mut s = rng.random_range(5.0..20.0);
-            while s < len - 5.0 {
-                if !near_junction(s, 6.0) && rng.random_bool(0.6) {
-                    let (p, t) = point_at(&main, &main_s, s);
-                    let n = V2::new(-t.y, t.x);
-                    let yaw = t.y.atan2(t.x) + if side > 0.0 { PI } else { 0.0 };
-                    boxes.push(car(&mut rng, p + n * side * (hw - 1.15), yaw, None));
-                }
-                s += rng.random_range(5.5..12.0);
+/// A car or van at `center` heading `yaw`, its size and colour drawn from `rng`.
+fn car(rng: &mut ChaCha8Rng, center: V2, yaw: f64, motion: Option<Motion>) -> SimBox {
+    let van = rng.random_bool(0.15);
+    let color = CAR_COLORS[rng.random_range(0..CAR_COLORS.len())];
+    SimBox {
+        center,
+        z0: 0.0,
+        size: [
+            rng.random_range(4.0..4.9) + if van { 0.6 } else { 0.0 },
+            rng.random_range(1.7..1.95),
+            if van {
+                rng.random_range(2.0..2.5)
+            } else {
+                rng.random_range(1.4..1.65)
+            },
+        ],
+        yaw,
+        color,
+        kind: BoxKind::Vehicle,
+        motion,
+    }
+}
+
+/// Parked cars in the parking strips, clear of junctions and crossings.
+fn parked_cars(road: &MainRoad, net: &Network, rng: &mut ChaCha8Rng, boxes: &mut Vec<SimBox>) {
+    for side in [1.0, -1.0] {
+        let mut s = rng.random_range(5.0..20.0);
+        while s < road.len - 5.0 {
+            if !net.near_junction(s, 6.0) && rng.random_bool(0.6) {
+                let (p, t) = point_at(&road.points, &road.s, s);
+                let n = V2::new(-t.y, t.x);
+                let yaw = t.y.atan2(t.x) + if side > 0.0 { PI } else { 0.0 };
+                boxes.push(car(rng, p + n * side * (road.hw - 1.15), yaw, None));
             }
+            s += rng.random_range(5.5..12.0);
         }
     }
-    // Moving traffic: oncoming lanes, the other own-direction lane, and a lead car.
-    let lane_path = |off: f64| {
-        let p = offset(&main, off);
-        let s = arc_lengths(&p);
-        (p, s)
-    };
-    for k in 0..lanes {
+}
+
+/// Moving traffic: oncoming lanes, a lead car, and the other own-direction lane; `ego` is
+/// the ego's lane (in lane widths right of the median) and speed.
+fn moving_cars(
+    road: &MainRoad,
+    (ego_lane, ego_speed): (f64, f64),
+    rng: &mut ChaCha8Rng,
+    boxes: &mut Vec<SimBox>,
+) {
+    let (median, lane_w, len) = (road.median, road.lane_w, road.len);
+    for k in 0..road.lanes {
         let off = median + (k as f64 + 0.5) * lane_w;
-        let (p, s) = lane_path(off);
+        let (p, s) = road.lane(off);
         let mut s0 = rng.random_range(0.0..30.0);
         while s0 < len + 200.0 {
             let speed = -rng.random_range(6.0..12.0);
@@ -516,12 +687,12 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                 s0,
                 speed,
             };
-            boxes.push(car(&mut rng, c, t.y.atan2(t.x) + PI, Some(motion)));
+            boxes.push(car(rng, c, t.y.atan2(t.x) + PI, Some(motion)));
             s0 += rng.random_range(30.0..90.0);
         }
     }
     {
-        let (p, s) = lane_path(-median - ego_lane * lane_w);
+        let (p, s) = road.lane(-median - ego_lane * lane_w);
         let s0 = EGO_START + rng.random_range(14.0..26.0);
         let (c, t) = point_at(&p, &s, s0);
         let motion = Motion {
@@ -531,12 +702,12 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             speed: ego_speed,
         };
         if rng.random_bool(0.6) {
-            boxes.push(car(&mut rng, c, t.y.atan2(t.x), Some(motion)));
+            boxes.push(car(rng, c, t.y.atan2(t.x), Some(motion)));
         }
     }
-    if lanes == 2 {
+    if road.lanes == 2 {
         let other = if ego_lane < 1.0 { 1.5 } else { 0.5 };
-        let (p, s) = lane_path(-median - other * lane_w);
+        let (p, s) = road.lane(-median - other * lane_w);
         let mut s0 = rng.random_range(0.0..40.0);
         while s0 < len {
             let speed = rng.random_range(5.0..12.0);
@@ -547,16 +718,19 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                 s0,
                 speed,
             };
-            boxes.push(car(&mut rng, c, t.y.atan2(t.x), Some(motion)));
+            boxes.push(car(rng, c, t.y.atan2(t.x), Some(motion)));
             s0 += rng.random_range(40.0..100.0);
         }
     }
-    // Pedestrians on the sidewalks, some walking.
+}
+
+/// Pedestrians on the sidewalks, some walking.
+fn pedestrians(road: &MainRoad, rng: &mut ChaCha8Rng, boxes: &mut Vec<SimBox>) {
     for side in [1.0, -1.0] {
         let mut s = rng.random_range(0.0..15.0);
-        while s < len {
-            let off = side * (hw + rng.random_range(0.5..(sidewalk - 0.4).max(0.6)));
-            let (p, sp) = lane_path(off);
+        while s < road.len {
+            let off = side * (road.hw + rng.random_range(0.5..(road.sidewalk - 0.4).max(0.6)));
+            let (p, sp) = road.lane(off);
             let (c, t) = point_at(&p, &sp, s);
             let walking = rng.random_bool(0.6);
             let speed = rng.random_range(0.8..1.5) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
@@ -582,14 +756,17 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             s += rng.random_range(8.0..30.0);
         }
     }
-    // Buildings beyond the sidewalks of the main road, clear of every corridor.
+}
+
+/// Buildings beyond the sidewalks of the main road, clear of every corridor.
+fn buildings(road: &MainRoad, net: &Network, rng: &mut ChaCha8Rng, boxes: &mut Vec<SimBox>) {
     for side in [1.0, -1.0] {
         let mut s = rng.random_range(0.0..10.0);
-        while s < len {
+        while s < road.len {
             let l: f64 = rng.random_range(10.0..25.0);
             let depth: f64 = rng.random_range(8.0..15.0);
-            let setback = hw + sidewalk + rng.random_range(1.0..6.0) + depth / 2.0;
-            let (p, t) = point_at(&main, &main_s, s + l / 2.0);
+            let setback = road.hw + road.sidewalk + rng.random_range(1.0..6.0) + depth / 2.0;
+            let (p, t) = point_at(&road.points, &road.s, s + l / 2.0);
             let n = V2::new(-t.y, t.x);
             let c = p + n * side * setback;
             let corners = [
@@ -600,7 +777,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
                 c,
             ];
             let clear = corners.iter().all(|q| {
-                corridors
+                net.corridors
                     .iter()
                     .all(|o| polyline_distance(*q, &o.points) > o.half_width + o.sidewalk + 0.5)
             });
@@ -625,11 +802,14 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
             s += l + rng.random_range(2.0..12.0);
         }
     }
+}
 
+/// The world's colours, drawn from `rng`.
+fn palette(rng: &mut ChaCha8Rng) -> Palette {
     let a: f32 = rng.random_range(0.12..0.22);
     let grass_gain: f32 = rng.random_range(0.8..1.2);
     let side_tone: f32 = rng.random_range(0.28..0.36);
-    let palette = Palette {
+    Palette {
         asphalt: [
             a,
             a * rng.random_range(0.97..1.02),
@@ -640,23 +820,7 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
         curb: [0.62, 0.62, 0.6],
         sky: [0.62, 0.72, 0.88],
         asphalt_noise: rng.random_range(0.08..0.2),
-    };
-    let origin = LatLon::new(rng.random_range(47.0..54.0), rng.random_range(6.0..14.0));
-    World::new(
-        "procedural",
-        seed,
-        origin,
-        b.elements,
-        SurfaceModel::Corridors(corridors),
-        b.paint,
-        boxes,
-        roads,
-        ego_path,
-        EGO_START,
-        ego_speed,
-        palette,
-    )
-    .with_islands(b.islands)
+    }
 }
 
 /// The runs of `points` (arc lengths `s`, index-aligned) where `keep(s)` holds, each with the

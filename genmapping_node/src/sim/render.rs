@@ -290,13 +290,17 @@ impl Renderer {
         let o = [ex + cy * ob.x - sy * ob.y, ey + sy * ob.x + cy * ob.y, ob.z];
         let cull = self.cull(boxes, pose, cam);
         let sun = conditions.sun;
-        let look = &conditions.appearance;
-        let sun_az = sun[1].atan2(sun[0]);
-        let ambient = look.ambient;
-        let direct = (1.0 - ambient) * sun[2].max(0.0) as f32;
-        let pal = world.palette;
-        let hc = world.curb_height;
-        let seed = world.seed;
+        let ambient = conditions.appearance.ambient;
+        let scene = Scene {
+            world,
+            boxes,
+            look: &conditions.appearance,
+            o,
+            sun,
+            sun_az: sun[1].atan2(sun[0]),
+            ambient,
+            direct: (1.0 - ambient) * sun[2].max(0.0) as f32,
+        };
         let gamma = &self.gamma;
         let mut rgb = vec![0u8; w * h * 3];
         let mut depth = vec![f32::INFINITY; w * h];
@@ -325,95 +329,7 @@ impl Renderer {
                         (db[0] as f64, db[1] as f64, db[2] as f64)
                     };
                     let d = [cy * bx - sy * by, sy * bx + cy * by, bz];
-                    // Nearest box.
-                    let mut best_t = f64::INFINITY;
-                    let mut color = [0f32; 3];
-                    for (k, r) in &row_boxes {
-                        if (u as f64) < r[0] || (u as f64) > r[1] {
-                            continue;
-                        }
-                        let b = &boxes[*k];
-                        if let Some((t, axis, sign, z_rel)) = b.hit(&o, &d)
-                            && t < best_t
-                        {
-                            best_t = t;
-                            let n = b.normal(axis, sign);
-                            let lambert = (n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]).max(0.0);
-                            let mut shade = ambient + (1.0 - ambient) * lambert as f32;
-                            // Glass bands on vehicle sides, windows on buildings.
-                            let glass = match b.kind {
-                                BoxKind::Vehicle => axis != 2 && z_rel > 0.15,
-                                BoxKind::Building => {
-                                    axis != 2 && {
-                                        let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
-                                        let along = (p[0] + p[1]) * 0.5;
-                                        along.rem_euclid(3.0) < 1.4 && p[2].rem_euclid(3.0) > 1.2
-                                    }
-                                }
-                                BoxKind::Pedestrian => false,
-                            };
-                            if glass {
-                                shade *= 0.35;
-                            }
-                            // Tyres, sills and the shadow under the body: the lowest 0.4 m of a
-                            // vehicle's sides is dark.
-                            if b.kind == BoxKind::Vehicle
-                                && axis != 2
-                                && (z_rel + 1.0) * b.half[2] < 0.4
-                            {
-                                shade *= 0.15;
-                            }
-                            color = b.color.map(|c| c * shade);
-                        }
-                    }
-                    // Ground: z = curb height first (raised sidewalk/verge), then z = 0.
-                    if d[2] < -1e-9 {
-                        let t1 = (hc - o[2]) / d[2];
-                        if t1 < best_t {
-                            let p1 = [o[0] + d[0] * t1, o[1] + d[1] * t1];
-                            let (s1, margin) = world.surface_and_margin(p1[0], p1[1]);
-                            let (t, c, lit) = if s1 != Surface::Road {
-                                (
-                                    t1,
-                                    raised_color(&pal, s1, p1, seed),
-                                    look.light_at(p1, sun_az),
-                                )
-                            } else {
-                                let t0 = -o[2] / d[2];
-                                let p0 = [o[0] + d[0] * t0, o[1] + d[1] * t0];
-                                let step =
-                                    ((p0[0] - p1[0]).powi(2) + (p0[1] - p1[1]).powi(2)).sqrt();
-                                // Well inside the road at p1 means road at p0 too: skip the query.
-                                let s0 = if step < margin {
-                                    Surface::Road
-                                } else {
-                                    world.surface_at(p0[0], p0[1])
-                                };
-                                match s0 {
-                                    Surface::Road => (
-                                        t0,
-                                        road_color(world, look, p0, seed),
-                                        look.light_at(p0, sun_az),
-                                    ),
-                                    // The ray enters the curb's vertical face between the two.
-                                    _ => (t1, pal.curb.map(|c| c * 0.8), look.light_at(p1, sun_az)),
-                                }
-                            };
-                            if t < best_t {
-                                best_t = t;
-                                let light = ambient + direct * lit;
-                                color = c.map(|c| c * light);
-                            }
-                        }
-                    }
-                    if best_t.is_infinite() {
-                        let up = d[2].clamp(0.0, 1.0) as f32;
-                        color = [
-                            pal.sky[0] * (1.0 - 0.5 * up),
-                            pal.sky[1] * (1.0 - 0.3 * up),
-                            pal.sky[2] * (1.0 - 0.1 * up),
-                        ];
-                    }
+                    let (best_t, color) = scene.trace(&d, u, &row_boxes);
                     let noise = (hash01(u as i64, v as i64, conditions.noise_seed) - 0.5) * 0.02;
                     let px = &mut row[u * 3..u * 3 + 3];
                     for c in 0..3 {
@@ -523,6 +439,141 @@ impl Renderer {
         });
         let _ = h;
         out
+    }
+}
+
+/// What every ray of one camera image shares: the world, its lighting and the camera position.
+struct Scene<'a> {
+    world: &'a World,
+    boxes: &'a [PlacedBox],
+    look: &'a Appearance,
+    /// Camera position in the world.
+    o: [f64; 3],
+    /// Unit vector towards the sun.
+    sun: [f64; 3],
+    sun_az: f64,
+    ambient: f32,
+    /// Share of the light that comes straight from the sun.
+    direct: f32,
+}
+
+impl Scene<'_> {
+    /// Distance and linear colour along world-frame ray `d` of pixel column `u`: the nearest
+    /// of the boxes of this row, the ground and the sky (infinitely far).
+    fn trace(&self, d: &[f64; 3], u: usize, row_boxes: &[&(usize, [f64; 4])]) -> (f64, [f32; 3]) {
+        let (mut best_t, mut color) = self.nearest_box(d, u, row_boxes);
+        if d[2] < -1e-9
+            && let Some((t, c)) = self.ground(d, best_t)
+        {
+            best_t = t;
+            color = c;
+        }
+        if best_t.is_infinite() {
+            let pal = &self.world.palette;
+            let up = d[2].clamp(0.0, 1.0) as f32;
+            color = [
+                pal.sky[0] * (1.0 - 0.5 * up),
+                pal.sky[1] * (1.0 - 0.3 * up),
+                pal.sky[2] * (1.0 - 0.1 * up),
+            ];
+        }
+        (best_t, color)
+    }
+
+    /// Distance and shaded colour of the nearest box that ray `d` hits (infinite: none).
+    fn nearest_box(
+        &self,
+        d: &[f64; 3],
+        u: usize,
+        row_boxes: &[&(usize, [f64; 4])],
+    ) -> (f64, [f32; 3]) {
+        let (o, sun, ambient) = (self.o, self.sun, self.ambient);
+        let mut best_t = f64::INFINITY;
+        let mut color = [0f32; 3];
+        for (k, r) in row_boxes {
+            if (u as f64) < r[0] || (u as f64) > r[1] {
+                continue;
+            }
+            let b = &self.boxes[*k];
+            if let Some((t, axis, sign, z_rel)) = b.hit(&o, d)
+                && t < best_t
+            {
+                best_t = t;
+                let n = b.normal(axis, sign);
+                let lambert = (n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]).max(0.0);
+                let mut shade = ambient + (1.0 - ambient) * lambert as f32;
+                // Glass bands on vehicle sides, windows on buildings.
+                let glass = match b.kind {
+                    BoxKind::Vehicle => axis != 2 && z_rel > 0.15,
+                    BoxKind::Building => {
+                        axis != 2 && {
+                            let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
+                            let along = (p[0] + p[1]) * 0.5;
+                            along.rem_euclid(3.0) < 1.4 && p[2].rem_euclid(3.0) > 1.2
+                        }
+                    }
+                    BoxKind::Pedestrian => false,
+                };
+                if glass {
+                    shade *= 0.35;
+                }
+                // Tyres, sills and the shadow under the body: the lowest 0.4 m of a
+                // vehicle's sides is dark.
+                if b.kind == BoxKind::Vehicle && axis != 2 && (z_rel + 1.0) * b.half[2] < 0.4 {
+                    shade *= 0.15;
+                }
+                color = b.color.map(|c| c * shade);
+            }
+        }
+        (best_t, color)
+    }
+
+    /// Distance and lit colour where downward ray `d` meets the ground, if nearer than
+    /// `best_t`.
+    fn ground(&self, d: &[f64; 3], best_t: f64) -> Option<(f64, [f32; 3])> {
+        let (o, world, look, sun_az) = (self.o, self.world, self.look, self.sun_az);
+        let pal = world.palette;
+        let seed = world.seed;
+        // Ground: z = curb height first (raised sidewalk/verge), then z = 0.
+        let t1 = (world.curb_height - o[2]) / d[2];
+        if t1 < best_t {
+            let p1 = [o[0] + d[0] * t1, o[1] + d[1] * t1];
+            let (s1, margin) = world.surface_and_margin(p1[0], p1[1]);
+            let (t, c, lit) = if s1 != Surface::Road {
+                (
+                    t1,
+                    raised_color(&pal, s1, p1, seed),
+                    look.light_at(p1, sun_az),
+                )
+            } else {
+                let t0 = -o[2] / d[2];
+                let p0 = [o[0] + d[0] * t0, o[1] + d[1] * t0];
+                let step = ((p0[0] - p1[0]).powi(2) + (p0[1] - p1[1]).powi(2)).sqrt();
+                // Well inside the road at p1 means road at p0 too: skip the query.
+                let s0 = if step < margin {
+                    Surface::Road
+                } else {
+                    world.surface_at(p0[0], p0[1])
+                };
+                match s0 {
+                    Surface::Road => (
+                        t0,
+                        road_color(world, look, p0, seed),
+                        look.light_at(p0, sun_az),
+                    ),
+                    // The ray enters the curb's vertical face between the two.
+                    _ => (t1, pal.curb.map(|c| c * 0.8), look.light_at(p1, sun_az)),
+                }
+            };
+            if t < best_t {
+                let light = self.ambient + self.direct * lit;
+                Some((t, c.map(|c| c * light)))
+            } else {
+                None
+            }
+        } else {
+            None
+        }
     }
 }
 

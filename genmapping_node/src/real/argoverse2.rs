@@ -801,36 +801,10 @@ pub fn plan_log(log: &Path, period_s: f64) -> Result<LogPlan, RealError> {
     let poses = PoseTrack::read(&log.join("city_SE3_egovehicle.feather"))?;
     let (map_path, city) = find_map(&log.join("map"))?;
     let vector_map = read_map(&map_path)?;
-
-    let mut cameras = Vec::with_capacity(RING_CAMERAS.len());
-    for name in RING_CAMERAS {
-        let k = intrinsics.get(name).ok_or_else(|| {
-            RealError::format(&intrinsics_path, format!("no row for camera {name}"))
-        })?;
-        let ego_from_cam = extrinsics.get(name).ok_or_else(|| {
-            RealError::format(&extrinsics_path, format!("no row for camera {name}"))
-        })?;
-        let model = CameraModel::new(
-            name,
-            &format!("{name}_optical_frame"),
-            k.width,
-            k.height,
-            &[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
-            Distortion::PlumbBob {
-                k: k.k,
-                p: [0.0, 0.0],
-            },
-        )?;
-        cameras.push(RigCamera {
-            model,
-            base_link_from_camera: ego_from_base().inverse() * ego_from_cam,
-        });
-    }
-    let mounted = Rig {
-        name: RIG_NAME.into(),
-        source: LICENCE.into(),
-        cameras,
-    };
+    let mounted = ring_rig(
+        (&intrinsics, &intrinsics_path),
+        (&extrinsics, &extrinsics_path),
+    )?;
 
     // The map frame: ENU at the road below the first pose.
     let first = poses.first();
@@ -852,64 +826,10 @@ pub fn plan_log(log: &Path, period_s: f64) -> Result<LogPlan, RealError> {
             log.join("sensors/cameras").join(RING_CAMERAS[0]).display()
         )));
     }
-    // Reference stamps nearest to start + k · period (no drift from jittered stamps).
-    let period_ns = (period_s * 1e9).round() as i64;
-    let (start, end) = (reference[0].0, reference[reference.len() - 1].0);
-    let mut picked: Vec<i64> = Vec::new();
-    let mut target = start;
-    while target <= end + period_ns / 2 {
-        if let Some((s, _)) = nearest(reference, target)
-            && picked.last() != Some(s)
-        {
-            picked.push(*s);
-        }
-        target = target.saturating_add(period_ns.max(1));
-    }
-
-    let mut frames = Vec::new();
-    'frames: for t in picked {
-        let mut images = Vec::with_capacity(RING_CAMERAS.len());
-        for (cam, list) in RING_CAMERAS.iter().zip(&lists) {
-            match nearest(list, t) {
-                Some((s, p)) if (s - t).abs() <= MAX_CAMERA_GAP_NS => images.push((*s, p.clone())),
-                other => {
-                    let gap = other.map(|(s, _)| format!("{} ms", (s - t) / 1_000_000));
-                    tracing::warn!(
-                        frame_stamp_ns = t,
-                        camera = cam,
-                        gap = gap.as_deref().unwrap_or("no image"),
-                        "camera more than 50 ms from ring_front_center: frame skipped"
-                    );
-                    continue 'frames;
-                }
-            }
-        }
-        let stamp_ns = images.iter().map(|i| i.0).max().unwrap_or(t);
-        let mut city_from_ego = Vec::with_capacity(images.len());
-        for &(s, _) in images
-            .iter()
-            .chain(std::iter::once(&(stamp_ns, PathBuf::new())))
-        {
-            match poses.at(s) {
-                Some(p) => city_from_ego.push(p),
-                None => {
-                    tracing::warn!(
-                        frame_stamp_ns = t,
-                        stamp_ns = s,
-                        "stamp outside city_SE3_egovehicle's time range: frame skipped"
-                    );
-                    continue 'frames;
-                }
-            }
-        }
-        let city_at_stamp = city_from_ego.pop().unwrap_or(first);
-        frames.push(PlannedFrame {
-            images,
-            stamp_ns,
-            city_from_ego,
-            city_at_stamp,
-        });
-    }
+    let frames: Vec<PlannedFrame> = pick_stamps(reference, period_s)
+        .into_iter()
+        .filter_map(|t| plan_frame(t, &lists, &poses))
+        .collect();
     if frames.is_empty() {
         return Err(RealError::Missing(format!(
             "no frame of {} has all 7 ring cameras within 50 ms and a pose",
@@ -923,7 +843,129 @@ pub fn plan_log(log: &Path, period_s: f64) -> Result<LogPlan, RealError> {
             check_size(path, &bytes, &cam.model)?;
         }
     }
+    let (lines, drivable) = map_in_frame(&vector_map, &map_from_city);
+    Ok(LogPlan {
+        log_id,
+        city,
+        geo_origin,
+        map_from_city,
+        mounted,
+        frames,
+        lines,
+        drivable,
+    })
+}
 
+/// The ring cameras as mounted, from the intrinsics and extrinsics tables (each with the
+/// path it was read from, for errors).
+fn ring_rig(
+    (intrinsics, intrinsics_path): (&BTreeMap<String, Intrinsics>, &Path),
+    (extrinsics, extrinsics_path): (&BTreeMap<String, Isometry3<f64>>, &Path),
+) -> Result<Rig, RealError> {
+    let mut cameras = Vec::with_capacity(RING_CAMERAS.len());
+    for name in RING_CAMERAS {
+        let k = intrinsics.get(name).ok_or_else(|| {
+            RealError::format(intrinsics_path, format!("no row for camera {name}"))
+        })?;
+        let ego_from_cam = extrinsics.get(name).ok_or_else(|| {
+            RealError::format(extrinsics_path, format!("no row for camera {name}"))
+        })?;
+        let model = CameraModel::new(
+            name,
+            &format!("{name}_optical_frame"),
+            k.width,
+            k.height,
+            &[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+            Distortion::PlumbBob {
+                k: k.k,
+                p: [0.0, 0.0],
+            },
+        )?;
+        cameras.push(RigCamera {
+            model,
+            base_link_from_camera: ego_from_base().inverse() * *ego_from_cam,
+        });
+    }
+    Ok(Rig {
+        name: RIG_NAME.into(),
+        source: LICENCE.into(),
+        cameras,
+    })
+}
+
+/// The reference camera's stamps nearest to start + k · `period_s`, each once.
+fn pick_stamps(reference: &[(i64, PathBuf)], period_s: f64) -> Vec<i64> {
+    // Nearest to the ideal times, so jittered stamps do not make the frames drift.
+    let period_ns = (period_s * 1e9).round() as i64;
+    let (start, end) = (reference[0].0, reference[reference.len() - 1].0);
+    let mut picked: Vec<i64> = Vec::new();
+    let mut target = start;
+    while target <= end + period_ns / 2 {
+        if let Some((s, _)) = nearest(reference, target)
+            && picked.last() != Some(s)
+        {
+            picked.push(*s);
+        }
+        target = target.saturating_add(period_ns.max(1));
+    }
+    picked
+}
+
+/// The frame at reference stamp `t`: every camera's nearest image and the poses at their
+/// stamps; `None` (with a warning) when a camera is too far off or a stamp has no pose.
+fn plan_frame(t: i64, lists: &[Vec<(i64, PathBuf)>], poses: &PoseTrack) -> Option<PlannedFrame> {
+    let mut images = Vec::with_capacity(RING_CAMERAS.len());
+    for (cam, list) in RING_CAMERAS.iter().zip(lists) {
+        match nearest(list, t) {
+            Some((s, p)) if (s - t).abs() <= MAX_CAMERA_GAP_NS => images.push((*s, p.clone())),
+            other => {
+                let gap = other.map(|(s, _)| format!("{} ms", (s - t) / 1_000_000));
+                tracing::warn!(
+                    frame_stamp_ns = t,
+                    camera = cam,
+                    gap = gap.as_deref().unwrap_or("no image"),
+                    "camera more than 50 ms from ring_front_center: frame skipped"
+                );
+                return None;
+            }
+        }
+    }
+    let stamp_ns = images.iter().map(|i| i.0).max().unwrap_or(t);
+    let mut city_from_ego = Vec::with_capacity(images.len());
+    for &(s, _) in images
+        .iter()
+        .chain(std::iter::once(&(stamp_ns, PathBuf::new())))
+    {
+        match poses.at(s) {
+            Some(p) => city_from_ego.push(p),
+            None => {
+                tracing::warn!(
+                    frame_stamp_ns = t,
+                    stamp_ns = s,
+                    "stamp outside city_SE3_egovehicle's time range: frame skipped"
+                );
+                return None;
+            }
+        }
+    }
+    let city_at_stamp = city_from_ego.pop().unwrap_or(poses.first());
+    Some(PlannedFrame {
+        images,
+        stamp_ns,
+        city_from_ego,
+        city_at_stamp,
+    })
+}
+
+/// A drivable area's outline with its bounding box (x min, y min, x max, y max).
+type DrivableArea = (Vec<[f64; 2]>, [f64; 4]);
+
+/// The map's dividers and crossings as elements, and its drivable areas with their bounding
+/// boxes, all in the map frame.
+fn map_in_frame(
+    vector_map: &VectorMap,
+    map_from_city: &Isometry3<f64>,
+) -> (Vec<MapElement>, Vec<DrivableArea>) {
     let to_map = |pts: &[[f64; 2]]| -> Vec<[f64; 2]> {
         pts.iter()
             .map(|p| {
@@ -968,16 +1010,7 @@ pub fn plan_log(log: &Path, period_s: f64) -> Result<LogPlan, RealError> {
             (ring, bb)
         })
         .collect();
-    Ok(LogPlan {
-        log_id,
-        city,
-        geo_origin,
-        map_from_city,
-        mounted,
-        frames,
-        lines,
-        drivable,
-    })
+    (lines, drivable)
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, RealError> {

@@ -375,6 +375,39 @@ pub fn plan_scene(tables: &Tables, name: &str) -> Result<ScenePlan, RealError> {
             tables.table_path("sample").display()
         )));
     }
+    let frames = key_frames(tables, name, &samples)?;
+    check_images(&frames)?;
+    let centres: Vec<[f64; 2]> = frames
+        .iter()
+        .flat_map(|f| f.cameras.iter())
+        .map(|c| {
+            [
+                c.global_from_ego.translation.x,
+                c.global_from_ego.translation.y,
+            ]
+        })
+        .collect();
+    let truth = TruthSource::open(tables, &scene.log_token, &log.location, &centres)?;
+    Ok(ScenePlan {
+        name: name.to_string(),
+        location: log.location.clone(),
+        origin,
+        frames,
+        truth,
+        provenance: Provenance {
+            dataset: format!("nuScenes {}", tables.version),
+            scene: name.to_string(),
+            licence: LICENCE.to_string(),
+        },
+    })
+}
+
+/// The key frames of scene `name` among `samples`, those without all six cameras left out.
+fn key_frames(
+    tables: &Tables,
+    name: &str,
+    samples: &[&SampleRow],
+) -> Result<Vec<KeyFrame>, RealError> {
     let mut by_sample: HashMap<&str, Vec<&SampleDataRow>> = HashMap::new();
     for sd in tables.sample_data.iter().filter(|d| d.is_key_frame) {
         by_sample
@@ -384,74 +417,13 @@ pub fn plan_scene(tables: &Tables, name: &str) -> Result<ScenePlan, RealError> {
     }
     let sd_path = tables.table_path("sample_data");
     let mut frames = Vec::new();
-    for s in &samples {
+    for s in samples {
         let rows = by_sample.get(s.token.as_str()).cloned().unwrap_or_default();
         let mut cams: Vec<Option<CameraSample>> = (0..CAMERAS.len()).map(|_| None).collect();
         for sd in rows {
-            let cs = tables
-                .calibrated
-                .get(&sd.calibrated_sensor_token)
-                .ok_or_else(|| {
-                    RealError::format(
-                        &sd_path,
-                        format!(
-                            "calibrated_sensor {} is not in the table",
-                            sd.calibrated_sensor_token
-                        ),
-                    )
-                })?;
-            let sensor = tables.sensors.get(&cs.sensor_token).ok_or_else(|| {
-                RealError::format(
-                    tables.table_path("sensor"),
-                    format!("no sensor {}", cs.sensor_token),
-                )
-            })?;
-            let Some(slot) = CAMERAS.iter().position(|c| *c == sensor.channel) else {
-                continue;
-            };
-            if !sensor.modality.is_empty() && sensor.modality != "camera" {
-                continue;
+            if let Some((slot, sample)) = camera_sample(tables, sd, &sd_path)? {
+                cams[slot] = Some(sample);
             }
-            let ego = tables.ego.get(&sd.ego_pose_token).ok_or_else(|| {
-                RealError::format(
-                    tables.table_path("ego_pose"),
-                    format!("no ego_pose {} ({})", sd.ego_pose_token, sd.filename),
-                )
-            })?;
-            let ki = &cs.camera_intrinsic;
-            if ki.len() != 3 || ki.iter().any(|r| r.len() != 3) {
-                return Err(RealError::format(
-                    tables.table_path("calibrated_sensor"),
-                    format!("{}: camera_intrinsic is not 3×3", cs.token),
-                ));
-            }
-            let k = [
-                ki[0][0], ki[0][1], ki[0][2], ki[1][0], ki[1][1], ki[1][2], ki[2][0], ki[2][1],
-                ki[2][2],
-            ];
-            let ego_from_cam = isometry(cs.translation, cs.rotation, &cs.token)
-                .map_err(|r| RealError::format(tables.table_path("calibrated_sensor"), r))?;
-            let global_from_ego = isometry(ego.translation, ego.rotation, &ego.token)
-                .map_err(|r| RealError::format(tables.table_path("ego_pose"), r))?;
-            if sd.filename.split('/').any(|p| p == "..") || Path::new(&sd.filename).is_absolute() {
-                return Err(RealError::format(
-                    &sd_path,
-                    format!("file name {:?} leaves the dataroot", sd.filename),
-                ));
-            }
-            let stamp_ns = sd.timestamp.checked_mul(1000).ok_or_else(|| {
-                RealError::format(&sd_path, format!("timestamp {} overflows", sd.timestamp))
-            })?;
-            cams[slot] = Some(CameraSample {
-                channel: sensor.channel.clone(),
-                stamp_ns,
-                file: tables.root.join(&sd.filename),
-                width: sd.width,
-                height: sd.height,
-                ego_from_cam,
-                global_from_ego,
-                k,
-            });
         }
         if cams.iter().any(Option::is_none) {
             let missing: Vec<&str> = CAMERAS
@@ -476,9 +448,88 @@ pub fn plan_scene(tables: &Tables, name: &str) -> Result<ScenePlan, RealError> {
             sd_path.display()
         )));
     }
-    // Every image must be there and be a JPEG of the size the table says, before anything
-    // is written.
-    for f in &frames {
+    Ok(frames)
+}
+
+/// The camera image of `sd` with its calibration and pose, and its slot in [`CAMERAS`];
+/// `None` for a sensor that is not one of the six cameras.
+fn camera_sample(
+    tables: &Tables,
+    sd: &SampleDataRow,
+    sd_path: &Path,
+) -> Result<Option<(usize, CameraSample)>, RealError> {
+    let cs = tables
+        .calibrated
+        .get(&sd.calibrated_sensor_token)
+        .ok_or_else(|| {
+            RealError::format(
+                sd_path,
+                format!(
+                    "calibrated_sensor {} is not in the table",
+                    sd.calibrated_sensor_token
+                ),
+            )
+        })?;
+    let sensor = tables.sensors.get(&cs.sensor_token).ok_or_else(|| {
+        RealError::format(
+            tables.table_path("sensor"),
+            format!("no sensor {}", cs.sensor_token),
+        )
+    })?;
+    let Some(slot) = CAMERAS.iter().position(|c| *c == sensor.channel) else {
+        return Ok(None);
+    };
+    if !sensor.modality.is_empty() && sensor.modality != "camera" {
+        return Ok(None);
+    }
+    let ego = tables.ego.get(&sd.ego_pose_token).ok_or_else(|| {
+        RealError::format(
+            tables.table_path("ego_pose"),
+            format!("no ego_pose {} ({})", sd.ego_pose_token, sd.filename),
+        )
+    })?;
+    let ki = &cs.camera_intrinsic;
+    if ki.len() != 3 || ki.iter().any(|r| r.len() != 3) {
+        return Err(RealError::format(
+            tables.table_path("calibrated_sensor"),
+            format!("{}: camera_intrinsic is not 3×3", cs.token),
+        ));
+    }
+    let k = [
+        ki[0][0], ki[0][1], ki[0][2], ki[1][0], ki[1][1], ki[1][2], ki[2][0], ki[2][1], ki[2][2],
+    ];
+    let ego_from_cam = isometry(cs.translation, cs.rotation, &cs.token)
+        .map_err(|r| RealError::format(tables.table_path("calibrated_sensor"), r))?;
+    let global_from_ego = isometry(ego.translation, ego.rotation, &ego.token)
+        .map_err(|r| RealError::format(tables.table_path("ego_pose"), r))?;
+    if sd.filename.split('/').any(|p| p == "..") || Path::new(&sd.filename).is_absolute() {
+        return Err(RealError::format(
+            sd_path,
+            format!("file name {:?} leaves the dataroot", sd.filename),
+        ));
+    }
+    let stamp_ns = sd.timestamp.checked_mul(1000).ok_or_else(|| {
+        RealError::format(sd_path, format!("timestamp {} overflows", sd.timestamp))
+    })?;
+    Ok(Some((
+        slot,
+        CameraSample {
+            channel: sensor.channel.clone(),
+            stamp_ns,
+            file: tables.root.join(&sd.filename),
+            width: sd.width,
+            height: sd.height,
+            ego_from_cam,
+            global_from_ego,
+            k,
+        },
+    )))
+}
+
+/// Checks that every image is there and is a JPEG of the size the table says, before
+/// anything is written.
+fn check_images(frames: &[KeyFrame]) -> Result<(), RealError> {
+    for f in frames {
         for c in &f.cameras {
             let bytes = read_file(&c.file)?;
             let (w, h) = jpeg_size(&bytes).map_err(|r| RealError::format(&c.file, r))?;
@@ -490,29 +541,7 @@ pub fn plan_scene(tables: &Tables, name: &str) -> Result<ScenePlan, RealError> {
             }
         }
     }
-    let centres: Vec<[f64; 2]> = frames
-        .iter()
-        .flat_map(|f| f.cameras.iter())
-        .map(|c| {
-            [
-                c.global_from_ego.translation.x,
-                c.global_from_ego.translation.y,
-            ]
-        })
-        .collect();
-    let truth = TruthSource::open(tables, &scene.log_token, &log.location, &centres)?;
-    Ok(ScenePlan {
-        name: name.to_string(),
-        location: log.location.clone(),
-        origin,
-        frames,
-        truth,
-        provenance: Provenance {
-            dataset: format!("nuScenes {}", tables.version),
-            scene: name.to_string(),
-            licence: LICENCE.to_string(),
-        },
-    })
+    Ok(())
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, RealError> {

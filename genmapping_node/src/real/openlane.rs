@@ -634,26 +634,7 @@ pub fn make_frame(
     };
     // Lines in base_link; the rasterizer takes map-frame elements and a pose, so the pose is
     // the identity here.
-    let mut lines = Vec::new();
-    let (mut near, mut far) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (i, lane) in f.lanes.iter().enumerate() {
-        let id = lane
-            .track_id
-            .and_then(|t| u32::try_from(t).ok())
-            .unwrap_or(1_000_000 + i as u32);
-        for piece in &lane.pieces {
-            for p in piece {
-                near = near.min(p.x);
-                far = far.max(p.x);
-            }
-            lines.push(MapElement {
-                id,
-                class: lane.class,
-                points: piece.iter().map(|p| [p.x, p.y]).collect(),
-                closed: false,
-            });
-        }
-    }
+    let (lines, near, far) = base_link_lines(&f.lanes);
     let identity = Pose2 {
         x: 0.0,
         y: 0.0,
@@ -663,25 +644,14 @@ pub fn make_frame(
     let near = near.max(NEAR_LIMIT_M);
     let far = far + FAR_MARGIN_M;
     let camera_from_base = base_from_camera.inverse();
-    for col in 0..grid.cols {
-        let (x, _) = grid.cell_center(0, col);
-        let left = curb_at(&f.lanes, LEFT_CURBSIDE, x).map_or(f64::INFINITY, |y| y + CURB_MARGIN_M);
-        let right =
-            curb_at(&f.lanes, RIGHT_CURBSIDE, x).map_or(f64::NEG_INFINITY, |y| y - CURB_MARGIN_M);
-        for row in 0..grid.rows {
-            let (x, y) = grid.cell_center(row, col);
-            let seen = x >= near
-                && x <= far
-                && y <= left
-                && y >= right
-                && model
-                    .project(&(camera_from_base * Point3::new(x, y, 0.0)).coords)
-                    .is_some_and(|(u, v)| model.in_image(u, v));
-            if !seen {
-                gt[row * grid.cols + col] = GT_UNLABELLED;
-            }
-        }
-    }
+    mark_unseen(
+        &mut gt,
+        grid,
+        &f.lanes,
+        (near, far),
+        &model,
+        &camera_from_base,
+    );
     Ok(RealFrame {
         index,
         stamp_ns: f.stamp_ns,
@@ -700,6 +670,63 @@ pub fn make_frame(
         gt,
         elements,
     })
+}
+
+/// The lanes' pieces as map elements in base_link, with the nearest and farthest x of
+/// their points.
+fn base_link_lines(lanes: &[Lane]) -> (Vec<MapElement>, f64, f64) {
+    let mut lines = Vec::new();
+    let (mut near, mut far) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (i, lane) in lanes.iter().enumerate() {
+        let id = lane
+            .track_id
+            .and_then(|t| u32::try_from(t).ok())
+            .unwrap_or(1_000_000 + i as u32);
+        for piece in &lane.pieces {
+            for p in piece {
+                near = near.min(p.x);
+                far = far.max(p.x);
+            }
+            lines.push(MapElement {
+                id,
+                class: lane.class,
+                points: piece.iter().map(|p| [p.x, p.y]).collect(),
+                closed: false,
+            });
+        }
+    }
+    (lines, near, far)
+}
+
+/// Marks unlabelled the cells of `gt` the camera does not see or the annotation does not
+/// cover: outside `near..=far`, beyond the curbsides, or outside the image.
+fn mark_unseen(
+    gt: &mut [u8],
+    grid: &BevGrid,
+    lanes: &[Lane],
+    (near, far): (f64, f64),
+    model: &CameraModel,
+    camera_from_base: &Isometry3<f64>,
+) {
+    for col in 0..grid.cols {
+        let (x, _) = grid.cell_center(0, col);
+        let left = curb_at(lanes, LEFT_CURBSIDE, x).map_or(f64::INFINITY, |y| y + CURB_MARGIN_M);
+        let right =
+            curb_at(lanes, RIGHT_CURBSIDE, x).map_or(f64::NEG_INFINITY, |y| y - CURB_MARGIN_M);
+        for row in 0..grid.rows {
+            let (x, y) = grid.cell_center(row, col);
+            let seen = x >= near
+                && x <= far
+                && y <= left
+                && y >= right
+                && model
+                    .project(&(camera_from_base * Point3::new(x, y, 0.0)).coords)
+                    .is_some_and(|(u, v)| model.in_image(u, v));
+            if !seen {
+                gt[row * grid.cols + col] = GT_UNLABELLED;
+            }
+        }
+    }
 }
 
 /// Converts the OpenLane segment of `lane3d` (annotations) and `images` into the dataset

@@ -256,7 +256,14 @@ fn read_pbf_blocks(
     };
     let mut saw_header = false;
     let mut end_of_last_block = 0;
-    let mut refs_kept = 0usize;
+    let mut sink = PbfSink {
+        path,
+        highways,
+        nodes,
+        ways,
+        stats,
+        refs_kept: 0,
+    };
     for (i, blob) in BlobReader::new(counting).enumerate() {
         let blob = blob.map_err(|e| pbf_err(path, format!("block {i}: {e}")))?;
         end_of_last_block = consumed.load(Ordering::Relaxed);
@@ -279,58 +286,7 @@ fn read_pbf_blocks(
                     return Err(pbf_err(path, "data block before the OSMHeader block"));
                 }
                 for group in block.groups() {
-                    for n in group.dense_nodes() {
-                        push_node(
-                            path,
-                            nodes,
-                            stats,
-                            n.id(),
-                            n.decimicro_lat(),
-                            n.decimicro_lon(),
-                        )?;
-                    }
-                    for n in group.nodes() {
-                        push_node(
-                            path,
-                            nodes,
-                            stats,
-                            n.id(),
-                            n.decimicro_lat(),
-                            n.decimicro_lon(),
-                        )?;
-                    }
-                    for w in group.ways() {
-                        stats.ways_read += 1;
-                        let mut highway = None;
-                        let mut name = None;
-                        for (k, v) in w.tags() {
-                            match k {
-                                "highway" => highway = Some(v),
-                                "name" => name = Some(v),
-                                _ => {}
-                            }
-                        }
-                        if let Some(hw) = highway.filter(|h| highways.contains(*h)) {
-                            let refs: Vec<i64> = w.refs().collect();
-                            refs_kept += refs.len();
-                            if refs_kept > max_osm_nodes() {
-                                return Err(pbf_err(
-                                    path,
-                                    format!(
-                                        "road ways refer to more than {} nodes \
-                                         (GENMAPPING_MAX_OSM_NODES raises the cap)",
-                                        max_osm_nodes()
-                                    ),
-                                ));
-                            }
-                            ways.push(RawWay {
-                                id: w.id(),
-                                highway: hw.to_owned(),
-                                name: name.map(str::to_owned),
-                                refs,
-                            });
-                        }
-                    }
+                    sink.group(&group)?;
                 }
             }
             BlobDecode::Unknown(_) => {}
@@ -352,6 +308,77 @@ fn read_pbf_blocks(
         ));
     }
     Ok(())
+}
+
+/// Where the nodes and road ways of a PBF file go as its blocks are read.
+struct PbfSink<'a> {
+    path: &'a Path,
+    highways: &'a HashSet<String>,
+    nodes: &'a mut NodeTable,
+    ways: &'a mut Vec<RawWay>,
+    stats: &'a mut LoadStats,
+    /// Node references of the road ways kept so far.
+    refs_kept: usize,
+}
+
+impl PbfSink<'_> {
+    /// Reads the nodes and the road ways of one group of a data block.
+    fn group(&mut self, group: &osmpbf::PrimitiveGroup<'_>) -> Result<(), OsmError> {
+        let path = self.path;
+        for n in group.dense_nodes() {
+            push_node(
+                path,
+                self.nodes,
+                self.stats,
+                n.id(),
+                n.decimicro_lat(),
+                n.decimicro_lon(),
+            )?;
+        }
+        for n in group.nodes() {
+            push_node(
+                path,
+                self.nodes,
+                self.stats,
+                n.id(),
+                n.decimicro_lat(),
+                n.decimicro_lon(),
+            )?;
+        }
+        for w in group.ways() {
+            self.stats.ways_read += 1;
+            let mut highway = None;
+            let mut name = None;
+            for (k, v) in w.tags() {
+                match k {
+                    "highway" => highway = Some(v),
+                    "name" => name = Some(v),
+                    _ => {}
+                }
+            }
+            if let Some(hw) = highway.filter(|h| self.highways.contains(*h)) {
+                let refs: Vec<i64> = w.refs().collect();
+                self.refs_kept += refs.len();
+                if self.refs_kept > max_osm_nodes() {
+                    return Err(pbf_err(
+                        path,
+                        format!(
+                            "road ways refer to more than {} nodes \
+                             (GENMAPPING_MAX_OSM_NODES raises the cap)",
+                            max_osm_nodes()
+                        ),
+                    ));
+                }
+                self.ways.push(RawWay {
+                    id: w.id(),
+                    highway: hw.to_owned(),
+                    name: name.map(str::to_owned),
+                    refs,
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A reader that counts the bytes it hands out, to locate block ends in the PBF stream.
@@ -465,65 +492,13 @@ fn read_xml(
                 let name = name.as_ref();
                 let open = match stack.len() {
                     0 => {
-                        if saw_root {
-                            return Err(err("a second root element".into()));
-                        }
-                        if name != b"osm" {
-                            return Err(err(format!(
-                                "root element is <{}>, expected <osm>",
-                                String::from_utf8_lossy(name)
-                            )));
-                        }
-                        saw_root = true;
+                        open_root(name, &mut saw_root, &err)?;
                         Open::Other
                     }
-                    1 => match name {
-                        b"node" => {
-                            let (id, lat, lon) = node_attrs(e).map_err(err)?;
-                            nodes.push(id, lat, lon).map_err(|cap| {
-                                err(format!(
-                                    "more than {cap} nodes (GENMAPPING_MAX_OSM_NODES raises \
-                                     the cap)"
-                                ))
-                            })?;
-                            ways_in.stats.nodes_read += 1;
-                            Open::Other
-                        }
-                        b"way" => {
-                            let id = int_attr(e, b"id").map_err(err)?;
-                            Open::Way(Some(PendingWay {
-                                id,
-                                ..PendingWay::default()
-                            }))
-                        }
-                        _ => Open::Other,
-                    },
+                    1 => top_level(e, name, nodes, ways_in.stats, &err)?,
                     _ => {
                         if let Some(Open::Way(Some(w))) = stack.last_mut() {
-                            match name {
-                                b"nd" => {
-                                    if w.refs.len() >= max_osm_nodes() {
-                                        return Err(err(format!(
-                                            "way {} refers to more than {} nodes",
-                                            w.id,
-                                            max_osm_nodes()
-                                        )));
-                                    }
-                                    w.refs.push(int_attr(e, b"ref").map_err(err)?)
-                                }
-                                b"tag" => {
-                                    let k = str_attr(e, b"k").map_err(err)?;
-                                    if k == "highway" || k == "name" {
-                                        let v = str_attr(e, b"v").map_err(err)?;
-                                        if k == "highway" {
-                                            w.highway = Some(v);
-                                        } else {
-                                            w.name = Some(v);
-                                        }
-                                    }
-                                }
-                                _ => {}
-                            }
+                            way_child(w, e, name, &err)?;
                         }
                         Open::Other
                     }
@@ -569,6 +544,90 @@ fn read_xml(
         }
         buf.clear();
     }
+}
+
+/// Checks the root element `name`: the first, and `<osm>`.
+fn open_root(
+    name: &[u8],
+    saw_root: &mut bool,
+    err: &impl Fn(String) -> OsmError,
+) -> Result<(), OsmError> {
+    if *saw_root {
+        return Err(err("a second root element".into()));
+    }
+    if name != b"osm" {
+        return Err(err(format!(
+            "root element is <{}>, expected <osm>",
+            String::from_utf8_lossy(name)
+        )));
+    }
+    *saw_root = true;
+    Ok(())
+}
+
+/// Reads a child `name` of the root: a node is stored, a way is opened to read its children.
+fn top_level(
+    e: &BytesStart<'_>,
+    name: &[u8],
+    nodes: &mut NodeTable,
+    stats: &mut LoadStats,
+    err: &impl Fn(String) -> OsmError,
+) -> Result<Open, OsmError> {
+    Ok(match name {
+        b"node" => {
+            let (id, lat, lon) = node_attrs(e).map_err(err)?;
+            nodes.push(id, lat, lon).map_err(|cap| {
+                err(format!(
+                    "more than {cap} nodes (GENMAPPING_MAX_OSM_NODES raises \
+                     the cap)"
+                ))
+            })?;
+            stats.nodes_read += 1;
+            Open::Other
+        }
+        b"way" => {
+            let id = int_attr(e, b"id").map_err(err)?;
+            Open::Way(Some(PendingWay {
+                id,
+                ..PendingWay::default()
+            }))
+        }
+        _ => Open::Other,
+    })
+}
+
+/// Reads child `name` of way `w`: a node reference or a `highway`/`name` tag.
+fn way_child(
+    w: &mut PendingWay,
+    e: &BytesStart<'_>,
+    name: &[u8],
+    err: &impl Fn(String) -> OsmError,
+) -> Result<(), OsmError> {
+    match name {
+        b"nd" => {
+            if w.refs.len() >= max_osm_nodes() {
+                return Err(err(format!(
+                    "way {} refers to more than {} nodes",
+                    w.id,
+                    max_osm_nodes()
+                )));
+            }
+            w.refs.push(int_attr(e, b"ref").map_err(err)?)
+        }
+        b"tag" => {
+            let k = str_attr(e, b"k").map_err(err)?;
+            if k == "highway" || k == "name" {
+                let v = str_attr(e, b"v").map_err(err)?;
+                if k == "highway" {
+                    w.highway = Some(v);
+                } else {
+                    w.name = Some(v);
+                }
+            }
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 /// Collects finished XML ways, applying the highway filter.

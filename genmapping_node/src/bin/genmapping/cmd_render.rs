@@ -54,20 +54,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let width = (per_row * tw).max(4 * bev_w + 30);
     let height = 2 * th + 10 + bev_h;
     let mut canvas = RgbImage::from_pixel(width, height, Rgb([30, 30, 30]));
-    for (i, im) in frame.images.iter().enumerate() {
-        let src = RgbImage::from_raw(im.width as u32, im.height as u32, im.rgb.clone())
-            .with_context(|| format!("camera {} image size", im.name))?;
-        let f = (tw as f64 / im.width as f64).min(th as f64 / im.height as f64);
-        let (w, h) = (
-            ((im.width as f64 * f) as u32).max(1),
-            ((im.height as f64 * f) as u32).max(1),
-        );
-        let small = imageops::resize(&src, w, h, imageops::FilterType::Triangle);
-        let (r, c) = (i as u32 / per_row, i as u32 % per_row);
-        let x = c * tw + (tw - w) / 2;
-        let y = r * th + (th - h) / 2;
-        imageops::overlay(&mut canvas, &small, x as i64, y as i64);
-    }
+    draw_cameras(&mut canvas, frame, per_row, (tw, th))?;
     // IPM of the frame's images through the stored calibration.
     let lut = IpmLut::build(rig, &grid, 0.0);
     let views: Vec<Option<RgbView<'_>>> = frame
@@ -82,46 +69,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
         })
         .collect();
     let ipm = lut.apply_rgb(&views).context("IPM of the frame")?;
-    let cols = grid.cols;
-    let ipm_px = |r: usize, c: usize| {
-        let i = (r * cols + c) * 3;
-        [ipm.rgb[i], ipm.rgb[i + 1], ipm.rgb[i + 2]]
-    };
-    // OSM prior at the GPS fix and the true heading.
-    let osm = match ds.osm_path() {
-        Some(path) => {
-            let prior = OsmPrior::load(&path, &OsmPriorConfig::default())
-                .with_context(|| format!("loading {}", path.display()))?;
-            let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
-            prior
-                .rasterize(&pose, &grid)
-                .context("rasterizing the OSM prior")?
-        }
-        None => OsmRaster::empty(grid),
-    };
-    let gt = &frame.gt;
-    let panels = [
-        bev_panel(&grid, scale, ipm_px),
-        bev_panel(&grid, scale, |r, c| {
-            let v = osm.data[r * cols + c];
-            [v / 2, v, v / 2]
-        }),
-        bev_panel(&grid, scale, |r, c| class_color(gt[r * cols + c])),
-        bev_panel(&grid, scale, |r, c| {
-            let k = gt[r * cols + c];
-            let p = ipm_px(r, c);
-            if k == 0 {
-                p
-            } else {
-                let q = class_color(k);
-                [
-                    ((p[0] as u16 + q[0] as u16) / 2) as u8,
-                    ((p[1] as u16 + q[1] as u16) / 2) as u8,
-                    ((p[2] as u16 + q[2] as u16) / 2) as u8,
-                ]
-            }
-        }),
-    ];
+    let osm = osm_raster(&ds, frame, &grid)?;
+    let panels = bev_panels(&grid, scale, &ipm, &osm, &frame.gt);
     for (i, p) in panels.iter().enumerate() {
         imageops::overlay(
             &mut canvas,
@@ -146,4 +95,84 @@ pub fn run(args: RenderArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// Draws the camera images into `canvas`, `per_row` tiles of `(tw, th)` pixels a row.
+fn draw_cameras(
+    canvas: &mut RgbImage,
+    frame: &genmapping::sim::SimFrame,
+    per_row: u32,
+    (tw, th): (u32, u32),
+) -> Result<()> {
+    for (i, im) in frame.images.iter().enumerate() {
+        let src = RgbImage::from_raw(im.width as u32, im.height as u32, im.rgb.clone())
+            .with_context(|| format!("camera {} image size", im.name))?;
+        let f = (tw as f64 / im.width as f64).min(th as f64 / im.height as f64);
+        let (w, h) = (
+            ((im.width as f64 * f) as u32).max(1),
+            ((im.height as f64 * f) as u32).max(1),
+        );
+        let small = imageops::resize(&src, w, h, imageops::FilterType::Triangle);
+        let (r, c) = (i as u32 / per_row, i as u32 % per_row);
+        let x = c * tw + (tw - w) / 2;
+        let y = r * th + (th - h) / 2;
+        imageops::overlay(canvas, &small, x as i64, y as i64);
+    }
+    Ok(())
+}
+
+/// The dataset's OSM prior at the frame's GPS fix and true heading (empty without one).
+fn osm_raster(
+    ds: &Dataset,
+    frame: &genmapping::sim::SimFrame,
+    grid: &genmapping::grid::BevGrid,
+) -> Result<OsmRaster> {
+    Ok(match ds.osm_path() {
+        Some(path) => {
+            let prior = OsmPrior::load(&path, &OsmPriorConfig::default())
+                .with_context(|| format!("loading {}", path.display()))?;
+            let pose = EgoPose::new(frame.gps.lat, frame.gps.lon, frame.pose.yaw);
+            prior
+                .rasterize(&pose, grid)
+                .context("rasterizing the OSM prior")?
+        }
+        None => OsmRaster::empty(*grid),
+    })
+}
+
+/// The four bird's-eye panels: IPM, OSM prior, ground truth, ground truth over IPM.
+fn bev_panels(
+    grid: &genmapping::grid::BevGrid,
+    scale: u32,
+    ipm: &genmapping::ipm::IpmImage,
+    osm: &OsmRaster,
+    gt: &[u8],
+) -> [RgbImage; 4] {
+    let cols = grid.cols;
+    let ipm_px = |r: usize, c: usize| {
+        let i = (r * cols + c) * 3;
+        [ipm.rgb[i], ipm.rgb[i + 1], ipm.rgb[i + 2]]
+    };
+    [
+        bev_panel(grid, scale, ipm_px),
+        bev_panel(grid, scale, |r, c| {
+            let v = osm.data[r * cols + c];
+            [v / 2, v, v / 2]
+        }),
+        bev_panel(grid, scale, |r, c| class_color(gt[r * cols + c])),
+        bev_panel(grid, scale, |r, c| {
+            let k = gt[r * cols + c];
+            let p = ipm_px(r, c);
+            if k == 0 {
+                p
+            } else {
+                let q = class_color(k);
+                [
+                    ((p[0] as u16 + q[0] as u16) / 2) as u8,
+                    ((p[1] as u16 + q[1] as u16) / 2) as u8,
+                    ((p[2] as u16 + q[2] as u16) / 2) as u8,
+                ]
+            }
+        }),
+    ]
 }

@@ -162,41 +162,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     let native = Rig::load(&args.rig).context("loading the rig")?;
     let size = args.image_size.as_deref().map(parse_size).transpose()?;
     let rig = resize_rig(&native, size)?;
-    // Ego speed is at most 11 m/s: ask for enough road for every frame.
-    let route = args.frames as f64 * args.frame_period * 11.0 + 20.0;
-    let world = make_world(
-        args.world,
-        args.map.as_deref(),
-        args.seed,
-        route,
-        args.islands,
-    )?;
-    let t0 = Instant::now();
-    let mut sim = Simulator::new(world, &rig, grid, args.frame_period, args.seed, corruption);
-    if args.randomize {
-        sim = sim.with_appearance(genmapping::sim::Appearance::random(args.seed));
-    }
-    if args.yaw_jitter > 0.0 {
-        anyhow::ensure!(
-            args.bag.is_none(),
-            "--yaw-jitter turns the ego afresh every frame, which no bag of a drive can hold: leave out --bag"
-        );
-        sim = sim.with_yaw_jitter(args.yaw_jitter.to_radians());
-    }
-    tracing::info!(
-        "rays of {} cameras ready in {:.2} s",
-        rig.cameras.len(),
-        t0.elapsed().as_secs_f64()
-    );
-    let max = sim.max_frames();
-    if args.frames > max as u64 {
-        bail!(
-            "the {} world's ego route allows {max} frames at {} s, not {}",
-            sim.world().kind,
-            args.frame_period,
-            args.frames
-        );
-    }
+    let sim = simulator(&args, &rig, grid, corruption)?;
     let origin = sim.world().geo_origin;
     let manifest = Manifest {
         world: sim.world().kind.clone(),
@@ -234,6 +200,78 @@ pub fn run(args: SimArgs) -> Result<()> {
         }
         None => None,
     };
+    let (t_render, t_write) = write_frames(&args, &sim, &mut writer, bag.as_mut())?;
+    if let Some(bag) = bag {
+        let dir = bag.finish()?;
+        println!("sim: bag → {}", dir.display());
+    }
+    let n = args.frames.max(1) as f64;
+    println!(
+        "sim: {} frames of {} ({} cameras) → {}; per frame: render {:.3} s, write {:.3} s",
+        args.frames,
+        rig.name,
+        rig.cameras.len(),
+        args.out.display(),
+        t_render / n,
+        t_write / n
+    );
+    Ok(())
+}
+
+/// The simulator of the arguments' world through `rig`, refused when its route is too
+/// short for the frames asked for.
+fn simulator(
+    args: &SimArgs,
+    rig: &Rig,
+    grid: genmapping::grid::BevGrid,
+    corruption: Option<Corruption>,
+) -> Result<Simulator> {
+    // Ego speed is at most 11 m/s: ask for enough road for every frame.
+    let route = args.frames as f64 * args.frame_period * 11.0 + 20.0;
+    let world = make_world(
+        args.world,
+        args.map.as_deref(),
+        args.seed,
+        route,
+        args.islands,
+    )?;
+    let t0 = Instant::now();
+    let mut sim = Simulator::new(world, rig, grid, args.frame_period, args.seed, corruption);
+    if args.randomize {
+        sim = sim.with_appearance(genmapping::sim::Appearance::random(args.seed));
+    }
+    if args.yaw_jitter > 0.0 {
+        anyhow::ensure!(
+            args.bag.is_none(),
+            "--yaw-jitter turns the ego afresh every frame, which no bag of a drive can hold: leave out --bag"
+        );
+        sim = sim.with_yaw_jitter(args.yaw_jitter.to_radians());
+    }
+    tracing::info!(
+        "rays of {} cameras ready in {:.2} s",
+        rig.cameras.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let max = sim.max_frames();
+    if args.frames > max as u64 {
+        bail!(
+            "the {} world's ego route allows {max} frames at {} s, not {}",
+            sim.world().kind,
+            args.frame_period,
+            args.frames
+        );
+    }
+    Ok(sim)
+}
+
+/// Simulates and writes every frame, with a progress bar; returns the seconds spent
+/// rendering and writing.
+fn write_frames(
+    args: &SimArgs,
+    sim: &Simulator,
+    writer: &mut DatasetWriter,
+    mut bag: Option<&mut SimBagWriter>,
+) -> Result<(f64, f64)> {
     let bar = ProgressBar::new(args.frames);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
@@ -254,19 +292,5 @@ pub fn run(args: SimArgs) -> Result<()> {
         bar.inc(1);
     }
     bar.finish();
-    if let Some(bag) = bag {
-        let dir = bag.finish()?;
-        println!("sim: bag → {}", dir.display());
-    }
-    let n = args.frames.max(1) as f64;
-    println!(
-        "sim: {} frames of {} ({} cameras) → {}; per frame: render {:.3} s, write {:.3} s",
-        args.frames,
-        rig.name,
-        rig.cameras.len(),
-        args.out.display(),
-        t_render / n,
-        t_write / n
-    );
-    Ok(())
+    Ok((t_render, t_write))
 }

@@ -109,10 +109,12 @@ fn nested_types_are_all_implemented() {
     }
 }
 
-#[test]
-fn constants_match_the_msg_definitions() {
-    // (type, constant, Rust value): every constant of every definition must be listed here.
-    let rust: Vec<(&str, &str, i64)> = vec![
+/// A message type, one of its constants, and the constant's value on the Rust side.
+type RustConstant = (&'static str, &'static str, i64);
+
+/// The Rust values of `NavSatStatus`'s and `NavSatFix`'s constants.
+fn nav_sat_constants() -> Vec<RustConstant> {
+    vec![
         (
             "sensor_msgs/msg/NavSatStatus",
             "STATUS_UNKNOWN",
@@ -183,6 +185,12 @@ fn constants_match_the_msg_definitions() {
             "COVARIANCE_TYPE_KNOWN",
             NavSatFix::COVARIANCE_TYPE_KNOWN.into(),
         ),
+    ]
+}
+
+/// The Rust values of `Marker`'s constants.
+fn marker_constants() -> Vec<RustConstant> {
+    vec![
         (
             "visualization_msgs/msg/Marker",
             "ARROW",
@@ -260,6 +268,12 @@ fn constants_match_the_msg_definitions() {
             "DELETEALL",
             Marker::DELETEALL.into(),
         ),
+    ]
+}
+
+/// The Rust values of `DiagnosticStatus`'s and `MapElement`'s constants.
+fn diagnostic_and_map_element_constants() -> Vec<RustConstant> {
+    vec![
         (
             "diagnostic_msgs/msg/DiagnosticStatus",
             "OK",
@@ -295,7 +309,15 @@ fn constants_match_the_msg_definitions() {
             "BOUNDARY",
             MapElement::BOUNDARY.into(),
         ),
-    ];
+    ]
+}
+
+#[test]
+fn constants_match_the_msg_definitions() {
+    // (type, constant, Rust value): every constant of every definition must be listed here.
+    let mut rust = nav_sat_constants();
+    rust.extend(marker_constants());
+    rust.extend(diagnostic_and_map_element_constants());
     let mut from_msg = Vec::new();
     for entry in all_messages() {
         for c in msg_def(&entry).constants {

@@ -12,10 +12,9 @@ use genmapping_msgs::std_msgs::Header;
 use genmapping_msgs::tf2_msgs::TFMessage;
 use tests::{fixtures_dir, require_test_python, workspace_root};
 
-/// Checks a bag holding the messages that make_bag_fixtures.py documents.
-fn check_fixture_bag(path: &Path, storage: StorageKind) {
-    let bag = Bag::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(bag.storage(), storage);
+/// The fixture's topics, types, counts and serialization, its message count, start and
+/// duration.
+fn check_fixture_topics(bag: &Bag, path: &Path) {
     let mut topics: Vec<(&str, &str, u64, &str)> = bag
         .topics()
         .iter()
@@ -42,8 +41,10 @@ fn check_fixture_bag(path: &Path, storage: StorageKind) {
     assert_eq!(bag.message_count(), 6);
     assert_eq!(bag.start_time_ns(), Some(1_000_000_000));
     assert_eq!(bag.duration_ns(), 200_000_000);
+}
 
-    // All messages, in log-time order.
+/// All the fixture's messages, in log-time order.
+fn check_fixture_order(bag: &Bag, path: &Path) {
     let all: Vec<(String, u64)> = bag
         .messages()
         .map(|m| {
@@ -63,7 +64,10 @@ fn check_fixture_bag(path: &Path, storage: StorageKind) {
     .map(|(t, s)| (t.to_owned(), s))
     .collect();
     assert_eq!(all, expected, "{}", path.display());
+}
 
+/// The fixture's three images: stamps, frame, layout and pixels.
+fn check_fixture_images(bag: &Bag) {
     let images: Vec<_> = bag
         .typed::<Image>("/cam_front/image_raw")
         .unwrap()
@@ -86,7 +90,10 @@ fn check_fixture_bag(path: &Path, storage: StorageKind) {
         let data: Vec<u8> = (0..144).map(|k| ((7 * i + k) % 256) as u8).collect();
         assert_eq!(img.data, data);
     }
+}
 
+/// The fixture's two map → base_link transforms.
+fn check_fixture_tf(bag: &Bag) {
     let tfs: Vec<_> = bag
         .typed::<TFMessage>("/tf")
         .unwrap()
@@ -106,7 +113,10 @@ fn check_fixture_bag(path: &Path, storage: StorageKind) {
         let r = &t.transform.rotation;
         assert_eq!((r.x, r.y, r.z, r.w), (0.0, 0.0, 0.6, 0.8));
     }
+}
 
+/// The fixture's one GPS fix, every field.
+fn check_fixture_fix(bag: &Bag) {
     let fixes: Vec<_> = bag
         .typed::<NavSatFix>("/gps/fix")
         .unwrap()
@@ -124,6 +134,17 @@ fn check_fixture_bag(path: &Path, storage: StorageKind) {
     let cov: Vec<f64> = (0..9).map(|k| 0.25 * f64::from(k)).collect();
     assert_eq!(f.position_covariance.to_vec(), cov);
     assert_eq!(f.position_covariance_type, 2);
+}
+
+/// Checks a bag holding the messages that make_bag_fixtures.py documents.
+fn check_fixture_bag(path: &Path, storage: StorageKind) {
+    let bag = Bag::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(bag.storage(), storage);
+    check_fixture_topics(&bag, path);
+    check_fixture_order(&bag, path);
+    check_fixture_images(&bag);
+    check_fixture_tf(&bag);
+    check_fixture_fix(&bag);
 
     // Typed reads check the type.
     assert!(bag.typed::<Header>("/tf").is_err());

@@ -74,15 +74,8 @@ fn read_with_ours(dir: &Path) -> Vec<(String, u64, Value)> {
         .collect()
 }
 
-#[test]
-fn rosbags_reads_a_simulated_drive_with_every_value_right() {
-    let (rig, frames) = frames();
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("drive");
-    write(&dir, &rig, &frames, ImageFormat::Raw);
-    let got = read_bag_with_rosbags(&dir);
-
-    // Topics, types, counts, hashes and QoS as a recording of this rig would have them.
+/// The topics, types, counts and QoS a recording of `rig` would have.
+fn expected_topics(rig: &Rig) -> Vec<(String, &'static str, u64, &'static str)> {
     let mut want: Vec<(String, &str, u64, &str)> = Vec::new();
     for cam in &rig.cameras {
         let name = cam.model.name.to_lowercase();
@@ -124,6 +117,12 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
         3,
         "reliable transient_local",
     ));
+    want
+}
+
+/// Topics, types, counts, hashes and QoS as rosbags reads them are [`expected_topics`].
+fn check_topics(got: &Value, rig: &Rig) {
+    let want = expected_topics(rig);
     let topics = got["topics"].as_array().unwrap();
     assert_eq!(topics.len(), want.len());
     for (name, ty, count, qos) in &want {
@@ -142,10 +141,11 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
         );
         assert_eq!(q, *qos, "{name}");
     }
+}
 
-    // rosbags' decoding equals ours, message by message.
-    let ours = read_with_ours(&dir);
-    let messages = got["messages"].as_array().unwrap();
+/// rosbags' decoding of the bag at `dir` equals ours, message by message.
+fn check_decoding_matches_ours(messages: &[Value], dir: &Path) {
+    let ours = read_with_ours(dir);
     assert_eq!(messages.len(), ours.len());
     assert_eq!(ours.len(), 1 + FRAMES * (2 * 6 + 4));
     let mut errors = Vec::new();
@@ -160,20 +160,24 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
         errors.len(),
         errors.join("\n")
     );
+}
 
-    // And the values are the frames' own: images, ground truth, GPS, pose, calibration.
-    let by_topic = |name: &str| -> Vec<&Value> {
-        messages
-            .iter()
-            .filter(|m| m["topic"] == name)
-            .map(|m| &m["value"])
-            .collect()
-    };
-    let front = &by_topic("/cam_front/image_raw");
-    let gt = &by_topic("/ground_truth/semantic");
-    let gps = &by_topic("/gps/fix");
-    let tf = &by_topic("/tf");
-    let els = &by_topic("/ground_truth/elements");
+/// The values of the messages on topic `name`, in order.
+fn values_on<'a>(messages: &'a [Value], name: &str) -> Vec<&'a Value> {
+    messages
+        .iter()
+        .filter(|m| m["topic"] == name)
+        .map(|m| &m["value"])
+        .collect()
+}
+
+/// The values are the frames' own: images, ground truth, GPS, pose and element counts.
+fn check_frame_values(messages: &[Value], frames: &[SimFrame]) {
+    let front = &values_on(messages, "/cam_front/image_raw");
+    let gt = &values_on(messages, "/ground_truth/semantic");
+    let gps = &values_on(messages, "/gps/fix");
+    let tf = &values_on(messages, "/tf");
+    let els = &values_on(messages, "/ground_truth/elements");
     for (k, f) in frames.iter().enumerate() {
         let img = &f.images[1];
         assert_eq!(img.name, "CAM_FRONT");
@@ -217,8 +221,11 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
             f.elements.len()
         );
     }
-    // Static transforms: one per camera, base_link → its optical frame, equal to the rig.
-    let stat = &by_topic("/tf_static")[0]["transforms"];
+}
+
+/// Static transforms: one per camera, base_link → its optical frame, equal to the rig.
+fn check_static_transforms(messages: &[Value], rig: &Rig) {
+    let stat = &values_on(messages, "/tf_static")[0]["transforms"];
     assert_eq!(stat.as_array().unwrap().len(), 6);
     for (t, cam) in stat.as_array().unwrap().iter().zip(&rig.cameras) {
         assert_eq!(t["header"]["frame_id"], "base_link");
@@ -226,6 +233,20 @@ fn rosbags_reads_a_simulated_drive_with_every_value_right() {
         let x = cam.base_link_from_camera.translation.vector.x;
         assert_eq!(t["transform"]["translation"]["x"].as_f64(), Some(x));
     }
+}
+
+#[test]
+fn rosbags_reads_a_simulated_drive_with_every_value_right() {
+    let (rig, frames) = frames();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("drive");
+    write(&dir, &rig, &frames, ImageFormat::Raw);
+    let got = read_bag_with_rosbags(&dir);
+    check_topics(&got, &rig);
+    let messages = got["messages"].as_array().unwrap();
+    check_decoding_matches_ours(messages, &dir);
+    check_frame_values(messages, &frames);
+    check_static_transforms(messages, &rig);
 }
 
 #[test]

@@ -81,15 +81,8 @@ fn record(out: &mut Vec<u8>, kind: u8, bytes: &[u8]) {
     out.extend_from_slice(bytes);
 }
 
-fn main() -> Result<()> {
-    let out = Out(PathBuf::from(
-        std::env::args()
-            .nth(1)
-            .context("usage: fuzz_seeds OUT_DIR")?,
-    ));
-    let root = tests::workspace_root();
-    let fixtures = tests::fixtures_dir();
-
+/// The CDR fixtures of every message type, both byte orders, tagged with the type's index.
+fn cdr_seeds(out: &Out, fixtures: &Path) -> Result<()> {
     for (i, name) in targets::CDR_TYPES.iter().enumerate() {
         for suffix in ["cdr", "be.cdr"] {
             let bytes = read(fixtures.join(format!("cdr/{name}.{suffix}")))?;
@@ -100,8 +93,11 @@ fn main() -> Result<()> {
             )?;
         }
     }
+    Ok(())
+}
 
-    // Images: JPEG and PNG bytes, and raw images of two encodings with a padded step.
+/// Images: JPEG and PNG bytes, and raw images of two encodings with a padded step.
+fn image_seeds(out: &Out) -> Result<()> {
     out.put("image", "jpeg", &prefixed(0, &jpeg(32, 24)?))?;
     out.put("image", "png", &prefixed(1, &png(32, 24)?))?;
     for (encoding, channels) in [("rgb8", 3u32), ("mono8", 1)] {
@@ -117,11 +113,32 @@ fn main() -> Result<()> {
         };
         out.put("image", encoding, &prefixed(2, &cdr::encode(&img)?))?;
     }
+    Ok(())
+}
 
-    // Calibration and TF of the nuScenes rig, at a small image size.
-    let rig = Rig::load(&root.join("params/rigs/nuscenes.yaml"))?;
-    let sizes: Vec<(u32, u32)> = rig.cameras.iter().map(|_| (64, 36)).collect();
-    let small = rig.resized(&sizes)?;
+/// The first stamp of the drive seeds, ns.
+const T0: i64 = 1_700_000_000_000_000_000;
+
+/// One map → base_link transform at `ns`, `x` metres along.
+fn odom(ns: i64, x: f64) -> TFMessage {
+    TFMessage {
+        transforms: vec![TransformStamped {
+            header: Header {
+                stamp: stamp(ns),
+                frame_id: "map".into(),
+            },
+            child_frame_id: "base_link".into(),
+            transform: genmapping_msgs::geometry_msgs::Transform {
+                translation: genmapping_msgs::geometry_msgs::Vector3 { x, y: 0.0, z: 0.0 },
+                ..Default::default()
+            },
+        }],
+    }
+}
+
+/// Calibration and TF of the `small` rig: one CameraInfo per camera, the static transforms
+/// and one odometry message; returns the static transforms.
+fn calibration_and_tf_seeds(out: &Out, small: &Rig) -> Result<TFMessage> {
     let mut statics = Vec::new();
     for (i, cam) in small.cameras.iter().enumerate() {
         let info = cam.model.to_camera_info();
@@ -138,24 +155,30 @@ fn main() -> Result<()> {
     let tf_static = TFMessage {
         transforms: statics.clone(),
     };
-    let t0 = 1_700_000_000_000_000_000i64;
-    let odom = |ns: i64, x: f64| TFMessage {
-        transforms: vec![TransformStamped {
-            header: Header {
-                stamp: stamp(ns),
-                frame_id: "map".into(),
-            },
-            child_frame_id: "base_link".into(),
-            transform: genmapping_msgs::geometry_msgs::Transform {
-                translation: genmapping_msgs::geometry_msgs::Vector3 { x, y: 0.0, z: 0.0 },
-                ..Default::default()
-            },
-        }],
-    };
     out.put("tf", "static", &prefixed(0xFF, &cdr::encode(&tf_static)?))?;
-    out.put("tf", "odom", &prefixed(0, &cdr::encode(&odom(t0, 1.0))?))?;
+    out.put("tf", "odom", &prefixed(0, &cdr::encode(&odom(T0, 1.0))?))?;
+    Ok(tf_static)
+}
 
-    // A drive as the node receives it: calibration, TF, a fix, then two camera sets.
+/// A GPS fix in Helsinki at `ns`.
+fn fix_at(ns: i64) -> NavSatFix {
+    NavSatFix {
+        header: Header {
+            stamp: stamp(ns),
+            frame_id: "gps".into(),
+        },
+        status: NavSatStatus {
+            status: NavSatStatus::STATUS_FIX,
+            service: 1,
+        },
+        latitude: 60.166,
+        longitude: 24.938,
+        ..Default::default()
+    }
+}
+
+/// A drive as the node receives it: calibration, TF, a fix, then two camera sets.
+fn ingest_seed(out: &Out, small: &Rig, tf_static: &TFMessage) -> Result<()> {
     let mut drive = Vec::new();
     for (i, cam) in small.cameras.iter().take(4).enumerate() {
         record(
@@ -164,25 +187,12 @@ fn main() -> Result<()> {
             &cdr::encode(&cam.model.to_camera_info())?,
         );
     }
-    record(&mut drive, 13, &cdr::encode(&tf_static)?);
+    record(&mut drive, 13, &cdr::encode(tf_static)?);
     let jpg = jpeg(64, 36)?;
     for k in 0..2i64 {
-        let ns = t0 + k * 83_000_000;
+        let ns = T0 + k * 83_000_000;
         record(&mut drive, 12, &cdr::encode(&odom(ns, k as f64))?);
-        let fix = NavSatFix {
-            header: Header {
-                stamp: stamp(ns),
-                frame_id: "gps".into(),
-            },
-            status: NavSatStatus {
-                status: NavSatStatus::STATUS_FIX,
-                service: 1,
-            },
-            latitude: 60.166,
-            longitude: 24.938,
-            ..Default::default()
-        };
-        record(&mut drive, 14, &cdr::encode(&fix)?);
+        record(&mut drive, 14, &cdr::encode(&fix_at(ns))?);
         for (i, cam) in small.cameras.iter().take(4).enumerate() {
             let img = CompressedImage {
                 header: Header {
@@ -195,9 +205,11 @@ fn main() -> Result<()> {
             record(&mut drive, 4 + i as u8, &cdr::encode(&img)?);
         }
     }
-    out.put("ingest", "drive", &drive)?;
+    out.put("ingest", "drive", &drive)
+}
 
-    // Bags: the committed rosbags-written files.
+/// Bags: the committed rosbags-written files.
+fn bag_seeds(out: &Out, fixtures: &Path) -> Result<()> {
     for (target, file) in [
         ("mcap", "bags/rosbags_mcap/rosbags_mcap.mcap"),
         ("mcap", "bags/rosbags_zstd/rosbags_zstd.mcap"),
@@ -210,8 +222,12 @@ fn main() -> Result<()> {
             .unwrap_or(file);
         out.put(target, name, &read(fixtures.join(file))?)?;
     }
+    Ok(())
+}
 
-    // OSM: the Annankatu extract as PBF, and a few of its ways as a small XML tile.
+/// OSM: the Annankatu extract as PBF, a few of its ways as a small XML tile, and that tile
+/// as a cache entry the way the cache writes it.
+fn osm_seeds(out: &Out, root: &Path) -> Result<()> {
     let data = root.join("genmapping_node/tests/data");
     out.put(
         "pbf",
@@ -230,9 +246,12 @@ fn main() -> Result<()> {
     let cache = DiskCache::new(dir.path(), 1 << 20);
     let tile = TileId::new(16, 37_300, 18_950).context("tile")?;
     let entry = cache.put(tile, "https://overpass.example/api/interpreter", &xml)?;
-    out.put("tile_cache", "entry", &read(entry)?)?;
+    out.put("tile_cache", "entry", &read(entry)?)
+}
 
-    // Configuration files.
+/// Configuration: params files, `--ros-args` lines, rigs, networks and the head of the
+/// default weights.
+fn config_seeds(out: &Out, root: &Path) -> Result<()> {
     for f in ["genmapping.yaml", "genmapping_online.yaml"] {
         out.put("params_file", f, &read(root.join("params").join(f))?)?;
     }
@@ -261,6 +280,27 @@ fn main() -> Result<()> {
     }
     // The default weights' header and the start of its data (a whole file is 7 MB).
     let w = read(root.join("params/weights/genmapping_lite.bpk"))?;
-    out.put("weights", "lite-head", &w[..w.len().min(40_000)])?;
-    Ok(())
+    out.put("weights", "lite-head", &w[..w.len().min(40_000)])
+}
+
+fn main() -> Result<()> {
+    let out = Out(PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .context("usage: fuzz_seeds OUT_DIR")?,
+    ));
+    let root = tests::workspace_root();
+    let fixtures = tests::fixtures_dir();
+
+    cdr_seeds(&out, &fixtures)?;
+    image_seeds(&out)?;
+    // Calibration and TF of the nuScenes rig, at a small image size.
+    let rig = Rig::load(&root.join("params/rigs/nuscenes.yaml"))?;
+    let sizes: Vec<(u32, u32)> = rig.cameras.iter().map(|_| (64, 36)).collect();
+    let small = rig.resized(&sizes)?;
+    let tf_static = calibration_and_tf_seeds(&out, &small)?;
+    ingest_seed(&out, &small, &tf_static)?;
+    bag_seeds(&out, &fixtures)?;
+    osm_seeds(&out, &root)?;
+    config_seeds(&out, &root)
 }

@@ -20,13 +20,12 @@ use genmapping_msgs::tf2_msgs::TFMessage;
 use genmapping_msgs::visualization_msgs::MarkerArray;
 use thiserror::Error;
 
-use super::convert;
 use super::ingest::{ImageMsg, Ingest, Job, WorkerStatus};
 use super::topics::OSM_PRIOR_TOPIC;
 use super::topics::{DIAGNOSTICS_TOPIC, ELEMENTS_TOPIC, GRID_TOPICS, IPM_TOPIC, MARKERS_TOPIC};
 use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
-use super::worker::{OutputConfig, frame_messages, run_job};
+use super::worker::{FrameMessages, OutputConfig, OutputSink, map_job};
 use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
 use crate::classes::{ELEMENT_CLASS_NAMES, ElementClass};
 pub use crate::eval::metrics::Latency;
@@ -180,6 +179,55 @@ struct Outputs {
     diagnostics: Topic<DiagnosticArray>,
     tf: Option<RawTopic>,
     tf_static: Option<RawTopic>,
+}
+
+/// The replay's [`OutputSink`]: the node's messages written into the output bag at the log
+/// time of the message that completed the frame.
+struct BagSink {
+    w: BagWriter,
+    outputs: Outputs,
+    log_ns: u64,
+    /// The first write that failed since the last [`BagSink::check`].
+    error: Option<BagError>,
+}
+
+impl BagSink {
+    /// Writes one message, keeping the first error for [`BagSink::check`].
+    fn write<T: serde::Serialize>(&mut self, topic: Topic<T>, msg: &T) {
+        if self.error.is_none()
+            && let Err(e) = self.w.write(&topic, self.log_ns, msg)
+        {
+            self.error = Some(e);
+        }
+    }
+
+    /// The first failed write since the last check, as the replay's error.
+    fn check(&mut self) -> Result<(), ReplayError> {
+        self.error.take().map_or(Ok(()), |e| Err(e.into()))
+    }
+}
+
+impl OutputSink for BagSink {
+    fn frame(&mut self, msgs: FrameMessages) {
+        let o = &self.outputs;
+        let (grids, elements, markers, ipm, osm) =
+            (o.grids, o.elements, o.markers, o.ipm, o.osm_prior);
+        for (topic, grid) in grids.into_iter().zip(&msgs.grids) {
+            self.write(topic, grid);
+        }
+        self.write(elements, &msgs.elements);
+        self.write(markers, &msgs.markers);
+        if let (Some(topic), Some(img)) = (ipm, &msgs.ipm) {
+            self.write(topic, img);
+        }
+        if let (Some(topic), Some(g)) = (osm, &msgs.osm_prior) {
+            self.write(topic, g);
+        }
+    }
+
+    fn timing(&mut self, t: Timing) {
+        self.write(self.outputs.timing, &t);
+    }
 }
 
 fn resolve(name: &str) -> Result<String, ReplayError> {
@@ -493,8 +541,12 @@ fn replay_into(
         status,
         tracker: ElementTracker::default(),
         cfg,
-        w,
-        outputs,
+        sink: BagSink {
+            w,
+            outputs,
+            log_ns: 0,
+            error: None,
+        },
         slop_ns: (params.sync.slop * 1e9).round() as i64,
         totals: Vec::new(),
         forwards: Vec::new(),
@@ -619,12 +671,13 @@ fn replay_into(
                     Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
                 }
                 let topic = if is_static {
-                    ctx.outputs.tf_static
+                    ctx.sink.outputs.tf_static
                 } else {
-                    ctx.outputs.tf
+                    ctx.sink.outputs.tf
                 };
                 if let Some(topic) = topic {
-                    ctx.w
+                    ctx.sink
+                        .w
                         .write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
                 }
                 ingest.poll(now).into_iter().collect()
@@ -635,7 +688,7 @@ fn replay_into(
         }
     }
     ctx.report.sync_dropped = ingest.sync_dropped();
-    ctx.w.finish()?;
+    ctx.sink.w.finish()?;
     let mut report = ctx.report;
     report.latency = Latency::of(&ctx.totals);
     report.forward = Latency::of(&ctx.forwards);
@@ -655,8 +708,7 @@ struct Ctx<'a> {
     status: WorkerStatus,
     tracker: ElementTracker,
     cfg: OutputConfig,
-    w: BagWriter,
-    outputs: Outputs,
+    sink: BagSink,
     truth: Truth,
     slop_ns: i64,
     totals: Vec<f64>,
@@ -681,8 +733,7 @@ fn map_frame(
         status,
         tracker,
         cfg,
-        w,
-        outputs,
+        sink,
         truth,
         slop_ns,
         totals,
@@ -693,10 +744,16 @@ fn map_frame(
         on_frame,
     } = ctx;
     let slop_ns = *slop_ns;
-    let out = match run_job(pipeline, &job) {
-        Ok(out) => out,
+    let stamp = job.stamp_ns;
+    sink.log_ns = log_ns;
+    // The latency a live node would report: its processing time after the stamp.
+    let done_ns = |out: &MapOutput| stamp.saturating_add((out.times.total_ms * 1e6) as i64);
+    let mapped = map_job(pipeline, &job, tracker, sink, cfg, &done_ns);
+    sink.check()?;
+    let (out, timing) = match mapped {
+        Ok(mapped) => mapped,
         Err(e) => {
-            let text = format!("frame at {} ns not mapped: {e}", job.stamp_ns);
+            let text = format!("frame at {stamp} ns not mapped: {e}");
             tracing::warn!("{text}");
             report.failed += 1;
             report.first_failure.get_or_insert(text.clone());
@@ -709,29 +766,12 @@ fn map_frame(
     report.without_prior += u64::from(!out.prior.is_used());
     totals.push(out.times.total_ms);
     forwards.push(out.times.forward_ms);
-    let publish_start = Instant::now();
-    let msgs = frame_messages(&out, tracker, cfg);
-    for (topic, grid) in outputs.grids.iter().zip(&msgs.grids) {
-        w.write(topic, log_ns, grid)?;
-    }
-    w.write(&outputs.elements, log_ns, &msgs.elements)?;
-    w.write(&outputs.markers, log_ns, &msgs.markers)?;
-    if let (Some(topic), Some(img)) = (&outputs.ipm, &msgs.ipm) {
-        w.write(topic, log_ns, img)?;
-    }
-    if let (Some(topic), Some(g)) = (&outputs.osm_prior, &msgs.osm_prior) {
-        w.write(topic, log_ns, g)?;
-    }
-    let publish_ms = publish_start.elapsed().as_secs_f64() * 1e3;
-    let stamp = job.stamp_ns;
-    // The latency a live node would report: its processing time after the stamp.
-    let done_ns = stamp.saturating_add((out.times.total_ms * 1e6) as i64);
-    let timing = convert::timing(&out, &cfg.frame_id, job.decode_ms, publish_ms, done_ns);
-    w.write(&outputs.timing, log_ns, &timing)?;
     status.mapped(&out);
     let node = format!("/{NODE_NAME}");
     let diag = ingest.diagnostics(&node, timing.header.stamp, now, status);
-    w.write(&outputs.diagnostics, log_ns, &diag)?;
+    let diagnostics = sink.outputs.diagnostics;
+    sink.write(diagnostics, &diag);
+    sink.check()?;
 
     // Every ground-truth grid was checked against the node's before the first frame.
     let near = truth.nearest(stamp, slop_ns);

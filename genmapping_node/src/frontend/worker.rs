@@ -177,6 +177,31 @@ pub fn run_job(
     })
 }
 
+/// Maps one job and hands its messages to `sink`, frame then timing: the step the node's worker
+/// and `genmapping replay` share. `done_ns` gives the time the latency is measured to.
+pub fn map_job(
+    pipeline: &mut Pipeline,
+    job: &Job,
+    tracker: &mut ElementTracker,
+    sink: &mut dyn OutputSink,
+    cfg: &OutputConfig,
+    done_ns: &dyn Fn(&MapOutput) -> i64,
+) -> Result<(MapOutput, Timing), crate::pipeline::PipelineError> {
+    let out = run_job(pipeline, job)?;
+    let t = Instant::now();
+    sink.frame(frame_messages(&out, tracker, cfg));
+    let publish_ms = t.elapsed().as_secs_f64() * 1e3;
+    let timing = convert::timing(
+        &out,
+        &cfg.frame_id,
+        job.decode_ms,
+        publish_ms,
+        done_ns(&out),
+    );
+    sink.timing(timing.clone());
+    Ok((out, timing))
+}
+
 /// The worker loop: until the slot closes, map each frame and publish it.
 ///
 /// `now_ns` gives the current ROS time for the latency; `status` is shared with the
@@ -191,25 +216,14 @@ pub fn work(
 ) {
     let mut tracker = ElementTracker::default();
     while let Some(job) = slot.take() {
-        match run_job(&mut pipeline, &job) {
-            Ok(out) => {
-                let t = Instant::now();
-                let msgs = frame_messages(&out, &mut tracker, cfg);
-                sink.frame(msgs);
-                let publish_ms = t.elapsed().as_secs_f64() * 1e3;
-                sink.timing(convert::timing(
-                    &out,
-                    &cfg.frame_id,
-                    job.decode_ms,
-                    publish_ms,
-                    now_ns(),
-                ));
+        match map_job(&mut pipeline, &job, &mut tracker, sink, cfg, &|_| now_ns()) {
+            Ok((out, timing)) => {
                 lock(status).mapped(&out);
                 tracing::debug!(
                     "mapped frame {} ns: {:.1} ms in the pipeline, {:.1} ms publishing",
                     job.stamp_ns,
                     out.times.total_ms,
-                    publish_ms
+                    timing.publish_ms
                 );
             }
             Err(e) => {

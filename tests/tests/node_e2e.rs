@@ -34,23 +34,22 @@ fn differences(got: &[i8], want: &[i8]) -> (usize, i32) {
     (n, max)
 }
 
-#[test]
-fn node_maps_a_played_bag_like_the_offline_pipeline() {
-    if !netns::isolate("node_maps_a_played_bag_like_the_offline_pipeline") {
-        return;
-    }
-    let tmp = tempfile::tempdir().unwrap();
-    let rig = small_rig(400, 225);
-    let bag = sim_bag(&tmp.path().join("drive"), &rig, FRAMES, 3);
+/// The stamp of a grid, ns.
+fn stamp(g: &OccupancyGrid) -> i64 {
+    g.header.stamp.as_nanos()
+}
 
-    let weights = weights_param(tmp.path());
-    let extra = ["-p", weights.as_str()];
-    let params = node_params(&extra);
-    let jobs = offline_jobs(&bag, &params);
-    assert_eq!(jobs.len(), FRAMES, "every frame of the bag syncs offline");
-    let mut p = pipeline(&params);
-    let offline: Vec<MapOutput> = offline_outputs(&mut p, &jobs);
+/// What the node received: the grids of each class, the marker arrays, and the node itself
+/// (stopped, for its log).
+struct Received {
+    grids: Vec<Vec<OccupancyGrid>>,
+    markers: Vec<MarkerArray>,
+    node: ChildProcess,
+}
 
+/// Starts the node with `extra` and a player of `bag` at half speed, waits for the player to
+/// end, collects the maps up to the frame at `last`, and stops the node cleanly.
+fn play_and_listen(dir: &Path, bag: &Path, extra: &[&str], last: i64) -> Received {
     let mut peer = Peer::new("e2e_listener", 0, &["lo".to_string()]).unwrap();
     let grids: Vec<_> = ["divider", "ped_crossing", "boundary"]
         .iter()
@@ -66,8 +65,8 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
     let mut node = ChildProcess::start(
         "node",
         Path::new(env!("CARGO_BIN_EXE_node_under_test")),
-        &node_args(&extra),
-        tmp.path(),
+        &node_args(extra),
+        dir,
     );
     // Half speed: one frame a second, so the node maps every frame rather than the newest.
     let mut play = ChildProcess::start(
@@ -80,7 +79,7 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
             "--wait".into(),
             "60".into(),
         ],
-        tmp.path(),
+        dir,
     );
     assert_eq!(
         play.wait(Duration::from_secs(180)),
@@ -89,8 +88,6 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
         play.log(),
         node.log()
     );
-    let last = offline.last().unwrap().stamp_ns;
-    let stamp = |g: &OccupancyGrid| g.header.stamp.as_nanos();
     let received: Vec<Vec<OccupancyGrid>> = grids
         .iter()
         .map(|rx| {
@@ -110,17 +107,26 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
         "node:\n{}",
         node.log()
     );
+    Received {
+        grids: received,
+        markers: marker_arrays,
+        node,
+    }
+}
 
+/// The newest frame always gets mapped, at least half of the frames are, and each grid is
+/// the offline pipeline's map of its frame.
+fn check_grids_match_offline(received: &Received, offline: &[MapOutput], last: i64) {
     // The newest frame always gets mapped, and at least half of the frames were (the node
     // may skip frames when it falls behind, never the last).
-    for (class, got) in received.iter().enumerate() {
+    for (class, got) in received.grids.iter().enumerate() {
         assert!(
             got.len() * 2 >= FRAMES && got.last().map(stamp) == Some(last),
             "class {}: {} grids, stamps {:?}; node:\n{}",
             class + 1,
             got.len(),
             got.iter().map(stamp).collect::<Vec<_>>(),
-            node.log()
+            received.node.log()
         );
         for g in got {
             let want = offline
@@ -143,9 +149,22 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
             assert_eq!(unknown(&g.data), unknown(&expect));
         }
     }
+}
 
-    // Marker ids: exactly what the tracker gives over the frames the node published.
-    let stamps: Vec<i64> = received[0].iter().map(stamp).collect();
+/// The (namespace, id) of the markers in `arr` with `action`.
+fn marker_ids(arr: &MarkerArray, action: i32) -> Vec<(String, i32)> {
+    arr.markers
+        .iter()
+        .filter(|m| m.action == action)
+        .map(|m| (m.ns.clone(), m.id))
+        .collect()
+}
+
+/// Marker ids: exactly what the tracker gives over the frames the node published; deletes
+/// only of ids shown before, and some ids kept from one frame to the next.
+fn check_marker_ids(received: &Received, offline: &[MapOutput]) {
+    let marker_arrays = &received.markers;
+    let stamps: Vec<i64> = received.grids[0].iter().map(stamp).collect();
     let mut tracker = ElementTracker::default();
     let mut persisted = 0;
     let mut previous: Vec<(String, i32)> = Vec::new();
@@ -153,29 +172,24 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
     for (arr, s) in marker_arrays.iter().zip(&stamps) {
         let out = offline.iter().find(|o| o.stamp_ns == *s).unwrap();
         let ids = tracker.assign(&out.elements);
-        let adds: Vec<(String, i32)> = arr
-            .markers
-            .iter()
-            .filter(|m| m.action == Marker::ADD)
-            .map(|m| (m.ns.clone(), m.id))
-            .collect();
+        let adds = marker_ids(arr, Marker::ADD);
         let want: Vec<(String, i32)> = out
             .elements
             .iter()
             .zip(&ids.ids)
-            .map(|(e, id)| (e.class.name().to_string(), *id as i32))
+            .map(|(e, id)| {
+                (
+                    e.class.name().to_string(),
+                    *id as i32,
+                )
+            })
             .collect();
         assert_eq!(adds, want, "markers at {s}");
         for m in arr.markers.iter().filter(|m| m.action == Marker::ADD) {
             assert_eq!(m.r#type, Marker::LINE_STRIP);
             assert!(m.points.len() >= 2);
         }
-        let deletes: Vec<(String, i32)> = arr
-            .markers
-            .iter()
-            .filter(|m| m.action == Marker::DELETE)
-            .map(|m| (m.ns.clone(), m.id))
-            .collect();
+        let deletes = marker_ids(arr, Marker::DELETE);
         // Every DELETE is for an id shown before and not shown now.
         for d in &deletes {
             assert!(previous.contains(d) && !adds.contains(d), "{d:?} at {s}");
@@ -195,4 +209,27 @@ fn node_maps_a_played_bag_like_the_offline_pipeline() {
                 .collect::<Vec<_>>())
             .collect::<Vec<_>>()
     );
+}
+
+#[test]
+fn node_maps_a_played_bag_like_the_offline_pipeline() {
+    if !netns::isolate("node_maps_a_played_bag_like_the_offline_pipeline") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = small_rig(400, 225);
+    let bag = sim_bag(&tmp.path().join("drive"), &rig, FRAMES, 3);
+
+    let weights = weights_param(tmp.path());
+    let extra = ["-p", weights.as_str()];
+    let params = node_params(&extra);
+    let jobs = offline_jobs(&bag, &params);
+    assert_eq!(jobs.len(), FRAMES, "every frame of the bag syncs offline");
+    let mut p = pipeline(&params);
+    let offline: Vec<MapOutput> = offline_outputs(&mut p, &jobs);
+
+    let last = offline.last().unwrap().stamp_ns;
+    let received = play_and_listen(tmp.path(), &bag, &extra, last);
+    check_grids_match_offline(&received, &offline, last);
+    check_marker_ids(&received, &offline);
 }

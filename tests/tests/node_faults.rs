@@ -2,7 +2,9 @@
 //! node (its own process) keeps publishing maps, `/diagnostics` says why, and SIGTERM ends it
 //! cleanly.
 
+use std::cell::Cell;
 use std::path::Path;
+use std::sync::mpsc::Receiver;
 use std::time::Duration;
 
 use genmapping::frontend::topics::QosKind;
@@ -20,6 +22,140 @@ const PERIOD: i64 = 500_000_000;
 
 fn status<'a>(d: &'a DiagnosticArray, suffix: &str) -> Option<&'a DiagnosticStatus> {
     d.status.iter().find(|s| s.name.ends_with(suffix))
+}
+
+/// The status named `…suffix` in the last diagnostics received within 10 s of one whose
+/// message holds `needle`; `what` names it when there is none.
+fn diagnosis(
+    diags: &Receiver<DiagnosticArray>,
+    suffix: &str,
+    needle: &str,
+    what: &str,
+) -> DiagnosticStatus {
+    let d = collect(diags, Duration::from_secs(10), |d: &[DiagnosticArray]| {
+        d.last()
+            .and_then(|d| status(d, suffix))
+            .is_some_and(|s| s.message.contains(needle))
+    });
+    d.last()
+        .and_then(|d| status(d, suffix))
+        .expect(what)
+        .clone()
+}
+
+/// The test's side of the wire: the recorded frames, sent with increasing stamps, and the
+/// node's divider maps of them.
+struct Drive<'a> {
+    fp: &'a FramePublisher,
+    rec: &'a Recording,
+    grids: &'a Receiver<OccupancyGrid>,
+    /// Frames sent so far.
+    k: Cell<i64>,
+}
+
+impl Drive<'_> {
+    /// The stamp of the next frame to send.
+    fn next_stamp(&self) -> i64 {
+        T0 + self.k.get() * PERIOD
+    }
+
+    /// Sends `n` frames a second apart, then waits for the map of the last one (the node maps
+    /// the newest frame; the ones before may be skipped or, while a camera times out,
+    /// unsynced).
+    fn send_until_mapped(
+        &self,
+        skip: &[usize],
+        fix: Option<&NavSatFix>,
+        n: usize,
+    ) -> Option<OccupancyGrid> {
+        let mut want = 0;
+        for i in 0..n {
+            if i > 0 {
+                std::thread::sleep(Duration::from_secs(1));
+            }
+            let k = self.k.get();
+            self.fp
+                .send_frame(self.rec, k as usize, self.next_stamp(), skip, fix);
+            want = self.next_stamp();
+            self.k.set(k + 1);
+        }
+        collect(
+            self.grids,
+            Duration::from_secs(90),
+            |g: &[OccupancyGrid]| g.iter().any(|g| g.header.stamp.as_nanos() == want),
+        )
+        .into_iter()
+        .find(|g| g.header.stamp.as_nanos() == want)
+    }
+}
+
+/// Cells of `g` the node marks unknown.
+fn unknown(g: &OccupancyGrid) -> usize {
+    g.data.iter().filter(|&&v| v == -1).count()
+}
+
+/// cam_back stops: after camera_timeout (in stamps) maps come from the others, with its
+/// cells unknown, and its status warns that it is missing.
+fn check_a_camera_stops(
+    drive: &Drive,
+    cameras: &[String],
+    diags: &Receiver<DiagnosticArray>,
+    full: &OccupancyGrid,
+) {
+    let back = cameras.iter().position(|c| c == "cam_back").unwrap();
+    let without = drive
+        .send_until_mapped(&[back], None, 5)
+        .expect("maps keep coming without cam_back");
+    assert!(
+        unknown(&without) > unknown(full),
+        "the back camera's cells are unknown now"
+    );
+    let s = diagnosis(diags, "camera cam_back", "missing", "a cam_back status");
+    assert_eq!(s.level, DiagnosticStatus::WARN, "{s:?}");
+    assert!(s.message.contains("/cam_back/image_raw"), "{}", s.message);
+}
+
+/// GPS loses its fix: still mapped, flagged.
+fn check_gps_loses_its_fix(drive: &Drive, diags: &Receiver<DiagnosticArray>) {
+    let mut lost = drive.rec.frames[0].fix.clone().unwrap_or_default();
+    lost.status = NavSatStatus {
+        status: NavSatStatus::STATUS_NO_FIX,
+        service: NavSatStatus::SERVICE_GPS,
+    };
+    assert!(drive.send_until_mapped(&[], Some(&lost), 1).is_some());
+    let gps = diagnosis(diags, "gps", "no fix", "a gps status");
+    assert_eq!(gps.level, DiagnosticStatus::WARN);
+    assert!(gps.message.contains("no fix"), "{gps:?}");
+}
+
+/// Malformed images (a wrong encoding, and fewer bytes than step × height) are rejected,
+/// counted and named, and the node maps the next good frame.
+fn check_malformed_images(drive: &Drive, cameras: &[String], diags: &Receiver<DiagnosticArray>) {
+    let front = cameras.iter().position(|c| c == "cam_front").unwrap();
+    let mut bad = drive.rec.frames[0].images[front].clone();
+    bad.encoding = "yuv422".into();
+    bad.header.stamp = genmapping_msgs::builtin_interfaces::Time::from_nanos(drive.next_stamp());
+    drive.fp.send_image(front, &bad);
+    let mut short = bad.clone();
+    short.encoding = "rgb8".into();
+    short.data.truncate(1000);
+    drive.fp.send_image(front, &short);
+    let s = diagnosis(
+        diags,
+        "camera cam_front",
+        "rejected /cam_front/image_raw",
+        "a cam_front status",
+    );
+    assert_eq!(s.level, DiagnosticStatus::WARN);
+    assert!(
+        s.message.contains("rejected /cam_front/image_raw"),
+        "{}",
+        s.message
+    );
+    let rejected = s.values.iter().find(|kv| kv.key == "rejected").unwrap();
+    assert_eq!(rejected.value, "2", "{s:?}");
+    // …and the node maps the next good frame.
+    assert!(drive.send_until_mapped(&[], None, 1).is_some());
 }
 
 #[test]
@@ -58,116 +194,19 @@ fn node_keeps_mapping_through_faults_and_says_why() {
     fp.send_tf_static(&rec.tf_static);
     std::thread::sleep(Duration::from_millis(500));
 
-    let stamp = |k: i64| T0 + k * PERIOD;
-    let k = std::cell::Cell::new(0i64);
-    // Sends `n` frames a second apart, then waits for the map of the last one (the node maps
-    // the newest frame; the ones before may be skipped or, while a camera times out, unsynced).
-    let send_until_mapped =
-        |fp: &FramePublisher, skip: &[usize], fix: Option<&NavSatFix>, n: usize| {
-            let mut want = 0;
-            for i in 0..n {
-                if i > 0 {
-                    std::thread::sleep(Duration::from_secs(1));
-                }
-                fp.send_frame(&rec, k.get() as usize, stamp(k.get()), skip, fix);
-                want = stamp(k.get());
-                k.set(k.get() + 1);
-            }
-            collect(&grids, Duration::from_secs(90), |g: &[OccupancyGrid]| {
-                g.iter().any(|g| g.header.stamp.as_nanos() == want)
-            })
-            .into_iter()
-            .find(|g| g.header.stamp.as_nanos() == want)
-        };
-    let unknown = |g: &OccupancyGrid| g.data.iter().filter(|&&v| v == -1).count();
-
-    // All six cameras.
-    let full = send_until_mapped(&fp, &[], None, 2).expect("a map from all cameras");
-
-    // cam_back (index 4) stops: after camera_timeout (in stamps) maps come from the others.
-    let back = params.cameras.iter().position(|c| c == "cam_back").unwrap();
-    let without =
-        send_until_mapped(&fp, &[back], None, 5).expect("maps keep coming without cam_back");
-    assert!(
-        unknown(&without) > unknown(&full),
-        "the back camera's cells are unknown now"
-    );
-    let d = collect(
-        &diags,
-        Duration::from_secs(10),
-        |d: &[DiagnosticArray]| {
-            d.last()
-                .and_then(|d| status(d, "camera cam_back"))
-                .is_some_and(|s| s.message.contains("missing"))
-        },
-    );
-    let s = d
-        .last()
-        .and_then(|d| status(d, "camera cam_back"))
-        .expect("a cam_back status");
-    assert_eq!(s.level, DiagnosticStatus::WARN, "{s:?}");
-    assert!(s.message.contains("/cam_back/image_raw"), "{}", s.message);
-
-    // GPS loses its fix: still mapped, flagged.
-    let mut lost = rec.frames[0].fix.clone().unwrap_or_default();
-    lost.status = NavSatStatus {
-        status: NavSatStatus::STATUS_NO_FIX,
-        service: NavSatStatus::SERVICE_GPS,
+    let drive = Drive {
+        fp: &fp,
+        rec: &rec,
+        grids: &grids,
+        k: Cell::new(0),
     };
-    assert!(send_until_mapped(&fp, &[], Some(&lost), 1).is_some());
-    let d = collect(
-        &diags,
-        Duration::from_secs(10),
-        |d: &[DiagnosticArray]| {
-            d.last()
-                .and_then(|d| status(d, "gps"))
-                .is_some_and(|s| s.message.contains("no fix"))
-        },
-    );
-    let gps = d
-        .last()
-        .and_then(|d| status(d, "gps"))
-        .expect("a gps status");
-    assert_eq!(gps.level, DiagnosticStatus::WARN);
-    assert!(gps.message.contains("no fix"), "{gps:?}");
-
-    // Malformed images: a wrong encoding, and fewer bytes than step × height.
-    let front = params
-        .cameras
-        .iter()
-        .position(|c| c == "cam_front")
-        .unwrap();
-    let mut bad = rec.frames[0].images[front].clone();
-    bad.encoding = "yuv422".into();
-    bad.header.stamp = genmapping_msgs::builtin_interfaces::Time::from_nanos(stamp(k.get()));
-    fp.send_image(front, &bad);
-    let mut short = bad.clone();
-    short.encoding = "rgb8".into();
-    short.data.truncate(1000);
-    fp.send_image(front, &short);
-    let d = collect(
-        &diags,
-        Duration::from_secs(10),
-        |d: &[DiagnosticArray]| {
-            d.last()
-                .and_then(|d| status(d, "camera cam_front"))
-                .is_some_and(|s| s.message.contains("rejected /cam_front/image_raw"))
-        },
-    );
-    let s = d
-        .last()
-        .and_then(|d| status(d, "camera cam_front"))
-        .expect("a cam_front status");
-    assert_eq!(s.level, DiagnosticStatus::WARN);
-    assert!(
-        s.message.contains("rejected /cam_front/image_raw"),
-        "{}",
-        s.message
-    );
-    let rejected = s.values.iter().find(|kv| kv.key == "rejected").unwrap();
-    assert_eq!(rejected.value, "2", "{s:?}");
-    // …and the node maps the next good frame.
-    assert!(send_until_mapped(&fp, &[], None, 1).is_some());
+    // All six cameras.
+    let full = drive
+        .send_until_mapped(&[], None, 2)
+        .expect("a map from all cameras");
+    check_a_camera_stops(&drive, &params.cameras, &diags, &full);
+    check_gps_loses_its_fix(&drive, &diags);
+    check_malformed_images(&drive, &params.cameras, &diags);
 
     node.assert_running();
     assert!(

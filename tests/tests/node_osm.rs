@@ -208,21 +208,16 @@ fn patch(fix: LatLon) -> Vec<TileId> {
     genmapping::osm::tiles::tiles_in_circle(fix, g.x_max().hypot(g.y_max()) + 2.0, 15)
 }
 
-#[test]
-fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
-    if !netns::isolate("the_node_fetches_caches_and_flags_the_map_around_the_vehicle") {
-        return;
-    }
-    let tmp = tempfile::tempdir().unwrap();
-    let map = helsinki();
-    let ways_xml = tmp.path().join("helsinki_ways.osm");
-    std::fs::write(&ways_xml, cut_xml(map.ways(), [-90.0, -180.0, 90.0, 180.0])).unwrap();
-    let server = Server::start(map.ways().to_vec());
-    let rec = recording(tmp.path());
+/// Whether a prior is complete (no unknown cells).
+fn complete(g: &OccupancyGrid) -> bool {
+    unknown(g) == 0
+}
 
-    let weights = tests::node::weights_param(tmp.path());
-    let cache = tmp.path().join("tile_cache");
-    let url = format!("osm.overpass_url:={}", server.url);
+/// The node's arguments for this test: weights in `dir`, the stand-in at `url`, the cache in
+/// `cache`, no prefetch, a short fetch timeout and no IPM image.
+fn osm_node_args(dir: &Path, url: &str, cache: &Path) -> Vec<String> {
+    let weights = tests::node::weights_param(dir);
+    let url = format!("osm.overpass_url:={url}");
     let cache_arg = format!("osm.cache_dir:={}", cache.display());
     let extra = [
         "-p",
@@ -239,15 +234,30 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         "-p",
         "publish.debug_ipm:=false",
     ];
-    let start_node = |name: &str| {
-        ChildProcess::start(
-            name,
-            Path::new(env!("CARGO_BIN_EXE_node_under_test")),
-            &node_args(&extra),
-            tmp.path(),
-        )
-    };
-    let publisher = FramePublisher::new("osm_test_inputs", &rec.cameras);
+    node_args(&extra)
+}
+
+/// Starts the node under test as `name`, logging into `dir`.
+fn start_node(name: &str, dir: &Path, args: &[String]) -> ChildProcess {
+    ChildProcess::start(
+        name,
+        Path::new(env!("CARGO_BIN_EXE_node_under_test")),
+        args,
+        dir,
+    )
+}
+
+/// What the test listens to: the node's priors, divider grids and diagnostics.
+struct Listener {
+    /// Kept alive for the subscriptions.
+    _peer: genmapping::ros::peer::Peer,
+    priors: Receiver<OccupancyGrid>,
+    grids: Receiver<OccupancyGrid>,
+    diagnostics: Receiver<DiagnosticArray>,
+}
+
+/// Subscribes to the prior, the divider grid and `/diagnostics` on loopback.
+fn listen() -> Listener {
     let mut peer =
         genmapping::ros::peer::Peer::new("osm_listener", 0, &["lo".to_string()]).expect("DDS peer");
     let priors = peer
@@ -259,26 +269,30 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
     let diagnostics = peer
         .subscribe::<DiagnosticArray>("/diagnostics", QosKind::Diagnostics)
         .unwrap();
+    Listener {
+        _peer: peer,
+        priors,
+        grids,
+        diagnostics,
+    }
+}
 
-    let mut node = start_node("node");
-    assert!(
-        publisher.wait_for_node(Duration::from_secs(60)),
-        "node:\n{}",
-        node.log()
-    );
-    publisher.send_tf_static(&rec.tf_static);
-    let mut drive = Drive {
-        publisher: &publisher,
-        rec: &rec,
-        priors: &priors,
-        grids: &grids,
-        stamp_ns: 1_700_000_000_000_000_000,
-        k: 0,
-    };
-    let complete = |g: &OccupancyGrid| unknown(g) == 0;
+/// Where the test compares against the independent raster: its scratch folder and the
+/// extract's ways as XML.
+struct Raster<'a> {
+    dir: &'a Path,
+    ways_xml: &'a Path,
+}
 
-    // A: the prior arrives from Overpass and matches the independent raster.
-    let a = LatLon::new(60.1699, 24.9480);
+/// A: the prior arrives from Overpass, matches the independent raster, and the osm status
+/// says complete; returns it.
+fn check_prior_from_overpass(
+    drive: &mut Drive,
+    raster: &Raster,
+    diagnostics: &Receiver<DiagnosticArray>,
+    node: &ChildProcess,
+    a: LatLon,
+) -> OccupancyGrid {
     let (seen, _) = drive.at(a, Duration::from_secs(90), complete);
     let prior_a = seen
         .last()
@@ -288,21 +302,26 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
     assert_eq!(prior_a.header.frame_id, "base_link");
     assert_eq!((prior_a.info.width, prior_a.info.height), (400, 200));
     assert!(road(&prior_a) > 1000, "{} road cells at A", road(&prior_a));
-    let (p, r) = compare_with_python(tmp.path(), &ways_xml, a, &prior_a);
+    let (p, r) = compare_with_python(raster.dir, raster.ways_xml, a, &prior_a);
     assert!(p >= 0.95 && r >= 0.95, "A: precision {p}, recall {r}");
     let status = latest_status(
-        &diagnostics,
+        diagnostics,
         "/genmapping_node: osm",
         Duration::from_secs(5),
         |s| value(s, "prior") == "complete",
     )
     .expect("an osm diagnostic");
     assert_eq!(value(&status, "prior"), "complete", "{status:?}");
+    prior_a
+}
 
-    // B: a fix in another tile gets that tile. The extract covers 3 × 3 tiles at z15; B is
-    // in the south-west one, C in the north-east one, A on the border of the middle two.
-    let b = road_near_centre(&map, TileId::new(15, 18653, 9485).unwrap());
-    let c = road_near_centre(&map, TileId::new(15, 18655, 9483).unwrap());
+/// B and C: road nodes in the south-west and north-east tiles of the extract, whose patches
+/// share no tile with A's or each other's.
+fn fixes_b_and_c(map: &OsmMap, a: LatLon) -> (LatLon, LatLon) {
+    // The extract covers 3 × 3 tiles at z15; B is in the south-west one, C in the north-east
+    // one, A on the border of the middle two.
+    let b = road_near_centre(map, TileId::new(15, 18653, 9485).unwrap());
+    let c = road_near_centre(map, TileId::new(15, 18655, 9483).unwrap());
     let (pa, pb, pc) = (patch(a), patch(b), patch(c));
     assert!(
         pb.iter().all(|t| !pa.contains(t)),
@@ -312,6 +331,17 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         pc.iter().all(|t| !pa.contains(t) && !pb.contains(t)),
         "C's tiles {pc:?} overlap A's or B's"
     );
+    (b, c)
+}
+
+/// B: a fix in another tile gets that tile, asked of the server, matching the raster.
+fn check_another_tile(
+    drive: &mut Drive,
+    raster: &Raster,
+    server: &Server,
+    node: &ChildProcess,
+    b: LatLon,
+) {
     let asked_before = server.boxes.lock().unwrap().len();
     let (seen, _) = drive.at(b, Duration::from_secs(60), complete);
     let prior_b = seen
@@ -331,10 +361,19 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
             }),
         "B's tile was never asked for"
     );
-    let (p, r) = compare_with_python(tmp.path(), &ways_xml, b, &prior_b);
+    let (p, r) = compare_with_python(raster.dir, raster.ways_xml, b, &prior_b);
     assert!(p >= 0.95 && r >= 0.95, "B: precision {p}, recall {r}");
+}
 
-    // C: the server is gone; maps keep coming, the prior is flagged.
+/// C: with the server gone, maps keep coming, the prior is flagged, and the osm and overpass
+/// statuses say why; then the node ends cleanly.
+fn check_server_gone(
+    drive: &mut Drive,
+    server: &Server,
+    diagnostics: &Receiver<DiagnosticArray>,
+    mut node: ChildProcess,
+    c: LatLon,
+) {
     server.stop();
     let (seen, maps) = drive.at(c, Duration::from_secs(30), |g| unknown(g) > 0);
     assert!(
@@ -344,7 +383,7 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
     );
     assert!(!maps.is_empty(), "no maps at C; node:\n{}", node.log());
     let status = latest_status(
-        &diagnostics,
+        diagnostics,
         "/genmapping_node: osm",
         Duration::from_secs(5),
         |s| value(s, "prior") != "complete",
@@ -355,7 +394,7 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         "{status:?}"
     );
     let overpass = latest_status(
-        &diagnostics,
+        diagnostics,
         "/genmapping_node: osm overpass",
         Duration::from_secs(5),
         |s| value(s, "failures") != "0",
@@ -369,11 +408,19 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         "node:\n{}",
         node.log()
     );
+}
 
-    // D: restarted with the server gone and the cache kept, A's prior is complete again.
-    let mut node = start_node("node_restarted");
-    assert!(publisher.wait_for_node(Duration::from_secs(60)));
-    publisher.send_tf_static(&rec.tf_static);
+/// D: restarted with the server gone and the cache kept, A's prior is complete again, the
+/// same as from Overpass, and the cache status counts its tiles; then the node ends cleanly.
+fn check_prior_from_cache(
+    drive: &mut Drive,
+    diagnostics: &Receiver<DiagnosticArray>,
+    mut node: ChildProcess,
+    a: LatLon,
+    prior_a: &OccupancyGrid,
+) {
+    assert!(drive.publisher.wait_for_node(Duration::from_secs(60)));
+    drive.publisher.send_tf_static(&drive.rec.tf_static);
     let (seen, _) = drive.at(a, Duration::from_secs(60), complete);
     let again = seen
         .last()
@@ -381,7 +428,7 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         .unwrap_or_else(|| panic!("no complete prior from the cache; node:\n{}", node.log()));
     assert_eq!(again.data, prior_a.data, "the cached prior differs");
     let cache_status = latest_status(
-        &diagnostics,
+        diagnostics,
         "/genmapping_node: osm cache",
         Duration::from_secs(5),
         |s| value(s, "tiles_present") != "0",
@@ -398,4 +445,50 @@ fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
         "node:\n{}",
         node.log()
     );
+}
+
+#[test]
+fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
+    if !netns::isolate("the_node_fetches_caches_and_flags_the_map_around_the_vehicle") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let map = helsinki();
+    let ways_xml = tmp.path().join("helsinki_ways.osm");
+    std::fs::write(&ways_xml, cut_xml(map.ways(), [-90.0, -180.0, 90.0, 180.0])).unwrap();
+    let server = Server::start(map.ways().to_vec());
+    let rec = recording(tmp.path());
+
+    let args = osm_node_args(tmp.path(), &server.url, &tmp.path().join("tile_cache"));
+    let publisher = FramePublisher::new("osm_test_inputs", &rec.cameras);
+    let listener = listen();
+
+    let node = start_node("node", tmp.path(), &args);
+    assert!(
+        publisher.wait_for_node(Duration::from_secs(60)),
+        "node:\n{}",
+        node.log()
+    );
+    publisher.send_tf_static(&rec.tf_static);
+    let mut drive = Drive {
+        publisher: &publisher,
+        rec: &rec,
+        priors: &listener.priors,
+        grids: &listener.grids,
+        stamp_ns: 1_700_000_000_000_000_000,
+        k: 0,
+    };
+    let raster = Raster {
+        dir: tmp.path(),
+        ways_xml: &ways_xml,
+    };
+    let diagnostics = &listener.diagnostics;
+
+    let a = LatLon::new(60.1699, 24.9480);
+    let prior_a = check_prior_from_overpass(&mut drive, &raster, diagnostics, &node, a);
+    let (b, c) = fixes_b_and_c(&map, a);
+    check_another_tile(&mut drive, &raster, &server, &node, b);
+    check_server_gone(&mut drive, &server, diagnostics, node, c);
+    let node = start_node("node_restarted", tmp.path(), &args);
+    check_prior_from_cache(&mut drive, diagnostics, node, a, &prior_a);
 }

@@ -2,6 +2,7 @@
 //! moves that camera's IPM footprint in the very next published map, and nothing else.
 
 use std::path::Path;
+use std::sync::mpsc::Receiver;
 use std::time::Duration;
 
 use genmapping::frontend::topics::QosKind;
@@ -10,6 +11,7 @@ use genmapping::grid::BevGrid;
 use genmapping::ipm::IpmLut;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::sensor_msgs::Image;
+use genmapping_msgs::tf2_msgs::TFMessage;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use tests::netns;
 use tests::node::{
@@ -31,6 +33,107 @@ fn footprint(rig: &Rig, cam: usize) -> Vec<bool> {
         .into_iter()
         .map(|c| c > 0)
         .collect()
+}
+
+/// Cells the cameras of `rig` other than `cam` see.
+fn others_footprint(rig: &Rig, cam: usize) -> Vec<bool> {
+    let mut rest = rig.clone();
+    rest.cameras.remove(cam);
+    IpmLut::build(&rest, &BevGrid::default(), 0.0)
+        .coverage_count()
+        .into_iter()
+        .map(|c| c > 0)
+        .collect()
+}
+
+/// The node's boundary map and IPM image of the frame at `stamp`.
+fn map_at(
+    grids: &Receiver<OccupancyGrid>,
+    ipm: &Receiver<Image>,
+    stamp: i64,
+) -> (OccupancyGrid, Image) {
+    let g = collect(grids, Duration::from_secs(90), |g: &[OccupancyGrid]| {
+        g.iter().any(|g| g.header.stamp.as_nanos() == stamp)
+    })
+    .into_iter()
+    .find(|g| g.header.stamp.as_nanos() == stamp)
+    .unwrap_or_else(|| panic!("no map at {stamp}"));
+    let i = collect(ipm, Duration::from_secs(10), |i: &[Image]| {
+        i.iter().any(|i| i.header.stamp.as_nanos() == stamp)
+    })
+    .into_iter()
+    .find(|i| i.header.stamp.as_nanos() == stamp)
+    .unwrap_or_else(|| panic!("no IPM image at {stamp}"));
+    (g, i)
+}
+
+/// The recording's `/tf_static` with camera `front` turned 30° to the left about base_link z,
+/// on its mount; with that camera's old and new pose.
+fn turned_front_camera(
+    rec: &Recording,
+    front: usize,
+) -> (TFMessage, Isometry3<f64>, Isometry3<f64>) {
+    let frame_id = &rec.infos[front].header.frame_id;
+    let mut tf = rec.tf_static.clone();
+    let t = tf
+        .transforms
+        .iter_mut()
+        .find(|t| &t.child_frame_id == frame_id)
+        .expect("cam_front in /tf_static");
+    let old: Isometry3<f64> = isometry_from_transform("cam_front", &t.transform).unwrap();
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians());
+    let new = Isometry3::from_parts(old.translation, turn * old.rotation);
+    t.transform = transform_from_isometry(&new);
+    (tf, old, new)
+}
+
+/// The maps before and after: visibility changed only inside cam_front's footprints, and
+/// cells only cam_front saw follow its footprint from the old pose to the new.
+fn check_visibility_follows_the_camera(
+    before: &OccupancyGrid,
+    after: &OccupancyGrid,
+    fp_old: &[bool],
+    fp_new: &[bool],
+    others: &[bool],
+) {
+    let seen = |g: &OccupancyGrid, i: usize| g.data[i] != -1;
+    let mut changed = 0;
+    for i in 0..before.data.len() {
+        if seen(before, i) != seen(after, i) {
+            changed += 1;
+            assert!(
+                fp_old[i] != fp_new[i],
+                "cell {i} changed visibility outside cam_front's footprints"
+            );
+        }
+    }
+    // Cells only cam_front saw, that it no longer sees, went unknown (and the reverse).
+    let only_old = (0..fp_old.len())
+        .filter(|&i| fp_old[i] && !fp_new[i] && !others[i])
+        .count();
+    assert!(only_old > 100, "the turn uncovers cells only cam_front saw");
+    for i in 0..fp_old.len() {
+        if !others[i] {
+            assert_eq!(seen(after, i), fp_new[i], "cell {i}");
+            assert_eq!(seen(before, i), fp_old[i], "cell {i}");
+        }
+    }
+    assert!(changed >= only_old);
+}
+
+/// The IPM image moved too, and only inside cam_front's old or new footprint.
+fn check_ipm_follows_the_camera(before: &Image, after: &Image, fp_old: &[bool], fp_new: &[bool]) {
+    let mut px_changed = 0;
+    for i in 0..fp_old.len() {
+        if before.data[i * 3..i * 3 + 3] != after.data[i * 3..i * 3 + 3] {
+            px_changed += 1;
+            assert!(
+                fp_old[i] || fp_new[i],
+                "IPM cell {i} changed outside cam_front"
+            );
+        }
+    }
+    assert!(px_changed > 100);
 }
 
 #[test]
@@ -69,24 +172,8 @@ fn a_new_camera_pose_moves_its_footprint_in_the_next_map() {
     fp.send_tf_static(&rec.tf_static);
     std::thread::sleep(Duration::from_millis(500));
 
-    let map_at = |stamp: i64| -> (OccupancyGrid, Image) {
-        let g = collect(&grids, Duration::from_secs(90), |g: &[OccupancyGrid]| {
-            g.iter().any(|g| g.header.stamp.as_nanos() == stamp)
-        })
-        .into_iter()
-        .find(|g| g.header.stamp.as_nanos() == stamp)
-        .unwrap_or_else(|| panic!("no map at {stamp}"));
-        let i = collect(&ipm, Duration::from_secs(10), |i: &[Image]| {
-            i.iter().any(|i| i.header.stamp.as_nanos() == stamp)
-        })
-        .into_iter()
-        .find(|i| i.header.stamp.as_nanos() == stamp)
-        .unwrap_or_else(|| panic!("no IPM image at {stamp}"));
-        (g, i)
-    };
-
     fp.send_frame(&rec, 0, T0, &[], None);
-    let (before, ipm_before) = map_at(T0);
+    let (before, ipm_before) = map_at(&grids, &ipm, T0);
 
     // cam_front turns 30° to the left about base_link z, on its mount.
     let front = params
@@ -94,23 +181,13 @@ fn a_new_camera_pose_moves_its_footprint_in_the_next_map() {
         .iter()
         .position(|c| c == "cam_front")
         .unwrap();
-    let frame_id = &rec.infos[front].header.frame_id;
-    let mut tf = rec.tf_static.clone();
-    let t = tf
-        .transforms
-        .iter_mut()
-        .find(|t| &t.child_frame_id == frame_id)
-        .expect("cam_front in /tf_static");
-    let old: Isometry3<f64> = isometry_from_transform("cam_front", &t.transform).unwrap();
-    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians());
-    let new = Isometry3::from_parts(old.translation, turn * old.rotation);
-    t.transform = transform_from_isometry(&new);
+    let (tf, old, new) = turned_front_camera(&rec, front);
     fp.send_tf_static(&tf);
     std::thread::sleep(Duration::from_millis(500));
 
     // The next frame — the same images, so only the calibration differs.
     fp.send_frame(&rec, 0, T0 + 500_000_000, &[], None);
-    let (after, ipm_after) = map_at(T0 + 500_000_000);
+    let (after, ipm_after) = map_at(&grids, &ipm, T0 + 500_000_000);
     node.assert_running();
     assert!(
         node.terminate(Duration::from_secs(20)),
@@ -125,49 +202,7 @@ fn a_new_camera_pose_moves_its_footprint_in_the_next_map() {
     rig_new.cameras[front].base_link_from_camera = new;
     let (fp_old, fp_new) = (footprint(&rig_old, front), footprint(&rig_new, front));
     assert_ne!(fp_old, fp_new);
-
-    let seen = |g: &OccupancyGrid, i: usize| g.data[i] != -1;
-    let mut changed = 0;
-    for i in 0..before.data.len() {
-        if seen(&before, i) != seen(&after, i) {
-            changed += 1;
-            assert!(
-                fp_old[i] != fp_new[i],
-                "cell {i} changed visibility outside cam_front's footprints"
-            );
-        }
-    }
-    // Cells only cam_front saw, that it no longer sees, went unknown (and the reverse).
-    let others: Vec<bool> = {
-        let mut rest = rig.clone();
-        rest.cameras.remove(front);
-        IpmLut::build(&rest, &BevGrid::default(), 0.0)
-            .coverage_count()
-            .into_iter()
-            .map(|c| c > 0)
-            .collect()
-    };
-    let only_old = (0..fp_old.len())
-        .filter(|&i| fp_old[i] && !fp_new[i] && !others[i])
-        .count();
-    assert!(only_old > 100, "the turn uncovers cells only cam_front saw");
-    for i in 0..fp_old.len() {
-        if !others[i] {
-            assert_eq!(seen(&after, i), fp_new[i], "cell {i}");
-            assert_eq!(seen(&before, i), fp_old[i], "cell {i}");
-        }
-    }
-    assert!(changed >= only_old);
-    // The IPM image moved too, and only inside cam_front's old or new footprint.
-    let mut px_changed = 0;
-    for i in 0..fp_old.len() {
-        if ipm_before.data[i * 3..i * 3 + 3] != ipm_after.data[i * 3..i * 3 + 3] {
-            px_changed += 1;
-            assert!(
-                fp_old[i] || fp_new[i],
-                "IPM cell {i} changed outside cam_front"
-            );
-        }
-    }
-    assert!(px_changed > 100);
+    let others = others_footprint(&rig, front);
+    check_visibility_follows_the_camera(&before, &after, &fp_old, &fp_new, &others);
+    check_ipm_follows_the_camera(&ipm_before, &ipm_after, &fp_old, &fp_new);
 }

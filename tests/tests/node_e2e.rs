@@ -177,12 +177,7 @@ fn check_marker_ids(received: &Received, offline: &[MapOutput]) {
             .elements
             .iter()
             .zip(&ids.ids)
-            .map(|(e, id)| {
-                (
-                    e.class.name().to_string(),
-                    *id as i32,
-                )
-            })
+            .map(|(e, id)| (e.class.name().to_string(), *id as i32))
             .collect();
         assert_eq!(adds, want, "markers at {s}");
         for m in arr.markers.iter().filter(|m| m.action == Marker::ADD) {

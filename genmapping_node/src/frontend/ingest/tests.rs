@@ -1,6 +1,12 @@
 use std::path::{Path, PathBuf};
 
+use std::sync::Arc;
+
+use genmapping_msgs::builtin_interfaces::Time;
+use genmapping_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus};
 use genmapping_msgs::geometry_msgs::TransformStamped;
+use genmapping_msgs::sensor_msgs::NavSatStatus;
+use genmapping_msgs::std_msgs::Header;
 
 use super::*;
 use crate::geometry::transform_from_isometry;

@@ -26,7 +26,7 @@ use super::topics::{DIAGNOSTICS_TOPIC, ELEMENTS_TOPIC, GRID_TOPICS, IPM_TOPIC, M
 use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
 use super::worker::{FrameMessages, OutputConfig, OutputSink, map_job};
-use crate::bag::{Bag, BagError, BagWriter, Qos, RawTopic, Topic};
+use crate::bag::{Bag, BagError, BagWriter, Qos, RawMessage, RawTopic, Topic};
 use crate::classes::{ELEMENT_CLASS_NAMES, ElementClass};
 pub use crate::eval::metrics::Latency;
 use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
@@ -433,160 +433,19 @@ fn replay_into(
     let params = transport_for(&bag, params)?;
     let truth = Truth::read(&bag)?;
     // Before anything is written: ground truth on another grid could never be scored.
-    let node_grid = pipeline.grid();
-    if let Some((&stamp_ns, g)) = truth
-        .semantic
-        .iter()
-        .find(|(_, g)| (g.cols, g.rows) != (node_grid.cols, node_grid.rows))
-    {
-        return Err(ReplayError::TruthGrid {
-            bag: in_bag.to_path_buf(),
-            stamp_ns,
-            cols: g.cols,
-            rows: g.rows,
-            want_cols: node_grid.cols,
-            want_rows: node_grid.rows,
-        });
-    }
-
-    // Inputs by topic name.
-    let mut inputs: HashMap<String, Input> = HashMap::new();
-    let mut cam_topics = Vec::new();
-    for (i, cam) in params.cameras.iter().enumerate() {
-        let image = resolve(&params.image_topic(cam))?;
-        let info = resolve(&params.camera_info_topic(cam))?;
-        let compressed = params.image_transport == ImageTransport::Compressed;
-        inputs.insert(image.clone(), Input::Image(i, compressed));
-        inputs.insert(info.clone(), Input::Info(i));
-        cam_topics.push((image, info));
-    }
-    inputs.insert(resolve(&params.topics.gps)?, Input::Fix);
-    inputs.insert(TF_TOPIC.to_string(), Input::Tf(false));
-    inputs.insert(TF_STATIC_TOPIC.to_string(), Input::Tf(true));
+    check_truth_grid(in_bag, &truth, &pipeline)?;
+    let (inputs, cam_topics) = input_topics(&params)?;
     let mut ingest = Ingest::new(&params, cam_topics);
-
-    let mut w = BagWriter::create(out_dir)?;
-    let map_qos = Qos::LATCHED;
-    let grids = {
-        let mut made = Vec::new();
-        for (_, name) in GRID_TOPICS {
-            made.push(w.add_topic::<OccupancyGrid>(&resolve(name)?, map_qos)?);
-        }
-        [made[0], made[1], made[2]]
-    };
-    let tf_type = TFMessage::TYPE_NAME;
-    let outputs = Outputs {
-        grids,
-        elements: w.add_topic(&resolve(ELEMENTS_TOPIC)?, map_qos)?,
-        markers: w.add_topic(&resolve(MARKERS_TOPIC)?, map_qos)?,
-        ipm: if opts.debug_ipm {
-            Some(w.add_topic(&resolve(IPM_TOPIC)?, Qos::SENSOR)?)
-        } else {
-            None
-        },
-        osm_prior: if pipeline.has_osm() && params.publish.debug_osm_prior {
-            Some(w.add_topic(&resolve(OSM_PRIOR_TOPIC)?, map_qos)?)
-        } else {
-            None
-        },
-        timing: w.add_topic(&resolve(TIMING_TOPIC)?, Qos::RELIABLE_VOLATILE)?,
-        diagnostics: w.add_topic(DIAGNOSTICS_TOPIC, Qos::RELIABLE_VOLATILE)?,
-        tf: match bag.topic(TF_TOPIC) {
-            Some(_) => Some(w.add_topic_raw(TF_TOPIC, tf_type, Qos::RELIABLE_VOLATILE, None)?),
-            None => None,
-        },
-        tf_static: match bag.topic(TF_STATIC_TOPIC) {
-            Some(_) => Some(w.add_topic_raw(TF_STATIC_TOPIC, tf_type, Qos::LATCHED, None)?),
-            None => None,
-        },
-    };
-
-    let has_osm = pipeline.has_osm();
-    let cfg = OutputConfig {
-        frame_id: params.frames.base_link.clone(),
-        plane_height: params.ipm.plane_height,
-        debug_ipm: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.debug_ipm)),
-        debug_osm_prior: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(
-            params.publish.debug_osm_prior,
-        )),
-        has_osm,
-    };
+    let w = BagWriter::create(out_dir)?;
+    let mut ctx = Ctx::new(&bag, w, &params, pipeline, opts, truth, out_dir, on_frame)?;
     // The bag's clock stands in for the wall clock of the node's rate and age figures.
     let clock0 = Instant::now();
-    let status = WorkerStatus {
-        model: "replay".into(),
-        osm_loaded: has_osm,
-        tiles: pipeline.osm().and_then(|o| o.tiles()).cloned(),
-        ..WorkerStatus::default()
-    };
-    let report = ReplayReport {
-        out: out_dir.to_path_buf(),
-        frames: 0,
-        failed: 0,
-        first_failure: None,
-        rejected: 0,
-        first_rejection: None,
-        sync_dropped: 0,
-        degraded: 0,
-        without_prior: 0,
-        bag_s: bag.duration_ns() as f64 * 1e-9,
-        wall_s: 0.0,
-        latency: Latency::default(),
-        forward: Latency::default(),
-        scores: None,
-    };
-    let mut ctx = Ctx {
-        pipeline,
-        report,
-        status,
-        tracker: ElementTracker::default(),
-        cfg,
-        sink: BagSink {
-            w,
-            outputs,
-            log_ns: 0,
-            error: None,
-        },
-        slop_ns: (params.sync.slop * 1e9).round() as i64,
-        totals: Vec::new(),
-        forwards: Vec::new(),
-        iou: IouAccumulator::with_labelled(truth.labelled),
-        ap: ApEvaluator::with_labelled(truth.labelled),
-        truth,
-        scored: 0,
-        on_frame,
-    };
+    prime_calibration(&bag, &inputs, &mut ingest, params.cameras.len(), clock0)?;
+
     let total = bag.message_count();
     let mut done = 0u64;
     let mut first_log: Option<u64> = None;
     let play_start = Instant::now();
-
-    // Calibration first, as `ros2 bag play` and a live system give it: a recording starts
-    // with images whose camera_info comes a moment later, and those first images would be
-    // mapped without their camera. Every camera's first camera_info and the first /tf_static.
-    let mut primed = std::collections::HashSet::new();
-    for m in bag.messages() {
-        let m = m?;
-        let input = match inputs.get(&*m.topic) {
-            Some(i @ (Input::Info(_) | Input::Tf(true))) => *i,
-            _ => continue,
-        };
-        if !primed.insert(m.topic.to_string()) {
-            continue;
-        }
-        // Faults are counted when the main pass meets the same message again.
-        if let Input::Info(cam) = input {
-            if let Ok(info) = m.decode::<CameraInfo>() {
-                let _ = ingest.camera_info(cam, &info, clock0);
-            }
-        } else if let Ok(tf) = m.decode::<TFMessage>() {
-            let _ = ingest.tf(&tf, true);
-        }
-        if primed.len() == params.cameras.len() + 1 {
-            break;
-        }
-    }
-
     let mut messages = bag.messages();
     let mut last = (0u64, clock0);
     loop {
@@ -613,92 +472,220 @@ fn replay_into(
                 std::thread::sleep(wait);
             }
         }
-        let jobs: Vec<Job> = match *input {
-            Input::Image(cam, compressed) => {
-                let decoded = if compressed {
-                    m.decode::<CompressedImage>()
-                        .map(|msg| ingest.image_msg(cam, ImageMsg::Compressed(&msg), now))
-                } else {
-                    m.decode::<Image>()
-                        .map(|msg| ingest.image_msg(cam, ImageMsg::Raw(&msg), now))
-                };
-                match decoded {
-                    Ok(Ok(jobs)) => jobs,
-                    Ok(Err(text)) => {
-                        reject(&mut ctx.report, text);
-                        Vec::new()
-                    }
-                    Err(e) => {
-                        reject(&mut ctx.report, format!("rejected {}: {e}", m.topic));
-                        Vec::new()
-                    }
-                }
-            }
-            Input::Info(cam) => {
-                match m.decode::<CameraInfo>() {
-                    Ok(info) => {
-                        if let Err(text) = ingest.camera_info(cam, &info, now) {
-                            reject(&mut ctx.report, text);
-                        }
-                    }
-                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
-                }
-                Vec::new()
-            }
-            Input::Fix => {
-                match m.decode::<NavSatFix>() {
-                    Ok(fix) => {
-                        // The node says this in its GPS diagnostic; replay has only its log.
-                        let before = ingest.gps().problem.clone();
-                        ingest.fix(&fix, now);
-                        if let Some(p) = &ingest.gps().problem
-                            && before.as_ref() != Some(p)
-                        {
-                            reject(&mut ctx.report, format!("{}: {p}", m.topic));
-                        }
-                    }
-                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
-                }
-                ingest.poll(now).into_iter().collect()
-            }
-            Input::Tf(is_static) => {
-                match m.decode::<TFMessage>() {
-                    Ok(tf) => {
-                        for text in ingest.tf(&tf, is_static) {
-                            reject(&mut ctx.report, text);
-                        }
-                    }
-                    Err(e) => reject(&mut ctx.report, format!("rejected {}: {e}", m.topic)),
-                }
-                let topic = if is_static {
-                    ctx.sink.outputs.tf_static
-                } else {
-                    ctx.sink.outputs.tf
-                };
-                if let Some(topic) = topic {
-                    ctx.sink
-                        .w
-                        .write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
-                }
-                ingest.poll(now).into_iter().collect()
-            }
-        };
-        for job in jobs {
+        for job in take_message(&mut ctx, &mut ingest, *input, &m, now)? {
             map_frame(&mut ctx, &ingest, job, m.log_time_ns, now)?;
         }
     }
     ctx.report.sync_dropped = ingest.sync_dropped();
-    ctx.sink.w.finish()?;
-    let mut report = ctx.report;
-    report.latency = Latency::of(&ctx.totals);
-    report.forward = Latency::of(&ctx.forwards);
-    report.scores = (ctx.scored > 0).then(|| Scores {
-        frames: ctx.scored,
-        iou: ctx.iou.report(),
-        ap: ctx.ap.report(),
-    });
-    report.wall_s = started.elapsed().as_secs_f64();
-    Ok(report)
+    ctx.finish(started)
+}
+
+/// Refuses ground truth on another grid than the pipeline's: it could never be scored.
+fn check_truth_grid(in_bag: &Path, truth: &Truth, pipeline: &Pipeline) -> Result<(), ReplayError> {
+    let node_grid = pipeline.grid();
+    match truth
+        .semantic
+        .iter()
+        .find(|(_, g)| (g.cols, g.rows) != (node_grid.cols, node_grid.rows))
+    {
+        Some((&stamp_ns, g)) => Err(ReplayError::TruthGrid {
+            bag: in_bag.to_path_buf(),
+            stamp_ns,
+            cols: g.cols,
+            rows: g.rows,
+            want_cols: node_grid.cols,
+            want_rows: node_grid.rows,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The node's inputs by topic name, and each camera's (image, camera_info) topics.
+#[allow(clippy::type_complexity)]
+fn input_topics(
+    params: &NodeParams,
+) -> Result<(HashMap<String, Input>, Vec<(String, String)>), ReplayError> {
+    let mut inputs: HashMap<String, Input> = HashMap::new();
+    let mut cam_topics = Vec::new();
+    for (i, cam) in params.cameras.iter().enumerate() {
+        let image = resolve(&params.image_topic(cam))?;
+        let info = resolve(&params.camera_info_topic(cam))?;
+        let compressed = params.image_transport == ImageTransport::Compressed;
+        inputs.insert(image.clone(), Input::Image(i, compressed));
+        inputs.insert(info.clone(), Input::Info(i));
+        cam_topics.push((image, info));
+    }
+    inputs.insert(resolve(&params.topics.gps)?, Input::Fix);
+    inputs.insert(TF_TOPIC.to_string(), Input::Tf(false));
+    inputs.insert(TF_STATIC_TOPIC.to_string(), Input::Tf(true));
+    Ok((inputs, cam_topics))
+}
+
+impl Outputs {
+    /// Adds the node's output topics to `w`, and the TF topics `bag` has (passed through).
+    fn add(
+        w: &mut BagWriter,
+        bag: &Bag,
+        pipeline: &Pipeline,
+        params: &NodeParams,
+        opts: &ReplayOptions,
+    ) -> Result<Self, ReplayError> {
+        let map_qos = Qos::LATCHED;
+        let grids = {
+            let mut made = Vec::new();
+            for (_, name) in GRID_TOPICS {
+                made.push(w.add_topic::<OccupancyGrid>(&resolve(name)?, map_qos)?);
+            }
+            [made[0], made[1], made[2]]
+        };
+        let tf_type = TFMessage::TYPE_NAME;
+        Ok(Self {
+            grids,
+            elements: w.add_topic(&resolve(ELEMENTS_TOPIC)?, map_qos)?,
+            markers: w.add_topic(&resolve(MARKERS_TOPIC)?, map_qos)?,
+            ipm: if opts.debug_ipm {
+                Some(w.add_topic(&resolve(IPM_TOPIC)?, Qos::SENSOR)?)
+            } else {
+                None
+            },
+            osm_prior: if pipeline.has_osm() && params.publish.debug_osm_prior {
+                Some(w.add_topic(&resolve(OSM_PRIOR_TOPIC)?, map_qos)?)
+            } else {
+                None
+            },
+            timing: w.add_topic(&resolve(TIMING_TOPIC)?, Qos::RELIABLE_VOLATILE)?,
+            diagnostics: w.add_topic(DIAGNOSTICS_TOPIC, Qos::RELIABLE_VOLATILE)?,
+            tf: match bag.topic(TF_TOPIC) {
+                Some(_) => {
+                    Some(w.add_topic_raw(TF_TOPIC, tf_type, Qos::RELIABLE_VOLATILE, None)?)
+                }
+                None => None,
+            },
+            tf_static: match bag.topic(TF_STATIC_TOPIC) {
+                Some(_) => Some(w.add_topic_raw(TF_STATIC_TOPIC, tf_type, Qos::LATCHED, None)?),
+                None => None,
+            },
+        })
+    }
+}
+
+/// Calibration first, as `ros2 bag play` and a live system give it: a recording starts with
+/// images whose camera_info comes a moment later, and those first images would be mapped
+/// without their camera. Takes every camera's first camera_info and the first /tf_static.
+fn prime_calibration(
+    bag: &Bag,
+    inputs: &HashMap<String, Input>,
+    ingest: &mut Ingest,
+    cameras: usize,
+    clock0: Instant,
+) -> Result<(), ReplayError> {
+    let mut primed = std::collections::HashSet::new();
+    for m in bag.messages() {
+        let m = m?;
+        let input = match inputs.get(&*m.topic) {
+            Some(i @ (Input::Info(_) | Input::Tf(true))) => *i,
+            _ => continue,
+        };
+        if !primed.insert(m.topic.to_string()) {
+            continue;
+        }
+        // Faults are counted when the main pass meets the same message again.
+        if let Input::Info(cam) = input {
+            if let Ok(info) = m.decode::<CameraInfo>() {
+                let _ = ingest.camera_info(cam, &info, clock0);
+            }
+        } else if let Ok(tf) = m.decode::<TFMessage>() {
+            let _ = ingest.tf(&tf, true);
+        }
+        if primed.len() == cameras + 1 {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Feeds one input message to `ingest` (TF also passes through to the output bag); returns the
+/// frames it completed. Faults in the message are counted as rejections.
+fn take_message(
+    ctx: &mut Ctx<'_>,
+    ingest: &mut Ingest,
+    input: Input,
+    m: &RawMessage,
+    now: Instant,
+) -> Result<Vec<Job>, ReplayError> {
+    let report = &mut ctx.report;
+    let jobs = match input {
+        Input::Image(cam, compressed) => {
+            let decoded = if compressed {
+                m.decode::<CompressedImage>()
+                    .map(|msg| ingest.image_msg(cam, ImageMsg::Compressed(&msg), now))
+            } else {
+                m.decode::<Image>()
+                    .map(|msg| ingest.image_msg(cam, ImageMsg::Raw(&msg), now))
+            };
+            match decoded {
+                Ok(Ok(jobs)) => jobs,
+                Ok(Err(text)) => {
+                    reject(report, text);
+                    Vec::new()
+                }
+                Err(e) => {
+                    reject(report, format!("rejected {}: {e}", m.topic));
+                    Vec::new()
+                }
+            }
+        }
+        Input::Info(cam) => {
+            match m.decode::<CameraInfo>() {
+                Ok(info) => {
+                    if let Err(text) = ingest.camera_info(cam, &info, now) {
+                        reject(report, text);
+                    }
+                }
+                Err(e) => reject(report, format!("rejected {}: {e}", m.topic)),
+            }
+            Vec::new()
+        }
+        Input::Fix => {
+            match m.decode::<NavSatFix>() {
+                Ok(fix) => {
+                    // The node says this in its GPS diagnostic; replay has only its log.
+                    let before = ingest.gps().problem.clone();
+                    ingest.fix(&fix, now);
+                    if let Some(p) = &ingest.gps().problem
+                        && before.as_ref() != Some(p)
+                    {
+                        reject(report, format!("{}: {p}", m.topic));
+                    }
+                }
+                Err(e) => reject(report, format!("rejected {}: {e}", m.topic)),
+            }
+            ingest.poll(now).into_iter().collect()
+        }
+        Input::Tf(is_static) => {
+            match m.decode::<TFMessage>() {
+                Ok(tf) => {
+                    for text in ingest.tf(&tf, is_static) {
+                        reject(report, text);
+                    }
+                }
+                Err(e) => reject(report, format!("rejected {}: {e}", m.topic)),
+            }
+            let outputs = &ctx.sink.outputs;
+            let topic = if is_static {
+                outputs.tf_static
+            } else {
+                outputs.tf
+            };
+            if let Some(topic) = topic {
+                ctx.sink
+                    .w
+                    .write_raw(topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
+            }
+            ingest.poll(now).into_iter().collect()
+        }
+    };
+    Ok(jobs)
 }
 
 /// What mapping a frame of a replay needs and adds to.
@@ -717,6 +704,91 @@ struct Ctx<'a> {
     ap: ApEvaluator,
     scored: u64,
     on_frame: &'a mut dyn FnMut(&FrameRecord<'_>),
+}
+
+impl<'a> Ctx<'a> {
+    /// A replay about to map its first frame, writing through `w` into `out_dir`.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        bag: &Bag,
+        mut w: BagWriter,
+        params: &NodeParams,
+        pipeline: Pipeline,
+        opts: &ReplayOptions,
+        truth: Truth,
+        out_dir: &Path,
+        on_frame: &'a mut dyn FnMut(&FrameRecord<'_>),
+    ) -> Result<Self, ReplayError> {
+        let outputs = Outputs::add(&mut w, bag, &pipeline, params, opts)?;
+        let has_osm = pipeline.has_osm();
+        let cfg = OutputConfig {
+            frame_id: params.frames.base_link.clone(),
+            plane_height: params.ipm.plane_height,
+            debug_ipm: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.debug_ipm)),
+            debug_osm_prior: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(
+                params.publish.debug_osm_prior,
+            )),
+            has_osm,
+        };
+        let status = WorkerStatus {
+            model: "replay".into(),
+            osm_loaded: has_osm,
+            tiles: pipeline.osm().and_then(|o| o.tiles()).cloned(),
+            ..WorkerStatus::default()
+        };
+        let report = ReplayReport {
+            out: out_dir.to_path_buf(),
+            frames: 0,
+            failed: 0,
+            first_failure: None,
+            rejected: 0,
+            first_rejection: None,
+            sync_dropped: 0,
+            degraded: 0,
+            without_prior: 0,
+            bag_s: bag.duration_ns() as f64 * 1e-9,
+            wall_s: 0.0,
+            latency: Latency::default(),
+            forward: Latency::default(),
+            scores: None,
+        };
+        Ok(Self {
+            pipeline,
+            report,
+            status,
+            tracker: ElementTracker::default(),
+            cfg,
+            sink: BagSink {
+                w,
+                outputs,
+                log_ns: 0,
+                error: None,
+            },
+            slop_ns: (params.sync.slop * 1e9).round() as i64,
+            totals: Vec::new(),
+            forwards: Vec::new(),
+            iou: IouAccumulator::with_labelled(truth.labelled),
+            ap: ApEvaluator::with_labelled(truth.labelled),
+            truth,
+            scored: 0,
+            on_frame,
+        })
+    }
+
+    /// Closes the output bag; the report of the replay, which began at `started`.
+    fn finish(self, started: Instant) -> Result<ReplayReport, ReplayError> {
+        self.sink.w.finish()?;
+        let mut report = self.report;
+        report.latency = Latency::of(&self.totals);
+        report.forward = Latency::of(&self.forwards);
+        report.scores = (self.scored > 0).then(|| Scores {
+            frames: self.scored,
+            iou: self.iou.report(),
+            ap: self.ap.report(),
+        });
+        report.wall_s = started.elapsed().as_secs_f64();
+        Ok(report)
+    }
 }
 
 /// Maps one frame, writes its outputs at `log_ns` and scores it against the ground truth.

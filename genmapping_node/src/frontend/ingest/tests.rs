@@ -334,6 +334,35 @@ fn recalibration_changes_the_next_frame_rig() {
 }
 
 #[test]
+fn a_republished_camera_info_keeps_its_model_and_a_changed_one_replaces_it() {
+    let mut ing = calibrated();
+    let now = Instant::now();
+    let first = round(&mut ing, T0, &[]).pop().unwrap();
+    // The same calibration with a new stamp, as drivers send it with every image.
+    let mut again = infos()[0].clone();
+    again.header.stamp = Time::from_nanos(T0 + 400 * MS);
+    ing.camera_info(0, &again, now).unwrap();
+    assert_eq!(ing.cameras()[0].info().unwrap().header.stamp, again.header.stamp);
+    let second = round(&mut ing, T0 + 500 * MS, &[]).pop().unwrap();
+    assert_eq!(second.rig.cameras[0].model, first.rig.cameras[0].model);
+    // A new focal length reaches the next frame's camera.
+    let mut zoomed = again.clone();
+    zoomed.k[0] *= 2.0;
+    zoomed.k[4] *= 2.0;
+    ing.camera_info(0, &zoomed, now).unwrap();
+    let third = round(&mut ing, T0 + 1000 * MS, &[]).pop().unwrap();
+    let (fx0, fx1) = (first.rig.cameras[0].model.fx, third.rig.cameras[0].model.fx);
+    assert!((fx1 - 2.0 * fx0).abs() < 1e-9, "fx {fx0} → {fx1}");
+    // An unusable one is refused and the last good one stays.
+    let mut broken = zoomed.clone();
+    broken.k = [0.0; 9];
+    broken.p = [0.0; 12];
+    assert!(ing.camera_info(0, &broken, now).is_err());
+    let fourth = round(&mut ing, T0 + 1500 * MS, &[]).pop().unwrap();
+    assert_eq!(fourth.rig.cameras[0].model, third.rig.cameras[0].model);
+}
+
+#[test]
 fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
     // The native nuScenes calibration (1600×900, fx ≈ 1266) on the default grid: the far
     // corner is hypot(30, 15) = 33.5 m away, 0.15 m cells, so 224 px of focal length suffice:

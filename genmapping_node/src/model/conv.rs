@@ -3,8 +3,8 @@
 //! OSM prior branch, the ERFNet encoder and the patch embedding. Their convolutions have few
 //! channels (1 to 192) on small maps, where Burn's convolution and the separate passes of
 //! bias, norm and activation cost more than the arithmetic (each branch alone at `lite`
-//! sizes, on a 2-core machine: the prior 14.1 → 8.0 ms, the encoder over six cameras
-//! 19.6 → 7.8 ms).
+//! sizes on a 2-core machine, Burn ops against these: the prior 14.1 against 8.0 ms, the
+//! encoder over six cameras 19.6 against 7.8 ms).
 //! Training keeps the Burn ops, which autodiff differentiates; tests hold the two equal.
 
 use burn::nn::conv::Conv2d;

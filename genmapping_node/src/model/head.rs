@@ -1,9 +1,9 @@
 //! The last ×4 patch expansion, its LayerNorm and the class head fused into one host pass for
 //! inference: per stride-4 cell, the 16 sub-pixels' features are formed, normalized and
 //! classified in registers and written straight into the [B, 4, rows, cols] logits. As Burn
-//! ops this was 24–31 ms of a `lite` frame here (a 24 → 384 GEMM with K = 24, two full passes
-//! of LayerNorm over 2.2 M values, a GEMM with N = 4 and the pixel shuffle; timed laps on a
-//! 2-core machine).
+//! ops the same step costs 24–31 ms of a `lite` frame (a 24 → 384 GEMM with K = 24, two full
+//! passes of LayerNorm over 2.2 M values, a GEMM with N = 4 and the pixel shuffle; timed laps
+//! on a 2-core machine).
 //! Training keeps the Burn ops, which autodiff differentiates; tests hold the two equal.
 
 use rayon::prelude::*;

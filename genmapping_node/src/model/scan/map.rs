@@ -5,9 +5,9 @@
 //! direction) as they come out of its linear layers, channels last. Each task takes eight
 //! channels (one AVX2 block) of one batch element, and for each direction gathers their u in
 //! scan order, forms Δ = softplus(b_Δ + W_Δ dt) for them, runs the recurrence and adds y back at
-//! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized; reading them
-//! back and reordering them on the host was 6–14 ms of the previous op's ~14 ms at stride 4
-//! (timed laps on a 2-core machine), besides Burn's ~2 ms for Δ's projection.
+//! the row-major positions. No `[K·E, L]` tensor of u, Δ or y is ever materialized: reading
+//! such tensors back and reordering them on the host costs 6–14 ms of a ~14 ms op at stride 4
+//! (timed laps on a 2-core machine), and Burn's Δ projection another ~2 ms.
 //!
 //! Every entry point takes the [`Ss2dOrders`] of the map, so that a forward and its backward
 //! build them once.
@@ -321,11 +321,11 @@ pub fn map_forward(inp: &MapInputs<'_>, orders: &Ss2dOrders) -> Result<Vec<f32>,
     let blocks = if has_avx2() { e / BLOCK } else { 0 };
     let width = blocks * BLOCK;
     // One staging task per (batch, direction) reads each position's u and dt once,
-    // for all its blocks, in scan order. Staged per block, those reads were a cache miss per
-    // step on the column-major directions, ~60 % of the staging's time (`perf annotate`).
+    // for all its blocks, in scan order: staged per block, those reads would miss the cache at
+    // every step of the column-major directions (~60 % of the staging's time, `perf annotate`).
     // Then a task per (batch, block) scans the four directions and sums them at row-major
     // positions in its own accumulator, which stays in cache: summing all directions' blocks
-    // per position afterwards read 4 · blocks scattered streams (~4 % of a frame in perf).
+    // per position afterwards reads 4 · blocks scattered streams (~4 % of a frame in perf).
     let sums: Vec<Vec<[f32; BLOCK]>> = if blocks > 0 {
         let staged: Vec<Staged> = (0..s.batch * DIRECTIONS)
             .into_par_iter()

@@ -1,6 +1,6 @@
 //! SiLU, `x·σ(x)`, and its derivative on host buffers, for the VSS blocks' gate and
-//! convolution: Burn's `silu` took 3.1 ms on a stride-4 map of 280 k values here (libm `exp`
-//! and several passes over the tensor), one vectorised pass takes a fraction.
+//! convolution: one vectorised pass, where Burn's `silu` costs 3.1 ms on a stride-4 map of
+//! 280 k values on a 2-core machine (libm `exp` and several passes over the tensor).
 
 use rayon::prelude::*;
 

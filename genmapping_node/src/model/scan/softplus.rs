@@ -1,6 +1,6 @@
 //! Δ = softplus(x) and its derivative, fused into the scan op: one pass over the host buffer it
-//! already reads, instead of Burn's `exp`/`log1p` tensor ops, whose libm calls were 11 % of a
-//! `lite` forward pass (perf).
+//! already reads. Burn's `exp`/`log1p` tensor ops would cost 11 % of a `lite` forward pass in
+//! libm calls alone (perf).
 //!
 //! Both are branch-free polynomials, so the loops vectorize (AVX2 when the CPU has it).
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The paper's ablation (its Table of principal branch, Tri-EM, forward augmentation, CVML) on
-# our data (issue #5). Every row is a training run on the default weights' data, seeds and
+# our data. Every row is a training run on the default weights' data, seeds and
 # budget (stage 1 of params/weights/train_default.sh: 5 epochs of a 6-epoch schedule, about
 # 75 min here),
 # evaluated on the procedural test world of docs/experiments.sh (seed 9002, 40 frames) through

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates the experiment tables of README "Experiments" (issue #5) for the weights built
+# Regenerates the experiment tables of README "Experiments" for the weights built
 # into the binary (or WEIGHTS=FILE): generalization across rigs and worlds, with and without
 # the OSM prior, and robustness to the seven image corruptions; and the same generalization
 # table for the camera-baked baseline (params/weights/baseline.bpk, or BASELINE=FILE).

@@ -1,8 +1,10 @@
 //! GenMapping: online HD maps from surround cameras through live Inverse Perspective Mapping
 //! and an OpenStreetMap prior.
 //!
-//! Plain Rust over plain data; only `ros/` (the node) knows ROS 2 exists and only `model/` and
-//! `train/` know Burn exists.
+//! Plain Rust over plain data; only `ros/` imports ros2-client and only `model/` and `train/`
+//! import Burn. The design, the module map and the conventions are in `docs/DESIGN.md`.
+
+#![warn(missing_docs)]
 
 pub mod allocator;
 pub mod atomic;

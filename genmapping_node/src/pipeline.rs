@@ -1,5 +1,5 @@
 //! `Frame → MapOutput`: the one path from synced camera images to a map, used alike by the
-//! node, replay, the demo and evaluation (DESIGN.md), so that what a test computes offline is
+//! node, replay, the demo and evaluation (docs/DESIGN.md, Architecture), so that what a test computes offline is
 //! what the node publishes.
 //!
 //! One frame: the OSM prior around the fix (when a source, a fix and a heading are there), the

@@ -1,4 +1,4 @@
-//! The default weights' floor (issue #5): on freshly generated procedural drives with seeds
+//! The default weights' floor: on freshly generated procedural drives with seeds
 //! never used in training (training used 1–60, 101, 102 and 5000), mIoU ≥ 0.45 through the
 //! nuScenes rig the weights were trained on, and at least half of that through the
 //! Argoverse 2 rig (seven cameras, other intrinsics and distortion, never trained on). Both

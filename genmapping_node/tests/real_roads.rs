@@ -11,7 +11,7 @@ use genmapping::pipeline::{Pipeline, PipelineConfig};
 use genmapping::real::openlane;
 
 /// Divider IoU the embedded weights must keep on the two OpenLane frames (they score 0.188;
-/// the floor for the whole real set is 0.20, not yet reached; the stage-1 synthetic
+/// the target floor for the whole real set is 0.20, not yet reached; the stage-1 synthetic
 /// weights scored 0.000).
 const DIVIDER_FLOOR: f64 = 0.15;
 /// Boundary IoU to keep there (0.430 now; 0.278 with the stage-1 weights).

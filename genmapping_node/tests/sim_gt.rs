@@ -1,4 +1,4 @@
-//! The ground truth rasterizer follows DESIGN.md: continuous dividers, crossing outlines,
+//! The ground truth rasterizer follows docs/DESIGN.md (Classes): continuous dividers, crossing outlines,
 //! boundary > ped_crossing > divider, 5 cells thick.
 
 use genmapping::classes::ElementClass;

@@ -1,4 +1,4 @@
-# The camera-baked baseline (issue #5): `lite` with HDMapNet's learned view transform in place
+# The camera-baked baseline: `lite` with HDMapNet's learned view transform in place
 # of IPM. The ERFNet features of each camera go through one shared MLP to a BEV patch in front
 # of that camera, placed into the grid with the extrinsics only; the principal branch sees these
 # placed features instead of the IPM image, and nothing in the network uses the intrinsics.

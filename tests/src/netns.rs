@@ -1,4 +1,4 @@
-//! Loopback-only network namespaces for the DDS tests (DESIGN.md "Test and data rules").
+//! Loopback-only network namespaces for the DDS tests (docs/DESIGN.md, Conventions).
 //!
 //! A DDS test calls [`isolate`] first. Outside a namespace it re-runs itself — the same test
 //! binary, filtered to exactly this test — under `unshare -n` with `lo` up (multicast on), and

@@ -1,5 +1,5 @@
 //! Evaluation: semantic IoU (HDMapNet convention) and Chamfer-distance AP of vector maps
-//! (MapTR convention), as NOTES.md states them, and the evaluation of a model over a dataset.
+//! (MapTR convention), as docs/DESIGN.md states them (Facts for contributors), and the evaluation of a model over a dataset.
 
 pub mod metrics;
 pub mod run;

@@ -1,6 +1,6 @@
 //! A [`MapOutput`] as the node's output messages: the class grids, the element and marker
-//! arrays, the IPM and OSM-prior debug images and the timing record (DESIGN.md "Interfaces of
-//! the node").
+//! arrays, the IPM and OSM-prior debug images and the timing record (docs/DESIGN.md, Topics and
+//! parameters).
 
 use genmapping_msgs::builtin_interfaces::Time;
 use genmapping_msgs::genmapping::{MapElement, MapElementArray, Timing};
@@ -301,7 +301,7 @@ mod tests {
         assert_eq!(g.header.stamp.sec, 1);
         assert_eq!(g.header.stamp.nanosec, 500_000_000);
         assert_eq!(g.header.frame_id, "base_link");
-        // The default grid's metadata is DESIGN.md's.
+        // The default grid's metadata is that of docs/DESIGN.md, BEV grid.
         let info = map_info(&BevGrid::default(), 0.0);
         assert_eq!((info.width, info.height), (400, 200));
         assert_eq!(

@@ -1,5 +1,5 @@
 //! The GPS course as a heading fallback: the bearing between fixes once the vehicle has moved
-//! far enough that GPS noise no longer dominates (DESIGN.md: ≥ 2 m by default).
+//! far enough that GPS noise no longer dominates (docs/DESIGN.md, Frames: ≥ 2 m by default).
 
 use crate::osm::LatLon;
 use crate::osm::geodesy::EnuFrame;

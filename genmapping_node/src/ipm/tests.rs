@@ -210,7 +210,7 @@ fn feature_ipm_at_one_eighth_agrees_with_downsampled_image_ipm() {
         .map(|c| render_plane(c, 0.0, [128, 128, 128], smooth))
         .collect();
     // Box-filter 8×8 blocks: the feature pixel (u′, v′) covers image pixels 8u′ … 8u′ + 7,
-    // whose centre is (u′ + 0.5)·8 − 0.5, the DESIGN scaling convention.
+    // whose centre is (u′ + 0.5)·8 − 0.5, the scaling convention of docs/DESIGN.md, Frames.
     let feats: Vec<Vec<f32>> = images
         .iter()
         .map(|img| {

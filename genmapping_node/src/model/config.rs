@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::ModelError;
 
-/// The shapes of a GenMapping network (DESIGN.md "The network").
+/// The shapes of a GenMapping network (docs/DESIGN.md, Network).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetworkConfig {

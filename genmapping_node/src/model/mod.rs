@@ -1,4 +1,4 @@
-//! The GenMapping network (DESIGN.md "The network"): the selective-scan kernel and its Burn op,
+//! The GenMapping network (docs/DESIGN.md, Network): the selective-scan kernel and its Burn op,
 //! the SS2D / VSS blocks, the ERFNet perspective branch, the OSM prior branch, the whole
 //! network with Triple-Enhanced Merging, its configurations, the plain-Rust preparation of its
 //! inputs and [`MapModel`], the plain-data face the pipeline calls.

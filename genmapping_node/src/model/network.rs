@@ -1,4 +1,4 @@
-//! The whole GenMapping network (paper §III-B, DESIGN.md "The network"): a VM-UNet over the IPM
+//! The whole GenMapping network (paper §III-B, docs/DESIGN.md, Network): a VM-UNet over the IPM
 //! image, the ERFNet perspective branch and the OSM prior branch, joined by Triple-Enhanced
 //! Merging between the encoder and the decoder.
 

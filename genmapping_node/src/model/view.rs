@@ -1,4 +1,4 @@
-//! The camera-baked baseline's view transform (HDMapNet's "neural view transformer", issue #5):
+//! The camera-baked baseline's view transform (HDMapNet's "neural view transformer"):
 //! a shared MLP maps each camera's flattened perspective features to a BEV patch in front of
 //! that camera, and the patches are placed into the ego grid with the cameras' extrinsics.
 //! The intrinsics enter only through what the MLP learned, which is what GenMapping's IPM

@@ -1,5 +1,5 @@
 //! SS2D (the 2-D selective scan of VMamba) and the VSS block of the principal branch
-//! (DESIGN.md "The network"; paper §III-B1).
+//! (docs/DESIGN.md, Network; paper §III-B1).
 //!
 //! VSS: `x + Linear(LN(SS2D(SiLU(DWConv(Linear(LN x))))) ⊙ SiLU(Linear(LN x)))`.
 //! SS2D flattens the map in four orders (row-major, column-major, both reversed), runs one S6

@@ -34,7 +34,7 @@ pub use tiles::{TileBbox, TileId};
 
 use crate::grid::BevGrid;
 
-/// The `highway` values drawn by default: the drivable road classes of DESIGN.md.
+/// The `highway` values drawn by default: the drivable road classes of docs/DESIGN.md, BEV grid.
 pub const DEFAULT_HIGHWAYS: [&str; 15] = [
     "motorway",
     "trunk",
@@ -169,7 +169,7 @@ pub struct OsmPriorConfig {
 }
 
 impl Default for OsmPriorConfig {
-    /// The DESIGN.md values: the 15 drivable classes, 5 cells thick.
+    /// The values of docs/DESIGN.md, BEV grid: the 15 drivable classes, 5 cells thick.
     fn default() -> Self {
         Self {
             highways: DEFAULT_HIGHWAYS.iter().map(|s| (*s).to_owned()).collect(),

@@ -27,7 +27,7 @@ pub const DEFAULT_CAMERAS: [&str; 6] = [
     "cam_back_right",
 ];
 
-/// OSM `highway` values whose centrelines form the prior (DESIGN.md), the default for
+/// OSM `highway` values whose centrelines form the prior (docs/DESIGN.md, BEV grid), the default for
 /// `osm.highways`.
 pub use crate::osm::DEFAULT_HIGHWAYS;
 
@@ -76,7 +76,7 @@ impl ImageTransport {
     }
 }
 
-/// Which network configuration to build (DESIGN.md, "Configs").
+/// Which network configuration to build (docs/DESIGN.md, Network).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ModelConfig {
     /// Sized for real time on a CPU; its weights are embedded.

@@ -1,6 +1,6 @@
 //! The DDS participant: domain from `ROS_DOMAIN_ID` (ros2-client's `Context::new` ignores it),
 //! bound to the interfaces of the `dds.interfaces` parameter, and the QoS profiles of the
-//! node's topics (DESIGN.md "Interfaces of the node").
+//! node's topics (docs/DESIGN.md, Topics and parameters).
 
 use std::net::IpAddr;
 use std::time::Duration;

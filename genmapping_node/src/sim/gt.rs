@@ -1,4 +1,4 @@
-//! Ground truth exactly as DESIGN.md rasterizes it: lines 5 cells thick, no anti-aliasing,
+//! Ground truth exactly as docs/DESIGN.md (Classes) rasterizes it: lines 5 cells thick, no anti-aliasing,
 //! crossings as their closed outline, priority boundary > ped_crossing > divider.
 
 use tiny_skia::{FillRule, LineCap, LineJoin, Mask, PathBuilder, Stroke, Transform};
@@ -7,7 +7,7 @@ use super::world::MapElement;
 use crate::classes::ElementClass;
 use crate::grid::BevGrid;
 
-/// Line thickness of the ground truth, in cells (DESIGN.md).
+/// Line thickness of the ground truth, in cells (docs/DESIGN.md, Classes).
 pub const GT_THICKNESS_CELLS: f32 = 5.0;
 
 /// Rasterizes `elements` (in `base_link`, metres) into `grid`: one class id per cell, row-major,

@@ -1,4 +1,4 @@
-//! The three losses of DESIGN.md: `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) + α3·L1(mapIPM(p_pv),
+//! The three losses of docs/DESIGN.md (Network): `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) + α3·L1(mapIPM(p_pv),
 //! 1 − p_bg(M_bev))` over valid cells (the last is Cross-View Map Learning).
 
 use burn::tensor::activation::{log_softmax, softmax};

@@ -1,4 +1,4 @@
-//! Training (DESIGN.md "The network"): datasets from `genmapping sim`, Bidirectional Data
+//! Training (docs/DESIGN.md, Network): datasets from `genmapping sim`, Bidirectional Data
 //! Augmentation, the three losses, AdamW with cosine annealing, per-epoch validation mIoU,
 //! atomic checkpoints that can be resumed, and a CSV log.
 

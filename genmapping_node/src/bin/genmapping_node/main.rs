@@ -1,4 +1,4 @@
-//! `genmapping_node`: the ROS 2 node (DESIGN.md "Interfaces of the node").
+//! `genmapping_node`: the ROS 2 node (docs/DESIGN.md, Topics and parameters).
 //!
 //! ```sh
 //! genmapping_node --ros-args --params-file params/genmapping.yaml -p dds.interfaces:=[lo]

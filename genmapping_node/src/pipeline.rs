@@ -1,6 +1,6 @@
-//! `Frame → MapOutput`: the one path from synced camera images to a map, used alike by the
-//! node, replay, the demo and evaluation (docs/DESIGN.md, Architecture), so that what a test computes offline is
-//! what the node publishes.
+//! `Frame → MapOutput`: the one path from synced camera images to a map, used alike by the node,
+//! replay, the demo and evaluation (docs/DESIGN.md, Architecture), so that what a test computes
+//! offline is what the node publishes.
 //!
 //! One frame: the OSM prior around the fix (when a source, a fix and a heading are there), the
 //! network's prediction (its IPM included), per-cell argmax over the four classes (background

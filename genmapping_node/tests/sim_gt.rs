@@ -1,5 +1,5 @@
-//! The ground truth rasterizer follows docs/DESIGN.md (Classes): continuous dividers, crossing outlines,
-//! boundary > ped_crossing > divider, 5 cells thick.
+//! The ground truth rasterizer follows docs/DESIGN.md (Classes): continuous dividers, crossing
+//! outlines, boundary > ped_crossing > divider, 5 cells thick.
 
 use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;

@@ -1,5 +1,6 @@
-//! Evaluation: semantic IoU (HDMapNet convention) and Chamfer-distance AP of vector maps
-//! (MapTR convention), as docs/DESIGN.md states them (Facts for contributors), and the evaluation of a model over a dataset.
+//! Evaluation: semantic IoU (HDMapNet convention) and Chamfer-distance AP of vector maps (MapTR
+//! convention), as docs/DESIGN.md states them (Facts for contributors), and the evaluation of a
+//! model over a dataset.
 
 pub mod metrics;
 pub mod run;

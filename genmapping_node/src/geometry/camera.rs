@@ -395,8 +395,9 @@ impl CameraModel {
         ]
     }
 
-    /// This camera for images resized to `width`×`height` (the scaling convention of docs/DESIGN.md, Frames
-    /// u′ = (u + 0.5)·s − 0.5, applied to the principal point; focal lengths scale by s).
+    /// This camera for images resized to `width`×`height` (the scaling convention of
+    /// docs/DESIGN.md, Frames u′ = (u + 0.5)·s − 0.5, applied to the principal point; focal lengths
+    /// scale by s).
     pub fn resized(&self, width: u32, height: u32) -> Result<Self, GeometryError> {
         if width == 0 || height == 0 {
             return Err(GeometryError::Intrinsics {

@@ -295,9 +295,9 @@ fn normalize(v: u8) -> f32 {
     (f32::from(v) / 255.0 - PIXEL_MEAN) / PIXEL_STD
 }
 
-/// Area-averaging resize of an RGB8 image into a normalized [3, h, w] buffer: every output
-/// pixel is the mean of the source pixels under it, so pixel centres follow the rule of docs/DESIGN.md, Frames,
-/// `u′ = (u + 0.5)·s − 0.5` and nothing aliases when shrinking 1600×900 to 176×64.
+/// Area-averaging resize of an RGB8 image into a normalized [3, h, w] buffer: every output pixel is
+/// the mean of the source pixels under it, so pixel centres follow the rule of docs/DESIGN.md,
+/// Frames, `u′ = (u + 0.5)·s − 0.5` and nothing aliases when shrinking 1600×900 to 176×64.
 pub fn resize_area(img: &RgbView<'_>, w: usize, h: usize, out: &mut [f32]) {
     let spans = |src: usize, dst: usize| -> Vec<(usize, usize)> {
         (0..dst)

@@ -2,11 +2,10 @@
 //! multi-threaded over scan groups, vectorised over the state dimension, with a hand-written
 //! backward pass (the same recurrence run backwards in time).
 //!
-//! Per channel d (of group g = d / E) and time t:
-//! `h_t = exp(Δ_t A_d) ⊙ h_{t−1} + Δ_t B_t u_t`, `y_t = C_tᵀ h_t + D_d u_t`, with `h_{−1} = 0`.
-//! One tensor op per time step would cost a dispatch per step and a materialised
-//! `E·L·N` tensor per op (114–690 ms measured for a lite block, docs/DESIGN.md, Facts for contributors); this runs the
-//! recurrence in registers.
+//! Per channel d (of group g = d / E) and time t: `h_t = exp(Δ_t A_d) ⊙ h_{t−1} + Δ_t B_t u_t`,
+//! `y_t = C_tᵀ h_t + D_d u_t`, with `h_{−1} = 0`. One tensor op per time step would cost a dispatch
+//! per step and a materialised `E·L·N` tensor per op (114–690 ms measured for a lite block,
+//! docs/DESIGN.md, Facts for contributors); this runs the recurrence in registers.
 
 use rayon::prelude::*;
 use thiserror::Error;

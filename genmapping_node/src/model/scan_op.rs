@@ -6,8 +6,8 @@
 //! On a plain device the op reads its inputs back (`into_data`), scans and uploads `y`. On an
 //! autodiff device it unwraps the inner backend's primitives, records one graph node with six
 //! parents whose state is the host copy of the inputs, and its backward calls
-//! [`selective_scan_backward`] on the incoming gradient. One node instead of `~10 · L` tensor
-//! ops keeps both the graph and the dispatch cost flat in L (docs/DESIGN.md, Facts for contributors).
+//! [`selective_scan_backward`] on the incoming gradient. One node instead of `~10 · L` tensor ops
+//! keeps both the graph and the dispatch cost flat in L (docs/DESIGN.md, Facts for contributors).
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -151,7 +151,8 @@ macro_rules! autodiff_dispatch {
         // flex unconditionally, so flex tensors exist in every build (the default device
         // among them).
         try_backend!(burn::backend::Flex);
-        // NdArray is deprecated upstream; the feature is kept for compatibility (docs/DESIGN.md, Network).
+        // NdArray is deprecated upstream; the feature is kept for compatibility (docs/DESIGN.md,
+        // Network).
         #[cfg(feature = "ndarray")]
         #[allow(deprecated)]
         {

@@ -27,8 +27,8 @@ pub const DEFAULT_CAMERAS: [&str; 6] = [
     "cam_back_right",
 ];
 
-/// OSM `highway` values whose centrelines form the prior (docs/DESIGN.md, BEV grid), the default for
-/// `osm.highways`.
+/// OSM `highway` values whose centrelines form the prior (docs/DESIGN.md, BEV grid), the default
+/// for `osm.highways`.
 pub use crate::osm::DEFAULT_HIGHWAYS;
 
 /// Largest OSM line thickness accepted, in cells; beyond it the prior is a blob, not a road.

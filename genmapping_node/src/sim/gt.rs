@@ -1,5 +1,5 @@
-//! Ground truth exactly as docs/DESIGN.md (Classes) rasterizes it: lines 5 cells thick, no anti-aliasing,
-//! crossings as their closed outline, priority boundary > ped_crossing > divider.
+//! Ground truth exactly as docs/DESIGN.md (Classes) rasterizes it: lines 5 cells thick, no
+//! anti-aliasing, crossings as their closed outline, priority boundary > ped_crossing > divider.
 
 use tiny_skia::{FillRule, LineCap, LineJoin, Mask, PathBuilder, Stroke, Transform};
 

@@ -1,5 +1,5 @@
-//! The three losses of docs/DESIGN.md (Network): `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) + α3·L1(mapIPM(p_pv),
-//! 1 − p_bg(M_bev))` over valid cells (the last is Cross-View Map Learning).
+//! The three losses of docs/DESIGN.md (Network): `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) +
+//! α3·L1(mapIPM(p_pv), 1 − p_bg(M_bev))` over valid cells (the last is Cross-View Map Learning).
 
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};

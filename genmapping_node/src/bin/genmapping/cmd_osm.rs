@@ -57,7 +57,8 @@ pub struct OsmArgs {
     /// Centreline width in cells.
     #[arg(long, default_value_t = genmapping::osm::DEFAULT_THICKNESS_CELLS)]
     thickness: u32,
-    /// Drivable `highway` values, comma-separated [default: the 15 road classes of docs/DESIGN.md, BEV grid].
+    /// Drivable `highway` values, comma-separated [default: the 15 road classes of docs/DESIGN.md,
+    /// BEV grid].
     #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = crate::bounds::highway)]
     highways: Option<Vec<String>>,
     #[command(flatten)]

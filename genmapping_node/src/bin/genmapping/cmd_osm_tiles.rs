@@ -21,7 +21,8 @@ pub struct OsmTilesArgs {
     /// Zoom level.
     #[arg(long, default_value_t = DEFAULT_ZOOM)]
     z: u8,
-    /// `highway` values kept, comma-separated [default: the 15 road classes of docs/DESIGN.md, BEV grid].
+    /// `highway` values kept, comma-separated [default: the 15 road classes of docs/DESIGN.md, BEV
+    /// grid].
     #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = crate::bounds::highway)]
     highways: Option<Vec<String>>,
     /// Most tiles to write (a way spanning the world would otherwise make a billion).

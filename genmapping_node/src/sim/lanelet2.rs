@@ -26,8 +26,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::SimError;
 use super::world::{
-    BoxKind, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel,
-    World,
+    BoxKind, MapElement, Motion, PaintQuad, Palette, RoadWay, SimBox, SurfaceModel, World,
 };
 use crate::classes::ElementClass;
 use crate::geometry::polyline::{V2, arc_lengths, densify, offset, point_at};

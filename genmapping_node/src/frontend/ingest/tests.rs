@@ -342,7 +342,10 @@ fn a_republished_camera_info_keeps_its_model_and_a_changed_one_replaces_it() {
     let mut again = infos()[0].clone();
     again.header.stamp = Time::from_nanos(T0 + 400 * MS);
     ing.camera_info(0, &again, now).unwrap();
-    assert_eq!(ing.cameras()[0].info().unwrap().header.stamp, again.header.stamp);
+    assert_eq!(
+        ing.cameras()[0].info().unwrap().header.stamp,
+        again.header.stamp
+    );
     let second = round(&mut ing, T0 + 500 * MS, &[]).pop().unwrap();
     assert_eq!(second.rig.cameras[0].model, first.rig.cameras[0].model);
     // A new focal length reaches the next frame's camera.

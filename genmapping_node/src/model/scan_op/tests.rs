@@ -186,8 +186,10 @@ fn gradients_match_reference_long_sequence() {
 }
 
 /// The default device is flex; this reaches the op's `Autodiff<NdArray>` arm.
-#[cfg(feature = "ndarray")] [allow(deprecated)] // NdArray is deprecated upstream; the feature is
-#kept (docs/DESIGN.md, Network). [test]
+#[cfg(feature = "ndarray")]
+// NdArray is deprecated upstream; the feature is kept (docs/DESIGN.md, Network).
+#[allow(deprecated)]
+#[test]
 fn gradients_match_reference_on_ndarray() {
     check_against_reference_on(&Device::ndarray(), shape(2, 4, 3, 23, 5), 9);
 }

@@ -87,100 +87,132 @@ pub const TF_STATIC_TOPIC: &str = "/tf_static";
 /// Every topic, inputs first, with the default image and GPS names (parameters
 /// `topics.image`, `topics.camera_info`, `topics.gps`, `image_transport`).
 pub fn all_topics() -> Vec<TopicSpec> {
-    use Direction::{In, Out};
-    let t = |name, ros_type, qos, direction, meaning| TopicSpec {
+    let mut all = input_topics();
+    all.extend(map_topics());
+    all.extend(debug_topics());
+    all
+}
+
+/// One table row.
+fn spec(
+    name: &'static str,
+    ros_type: &'static str,
+    qos: QosKind,
+    direction: Direction,
+    meaning: &'static str,
+) -> TopicSpec {
+    TopicSpec {
         name,
         ros_type,
         qos,
         direction,
         meaning,
-    };
+    }
+}
+
+/// What the node subscribes: images, calibration, GPS and TF.
+fn input_topics() -> Vec<TopicSpec> {
+    use Direction::In;
     vec![
-        t(
+        spec(
             "/{camera}/image_raw",
             Image::TYPE_NAME,
             QosKind::Sensor,
             In,
             "camera images (rgb8, bgr8, rgba8, bgra8, mono8), image_transport: raw",
         ),
-        t(
+        spec(
             "/{camera}/image_raw/compressed",
             CompressedImage::TYPE_NAME,
             QosKind::Sensor,
             In,
             "JPEG or PNG camera images, image_transport: compressed",
         ),
-        t(
+        spec(
             "/{camera}/camera_info",
             CameraInfo::TYPE_NAME,
             QosKind::Sensor,
             In,
             "intrinsics; the latest per camera is used",
         ),
-        t(
+        spec(
             "/gps/fix",
             NavSatFix::TYPE_NAME,
             QosKind::Sensor,
             In,
             "GPS fix for the OSM prior and the GPS-course heading",
         ),
-        t(
+        spec(
             TF_TOPIC,
             TFMessage::TYPE_NAME,
             QosKind::Tf,
             In,
             "dynamic transforms (heading frame → base_link)",
         ),
-        t(
+        spec(
             TF_STATIC_TOPIC,
             TFMessage::TYPE_NAME,
             QosKind::TfStatic,
             In,
             "static transforms (base_link → camera frames)",
         ),
-        t(
+    ]
+}
+
+/// The map the node publishes: the class grids, the elements and their markers.
+fn map_topics() -> Vec<TopicSpec> {
+    use Direction::Out;
+    vec![
+        spec(
             GRID_TOPICS[0].1,
             OccupancyGrid::TYPE_NAME,
             QosKind::Map,
             Out,
             "divider probability × 100, −1 where no camera sees",
         ),
-        t(
+        spec(
             GRID_TOPICS[1].1,
             OccupancyGrid::TYPE_NAME,
             QosKind::Map,
             Out,
             "ped_crossing probability × 100, −1 where no camera sees",
         ),
-        t(
+        spec(
             GRID_TOPICS[2].1,
             OccupancyGrid::TYPE_NAME,
             QosKind::Map,
             Out,
             "boundary probability × 100, −1 where no camera sees",
         ),
-        t(
+        spec(
             ELEMENTS_TOPIC,
             MapElementArray::TYPE_NAME,
             QosKind::Map,
             Out,
             "vectorized elements with stable ids, every frame (empty included)",
         ),
-        t(
+        spec(
             MARKERS_TOPIC,
             MarkerArray::TYPE_NAME,
             QosKind::Map,
             Out,
             "LINE_STRIP per element, ns = class, id = element id, DELETE for vanished ids",
         ),
-        t(
+    ]
+}
+
+/// The debug outputs, timing and diagnostics the node publishes.
+fn debug_topics() -> Vec<TopicSpec> {
+    use Direction::Out;
+    vec![
+        spec(
             IPM_TOPIC,
             Image::TYPE_NAME,
             QosKind::Map,
             Out,
             "the IPM image (rgb8, grid layout), publish.debug_ipm",
         ),
-        t(
+        spec(
             OSM_PRIOR_TOPIC,
             OccupancyGrid::TYPE_NAME,
             QosKind::Map,
@@ -188,14 +220,14 @@ pub fn all_topics() -> Vec<TopicSpec> {
             "the OSM prior the network saw: 100 road, 0 not, −1 where a tile is missing \
              (or no fix/heading); publish.debug_osm_prior, with an OSM source",
         ),
-        t(
+        spec(
             TIMING_TOPIC,
             Timing::TYPE_NAME,
             QosKind::Map,
             Out,
             "per-stage time and latency of each frame",
         ),
-        t(
+        spec(
             DIAGNOSTICS_TOPIC,
             DiagnosticArray::TYPE_NAME,
             QosKind::Diagnostics,

@@ -296,6 +296,7 @@ pub fn run(setup: NodeSetup, pipeline: Pipeline, status: WorkerStatus) -> Result
     rt.block_on(run_async(setup, pipeline, status, handle))
 }
 
+/// Starts the node on `rt`, serves it until SIGINT or SIGTERM, then shuts it down in order.
 async fn run_async(
     setup: NodeSetup,
     pipeline: Pipeline,
@@ -312,8 +313,65 @@ async fn run_async(
     let live = LiveParams::new(params.clone());
     let node_name = NodeName::new(&identity.namespace, &identity.name)
         .map_err(|e| create_err(format!("node {}", identity.fqn()))(e.to_string()))?;
+    let (mut node, log) = start_node(&context, &node_name, &identity, &live, &rt)?;
+    let shared = shared_state(&params, &resolver, &log)?;
+
+    let mut wiring = Wiring {
+        b: Builder {
+            node: &mut node,
+            context: &context,
+            node_name: &node_name,
+            resolver: &resolver,
+        },
+        rt: &rt,
+        shared: &shared,
+        params: &params,
+        readers: Vec::new(),
+    };
+    for (i, cam) in params.cameras.iter().enumerate() {
+        wiring.subscribe_camera(i, cam)?;
+    }
+    wiring.subscribe_gps(&pipeline)?;
+    wiring.subscribe_tf()?;
+    let (sink, diagnostics) = wiring.publishers()?;
+    let readers = wiring.readers;
+
+    let controls = Controls::new(&params, status);
+    let worker = start_worker(&params, pipeline, sink, &shared.slot, &controls)?;
+    log.info(&format!(
+        "{} up: {} cameras ({}), domain {domain_id}, interfaces [{}]",
+        identity.fqn(),
+        params.cameras.len(),
+        params.image_transport.as_str(),
+        params.dds.interfaces.join(", ")
+    ));
+
+    let running = Running {
+        diagnostics,
+        node,
+        context,
+        readers,
+        worker,
+        live,
+        shared,
+        controls,
+        fqn: identity.fqn(),
+    };
+    running.serve().await?;
+    running.shut_down().await;
+    Ok(())
+}
+
+/// Creates the node, its log and the task that spins it.
+fn start_node(
+    context: &Context,
+    node_name: &NodeName,
+    identity: &NodeIdentity,
+    live: &LiveParams,
+    rt: &tokio::runtime::Handle,
+) -> Result<(Node, Arc<Log>), NodeError> {
     let mut node = context
-        .new_node(node_name.clone(), node_options(&live))
+        .new_node(node_name.clone(), node_options(live))
         .map_err(|e| create_err(format!("node {}", identity.fqn()))(e.to_string()))?;
     let log = Arc::new(Log {
         handle: node.logging_handle(),
@@ -328,13 +386,15 @@ async fn run_async(
             tracing::error!("spinner stopped: {e:?}");
         }
     });
+    Ok((node, log))
+}
 
-    let mut b = Builder {
-        node: &mut node,
-        context: &context,
-        node_name: &node_name,
-        resolver: &resolver,
-    };
+/// The ingest over the resolved image and camera-info topics, the mailbox and the log.
+fn shared_state(
+    params: &NodeParams,
+    resolver: &NameResolver,
+    log: &Arc<Log>,
+) -> Result<Shared, NodeError> {
     let mut image_topics = Vec::new();
     for cam in &params.cameras {
         image_topics.push((
@@ -342,49 +402,64 @@ async fn run_async(
             resolver.resolve(&params.camera_info_topic(cam))?,
         ));
     }
-    let shared = Shared {
-        ingest: Arc::new(Mutex::new(Ingest::new(&params, image_topics))),
+    Ok(Shared {
+        ingest: Arc::new(Mutex::new(Ingest::new(params, image_topics))),
         slot: Arc::new(LatestSlot::default()),
-        log: Arc::clone(&log),
-    };
+        log: Arc::clone(log),
+    })
+}
 
-    let mut readers = Vec::new();
-    for (i, cam) in params.cameras.iter().enumerate() {
-        let s = shared.clone();
-        let info_s = shared.clone();
+/// Creates the node's subscriptions, with a reader task each, and its publishers.
+struct Wiring<'a> {
+    b: Builder<'a>,
+    rt: &'a tokio::runtime::Handle,
+    shared: &'a Shared,
+    params: &'a NodeParams,
+    readers: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl Wiring<'_> {
+    /// Camera `i`'s images, in the configured transport, and its camera info.
+    fn subscribe_camera(&mut self, i: usize, cam: &str) -> Result<(), NodeError> {
+        let params = self.params;
+        let s = self.shared.clone();
+        let info_s = self.shared.clone();
         match params.image_transport {
             ImageTransport::Raw => {
-                let (sub, topic) =
-                    b.subscribe::<Image>(&params.image_topic(cam), QosKind::Sensor)?;
+                let (sub, topic) = self
+                    .b
+                    .subscribe::<Image>(&params.image_topic(cam), QosKind::Sensor)?;
                 let t = topic.clone();
-                readers.push(spawn_reader(
-                    &rt,
+                self.readers.push(spawn_reader(
+                    self.rt,
                     sub,
-                    Arc::clone(&log),
+                    Arc::clone(&self.shared.log),
                     topic,
                     move |m: Image| image(&s, i, &t, ImageMsg::Raw(&m)),
                 ));
             }
             ImageTransport::Compressed => {
-                let (sub, topic) =
-                    b.subscribe::<CompressedImage>(&params.image_topic(cam), QosKind::Sensor)?;
+                let (sub, topic) = self
+                    .b
+                    .subscribe::<CompressedImage>(&params.image_topic(cam), QosKind::Sensor)?;
                 let t = topic.clone();
-                readers.push(spawn_reader(
-                    &rt,
+                self.readers.push(spawn_reader(
+                    self.rt,
                     sub,
-                    Arc::clone(&log),
+                    Arc::clone(&self.shared.log),
                     topic,
                     move |m: CompressedImage| image(&s, i, &t, ImageMsg::Compressed(&m)),
                 ));
             }
         }
-        let (sub, topic) =
-            b.subscribe::<CameraInfo>(&params.camera_info_topic(cam), QosKind::Sensor)?;
+        let (sub, topic) = self
+            .b
+            .subscribe::<CameraInfo>(&params.camera_info_topic(cam), QosKind::Sensor)?;
         let t = topic.clone();
-        readers.push(spawn_reader(
-            &rt,
+        self.readers.push(spawn_reader(
+            self.rt,
             sub,
-            Arc::clone(&log),
+            Arc::clone(&self.shared.log),
             topic,
             move |m: CameraInfo| {
                 let r = lock(&info_s.ingest).camera_info(i, &m, Instant::now());
@@ -393,17 +468,22 @@ async fn run_async(
                 }
             },
         ));
+        Ok(())
     }
-    {
-        let s = shared.clone();
+
+    /// The GPS fixes, which also drive the OSM tile prefetch.
+    fn subscribe_gps(&mut self, pipeline: &Pipeline) -> Result<(), NodeError> {
+        let s = self.shared.clone();
         // Fixes drive prefetch too, so tiles ahead are asked for between frames.
         let tiles = pipeline.osm().and_then(|o| o.tiles()).cloned();
         let grid = pipeline.grid();
-        let (sub, topic) = b.subscribe::<NavSatFix>(&params.topics.gps, QosKind::Sensor)?;
-        readers.push(spawn_reader(
-            &rt,
+        let (sub, topic) = self
+            .b
+            .subscribe::<NavSatFix>(&self.params.topics.gps, QosKind::Sensor)?;
+        self.readers.push(spawn_reader(
+            self.rt,
             sub,
-            Arc::clone(&log),
+            Arc::clone(&self.shared.log),
             topic,
             move |m: NavSatFix| {
                 let mut ing = lock(&s.ingest);
@@ -417,133 +497,203 @@ async fn run_async(
                 }
             },
         ));
-    }
-    for (name, kind, is_static) in [
-        (topics::TF_TOPIC, QosKind::Tf, false),
-        (topics::TF_STATIC_TOPIC, QosKind::TfStatic, true),
-    ] {
-        let s = shared.clone();
-        let (sub, topic) = b.subscribe::<TFMessage>(name, kind)?;
-        let t = topic.clone();
-        readers.push(spawn_reader(
-            &rt,
-            sub,
-            Arc::clone(&log),
-            topic,
-            move |m: TFMessage| {
-                let mut ing = lock(&s.ingest);
-                let errors = ing.tf(&m, is_static);
-                // A frame that waited for its heading may have it now.
-                let ready = ing.poll(Instant::now());
-                drop(ing);
-                s.deliver(ready);
-                for e in errors {
-                    s.log.warn_throttled(&t, &e);
-                }
-            },
-        ));
+        Ok(())
     }
 
-    let grids = [
-        b.publish::<OccupancyGrid>(topics::GRID_TOPICS[0].1, QosKind::Map)?,
-        b.publish::<OccupancyGrid>(topics::GRID_TOPICS[1].1, QosKind::Map)?,
-        b.publish::<OccupancyGrid>(topics::GRID_TOPICS[2].1, QosKind::Map)?,
-    ];
-    let sink = DdsSink {
-        grids,
-        elements: b.publish(topics::ELEMENTS_TOPIC, QosKind::Map)?,
-        markers: b.publish(topics::MARKERS_TOPIC, QosKind::Map)?,
-        ipm: b.publish(topics::IPM_TOPIC, QosKind::Map)?,
-        osm_prior: b.publish(topics::OSM_PRIOR_TOPIC, QosKind::Map)?,
-        timing: b.publish(topics::TIMING_TOPIC, QosKind::Map)?,
-        log: Arc::clone(&log),
-    };
-    let diagnostics: Publisher<DiagnosticArray> =
-        b.publish(topics::DIAGNOSTICS_TOPIC, QosKind::Diagnostics)?;
+    /// The dynamic and the static transforms.
+    fn subscribe_tf(&mut self) -> Result<(), NodeError> {
+        for (name, kind, is_static) in [
+            (topics::TF_TOPIC, QosKind::Tf, false),
+            (topics::TF_STATIC_TOPIC, QosKind::TfStatic, true),
+        ] {
+            let s = self.shared.clone();
+            let (sub, topic) = self.b.subscribe::<TFMessage>(name, kind)?;
+            let t = topic.clone();
+            self.readers.push(spawn_reader(
+                self.rt,
+                sub,
+                Arc::clone(&self.shared.log),
+                topic,
+                move |m: TFMessage| {
+                    let mut ing = lock(&s.ingest);
+                    let errors = ing.tf(&m, is_static);
+                    // A frame that waited for its heading may have it now.
+                    let ready = ing.poll(Instant::now());
+                    drop(ing);
+                    s.deliver(ready);
+                    for e in errors {
+                        s.log.warn_throttled(&t, &e);
+                    }
+                },
+            ));
+        }
+        Ok(())
+    }
 
-    let worker_status = Arc::new(Mutex::new(status));
-    let debug_ipm = Arc::new(AtomicBool::new(params.publish.debug_ipm));
-    let debug_osm_prior = Arc::new(AtomicBool::new(params.publish.debug_osm_prior));
-    let has_osm = pipeline.has_osm();
-    // ROS time − wall time, refreshed by the main loop, so the worker can stamp latency in
-    // simulated time without holding the node.
-    let clock_offset = Arc::new(AtomicI64::new(0));
-    let worker = {
-        let slot = Arc::clone(&shared.slot);
-        let status = Arc::clone(&worker_status);
-        let cfg = OutputConfig {
-            frame_id: params.frames.base_link.clone(),
-            plane_height: params.ipm.plane_height,
-            debug_ipm: Arc::clone(&debug_ipm),
-            debug_osm_prior: Arc::clone(&debug_osm_prior),
-            has_osm,
+    /// The map publishers for the inference thread, and `/diagnostics` for the main loop.
+    fn publishers(&mut self) -> Result<(DdsSink, Publisher<DiagnosticArray>), NodeError> {
+        let b = &mut self.b;
+        let grids = [
+            b.publish::<OccupancyGrid>(topics::GRID_TOPICS[0].1, QosKind::Map)?,
+            b.publish::<OccupancyGrid>(topics::GRID_TOPICS[1].1, QosKind::Map)?,
+            b.publish::<OccupancyGrid>(topics::GRID_TOPICS[2].1, QosKind::Map)?,
+        ];
+        let sink = DdsSink {
+            grids,
+            elements: b.publish(topics::ELEMENTS_TOPIC, QosKind::Map)?,
+            markers: b.publish(topics::MARKERS_TOPIC, QosKind::Map)?,
+            ipm: b.publish(topics::IPM_TOPIC, QosKind::Map)?,
+            osm_prior: b.publish(topics::OSM_PRIOR_TOPIC, QosKind::Map)?,
+            timing: b.publish(topics::TIMING_TOPIC, QosKind::Map)?,
+            log: Arc::clone(&self.shared.log),
         };
-        let offset = Arc::clone(&clock_offset);
-        std::thread::Builder::new()
-            .name("genmapping-infer".into())
-            .spawn(move || {
-                let mut sink = sink;
-                let now = move || wall_ns() + offset.load(Ordering::Relaxed);
-                worker::work(&slot, pipeline, &mut sink, &cfg, &status, &now);
-            })
-            .map_err(|e| NodeError::Runtime(e.to_string()))?
-    };
-    log.info(&format!(
-        "{} up: {} cameras ({}), domain {domain_id}, interfaces [{}]",
-        identity.fqn(),
-        params.cameras.len(),
-        params.image_transport.as_str(),
-        params.dds.interfaces.join(", ")
-    ));
+        let diagnostics: Publisher<DiagnosticArray> =
+            b.publish(topics::DIAGNOSTICS_TOPIC, QosKind::Diagnostics)?;
+        Ok((sink, diagnostics))
+    }
+}
 
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .map_err(|e| NodeError::Runtime(e.to_string()))?;
-    let mut tick = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    loop {
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => break,
-            _ = term.recv() => break,
-            _ = tick.tick() => {
-                let ros_now = node.time_now().to_nanos();
-                clock_offset.store(ros_now - wall_ns(), Ordering::Relaxed);
-                apply_changes(&live, &shared, [&debug_ipm, &debug_osm_prior]);
-                // A frame whose heading never came goes out once its wait is over.
-                let ready = lock(&shared.ingest).poll(Instant::now());
-                shared.deliver(ready);
-                let report = {
-                    let ws = lock(&worker_status).clone();
-                    lock(&shared.ingest).diagnostics(
-                        &identity.fqn(),
-                        Time::from_nanos(ros_now),
-                        Instant::now(),
-                        &ws,
-                    )
-                };
-                if let Err(e) = diagnostics.async_publish(report).await {
-                    log.warn_throttled(topics::DIAGNOSTICS_TOPIC, &format!("publishing /diagnostics failed: {e:?}"));
-                }
-            }
+/// What the main loop and the inference thread both read or write.
+struct Controls {
+    worker_status: Arc<Mutex<WorkerStatus>>,
+    debug_ipm: Arc<AtomicBool>,
+    debug_osm_prior: Arc<AtomicBool>,
+    /// ROS time − wall time, refreshed by the main loop, so the worker can stamp latency in
+    /// simulated time without holding the node.
+    clock_offset: Arc<AtomicI64>,
+}
+
+impl Controls {
+    /// The debug switches as `params` sets them, and no clock offset yet.
+    fn new(params: &NodeParams, status: WorkerStatus) -> Self {
+        Controls {
+            worker_status: Arc::new(Mutex::new(status)),
+            debug_ipm: Arc::new(AtomicBool::new(params.publish.debug_ipm)),
+            debug_osm_prior: Arc::new(AtomicBool::new(params.publish.debug_osm_prior)),
+            clock_offset: Arc::new(AtomicI64::new(0)),
         }
     }
-    log.info("shutting down");
-    shared.slot.close();
-    // Readers go before the participant, so RustDDS can retire them in order.
-    for r in &readers {
-        r.abort();
+}
+
+/// Starts the inference thread: it takes jobs from `slot` and publishes through `sink`.
+fn start_worker(
+    params: &NodeParams,
+    pipeline: Pipeline,
+    sink: DdsSink,
+    slot: &Arc<LatestSlot<Job>>,
+    controls: &Controls,
+) -> Result<std::thread::JoinHandle<()>, NodeError> {
+    let slot = Arc::clone(slot);
+    let status = Arc::clone(&controls.worker_status);
+    let cfg = OutputConfig {
+        frame_id: params.frames.base_link.clone(),
+        plane_height: params.ipm.plane_height,
+        debug_ipm: Arc::clone(&controls.debug_ipm),
+        debug_osm_prior: Arc::clone(&controls.debug_osm_prior),
+        has_osm: pipeline.has_osm(),
+    };
+    let offset = Arc::clone(&controls.clock_offset);
+    std::thread::Builder::new()
+        .name("genmapping-infer".into())
+        .spawn(move || {
+            let mut sink = sink;
+            let now = move || wall_ns() + offset.load(Ordering::Relaxed);
+            worker::work(&slot, pipeline, &mut sink, &cfg, &status, &now);
+        })
+        .map_err(|e| NodeError::Runtime(e.to_string()))
+}
+
+/// The started node, what the main loop serves and what shutting down takes apart.
+struct Running {
+    diagnostics: Publisher<DiagnosticArray>,
+    node: Node,
+    context: Context,
+    readers: Vec<tokio::task::JoinHandle<()>>,
+    worker: std::thread::JoinHandle<()>,
+    live: LiveParams,
+    shared: Shared,
+    controls: Controls,
+    fqn: String,
+}
+
+impl Running {
+    /// The main loop: once a period diagnostics and parameter changes, until SIGINT or SIGTERM.
+    async fn serve(&self) -> Result<(), NodeError> {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .map_err(|e| NodeError::Runtime(e.to_string()))?;
+        let mut tick = tokio::time::interval(DIAGNOSTICS_PERIOD);
+        loop {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => break,
+                _ = term.recv() => break,
+                _ = tick.tick() => self.serve_period().await,
+            }
+        }
+        Ok(())
     }
-    for r in readers {
-        let _ = r.await;
+
+    /// One period: the clock offset, parameter changes, overdue frames and `/diagnostics`.
+    async fn serve_period(&self) {
+        let Controls {
+            worker_status,
+            debug_ipm,
+            debug_osm_prior,
+            clock_offset,
+        } = &self.controls;
+        let shared = &self.shared;
+        let ros_now = self.node.time_now().to_nanos();
+        clock_offset.store(ros_now - wall_ns(), Ordering::Relaxed);
+        apply_changes(&self.live, shared, [debug_ipm, debug_osm_prior]);
+        // A frame whose heading never came goes out once its wait is over.
+        let ready = lock(&shared.ingest).poll(Instant::now());
+        shared.deliver(ready);
+        let report = {
+            let ws = lock(worker_status).clone();
+            lock(&shared.ingest).diagnostics(
+                &self.fqn,
+                Time::from_nanos(ros_now),
+                Instant::now(),
+                &ws,
+            )
+        };
+        if let Err(e) = self.diagnostics.async_publish(report).await {
+            shared.log.warn_throttled(
+                topics::DIAGNOSTICS_TOPIC,
+                &format!("publishing /diagnostics failed: {e:?}"),
+            );
+        }
     }
-    node.stop_spinner();
-    // The worker finishes the frame it is on; its publishers go with it.
-    let joined = tokio::task::spawn_blocking(move || worker.join()).await;
-    if !matches!(joined, Ok(Ok(()))) {
-        tracing::error!("the inference thread ended abnormally");
+
+    /// Stops the readers, the spinner and the worker, then lets go of DDS in order.
+    async fn shut_down(self) {
+        let Running {
+            diagnostics,
+            node,
+            context,
+            readers,
+            worker,
+            shared,
+            ..
+        } = self;
+        shared.log.info("shutting down");
+        shared.slot.close();
+        // Readers go before the participant, so RustDDS can retire them in order.
+        for r in &readers {
+            r.abort();
+        }
+        for r in readers {
+            let _ = r.await;
+        }
+        node.stop_spinner();
+        // The worker finishes the frame it is on; its publishers go with it.
+        let joined = tokio::task::spawn_blocking(move || worker.join()).await;
+        if !matches!(joined, Ok(Ok(()))) {
+            tracing::error!("the inference thread ended abnormally");
+        }
+        drop(diagnostics);
+        drop(node);
+        drop(context);
     }
-    drop(diagnostics);
-    drop(node);
-    drop(context);
-    Ok(())
 }
 
 /// An image message: decode, add, hand a completed frame to the worker; rejections logged.

@@ -18,7 +18,6 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use genmapping::model::NetworkConfig;
 use genmapping::model::infer::MapModel;
 use genmapping::model::input::InputTables;
-use genmapping::model::network::GenMapping;
 use genmapping::osm::{LatLon, OsmPrior, OsmPriorConfig};
 use genmapping::pipeline::{Frame, Pipeline, PipelineConfig};
 use genmapping::sim::Dataset;
@@ -70,7 +69,7 @@ fn model(c: &mut Criterion) {
         make_sample(&cfg, &src, 1, Augment::NONE, &mut InputTables::new())
             .expect("a sample of the simulated frame"),
     ];
-    let mut net = Some(GenMapping::new(&cfg, &device));
+    let mut net = Some(cfg.init(&device));
     let mut optim = AdamWConfig::new().with_weight_decay(1e-4).init();
     let weights = LossWeights::default();
     g.bench_function("lite_train_step_batch1", |b| {

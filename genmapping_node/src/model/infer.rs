@@ -74,7 +74,7 @@ impl MapModel {
     /// A model with fresh (untrained) weights, for timing and shape checks.
     pub fn untrained(config: NetworkConfig) -> Self {
         let device = Device::default();
-        let net = GenMapping::new(&config, &device);
+        let net = config.init(&device);
         Self::from_network(config, net, BevGrid::default(), device)
     }
 
@@ -93,7 +93,7 @@ impl MapModel {
     pub fn load(config: &str, weights: Option<&Path>) -> Result<Self, ModelError> {
         let cfg = NetworkConfig::named(config)?;
         let device = Device::default();
-        let net = GenMapping::new(&cfg, &device);
+        let net = cfg.init(&device);
         let net = match weights {
             Some(path) => load_weights_file(net, path)?,
             None if cfg.name == EMBEDDED_CONFIG => {

@@ -2,6 +2,7 @@
 //! image, the ERFNet perspective branch and the OSM prior branch, joined by Triple-Enhanced
 //! Merging between the encoder and the decoder.
 
+use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
@@ -37,14 +38,26 @@ pub struct ConvBlock {
     pub norm: BatchNorm,
 }
 
-impl ConvBlock {
-    fn new(cin: usize, cout: usize, device: &Device) -> Self {
-        Self {
-            conv: Conv2dConfig::new([cin, cout], [1, 1]).init(device),
-            norm: BatchNormConfig::new(cout).init(device),
+/// The shape of a [`ConvBlock`].
+#[derive(Config, Debug)]
+pub struct ConvBlockConfig {
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+}
+
+impl ConvBlockConfig {
+    /// A block with fresh weights.
+    pub fn init(&self, device: &Device) -> ConvBlock {
+        ConvBlock {
+            conv: Conv2dConfig::new([self.cin, self.cout], [1, 1]).init(device),
+            norm: BatchNormConfig::new(self.cout).init(device),
         }
     }
+}
 
+impl ConvBlock {
     /// [B, cin, H, W] → [B, cout, H, W].
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         self.norm.forward(relu(self.conv.forward(x)))
@@ -60,16 +73,27 @@ pub struct PatchMerging {
     pub reduce: Linear,
 }
 
-impl PatchMerging {
-    fn new(c: usize, device: &Device) -> Self {
-        Self {
+/// The shape of a [`PatchMerging`].
+#[derive(Config, Debug)]
+pub struct PatchMergingConfig {
+    /// Input channels C (the output has 2C).
+    pub channels: usize,
+}
+
+impl PatchMergingConfig {
+    /// A merging with fresh weights.
+    pub fn init(&self, device: &Device) -> PatchMerging {
+        let c = self.channels;
+        PatchMerging {
             norm: LayerNormConfig::new(4 * c).init(device),
             reduce: LinearConfig::new(4 * c, 2 * c)
                 .with_bias(false)
                 .init(device),
         }
     }
+}
 
+impl PatchMerging {
     /// Halves the resolution, doubles the channels.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [b, h, w, c] = x.dims();
@@ -94,20 +118,35 @@ pub struct PatchExpand {
     pub out: usize,
 }
 
-impl PatchExpand {
-    fn new(c: usize, factor: usize, out: usize, device: &Device) -> Self {
-        Self {
-            expand: LinearConfig::new(c, factor * factor * out)
+/// The shape of a [`PatchExpand`].
+#[derive(Config, Debug)]
+pub struct PatchExpandConfig {
+    /// Input channels.
+    pub channels: usize,
+    /// Upsampling factor p.
+    pub factor: usize,
+    /// Output channels.
+    pub out: usize,
+}
+
+impl PatchExpandConfig {
+    /// An expanding with fresh weights.
+    pub fn init(&self, device: &Device) -> PatchExpand {
+        let (p, out) = (self.factor, self.out);
+        PatchExpand {
+            expand: LinearConfig::new(self.channels, p * p * out)
                 .with_bias(false)
                 .init(device),
             norm: LayerNormConfig::new(out)
                 .with_epsilon(LAYER_NORM_EPSILON)
                 .init(device),
-            factor,
+            factor: p,
             out,
         }
     }
+}
 
+impl PatchExpand {
     /// Multiplies the resolution by the factor.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [b, h, w, _] = x.dims();
@@ -129,20 +168,36 @@ pub struct VssStage {
     pub blocks: Vec<VssBlock>,
 }
 
-impl VssStage {
-    fn new(dim: usize, depth: usize, cfg: &NetworkConfig, device: &Device) -> Self {
-        Self {
-            blocks: (0..depth)
+/// The shape of a [`VssStage`].
+#[derive(Config, Debug)]
+pub struct VssStageConfig {
+    /// Channels.
+    pub dim: usize,
+    /// Blocks in the stage.
+    pub depth: usize,
+    /// SSM state size N of each block.
+    pub d_state: usize,
+    /// Expansion of each block's inner width.
+    pub expand: usize,
+}
+
+impl VssStageConfig {
+    /// A stage with fresh weights.
+    pub fn init(&self, device: &Device) -> VssStage {
+        VssStage {
+            blocks: (0..self.depth)
                 .map(|_| {
-                    VssBlockConfig::new(dim)
-                        .with_d_state(cfg.d_state)
-                        .with_expand(cfg.expand)
+                    VssBlockConfig::new(self.dim)
+                        .with_d_state(self.d_state)
+                        .with_expand(self.expand)
                         .init(device)
                 })
                 .collect(),
         }
     }
+}
 
+impl VssStage {
     fn forward(&self, mut x: Tensor<4>) -> Result<Tensor<4>, ModelError> {
         for b in &self.blocks {
             x = b.forward(x)?;
@@ -214,9 +269,10 @@ pub struct NetworkOutput {
     pub pv_logits: Option<Tensor<5>>,
 }
 
-impl GenMapping {
-    /// A network with fresh weights for `cfg`.
-    pub fn new(cfg: &NetworkConfig, device: &Device) -> Self {
+impl NetworkConfig {
+    /// A network of this shape with fresh weights.
+    pub fn init(&self, device: &Device) -> GenMapping {
+        let cfg = self;
         let c = cfg.dim;
         let widths = [c, 2 * c, 4 * c, 8 * c];
         let deep = cfg.deep_channels();
@@ -242,14 +298,16 @@ impl GenMapping {
         let perspective = cfg.use_perspective.then(|| PerspectiveFusion {
             branch: erfnet(),
             reduce: Conv2dConfig::new([cpv, deep], [1, 1]).init(device),
-            merge: ConvBlock::new(2 * deep, deep, device),
+            merge: ConvBlockConfig::new(2 * deep, deep).init(device),
         });
         let view = cfg.mlp_view.as_ref().map(|m| {
             let feature_len =
                 (cfg.camera_width / FEATURE_STRIDE) * (cfg.camera_height / FEATURE_STRIDE);
-            MlpView::new(erfnet(), feature_len, cpv, c, m, device)
+            m.init(erfnet(), feature_len, cpv, c, device)
         });
-        Self {
+        let stage =
+            |dim, depth| VssStageConfig::new(dim, depth, cfg.d_state, cfg.expand).init(device);
+        GenMapping {
             patch_embed: view.is_none().then(|| {
                 Conv2dConfig::new([3, c], [4, 4])
                     .with_stride([4, 4])
@@ -258,25 +316,29 @@ impl GenMapping {
             view,
             embed_norm: LayerNormConfig::new(c).init(device),
             encoder: (0..4)
-                .map(|i| VssStage::new(widths[i], cfg.encoder_depths[i], cfg, device))
+                .map(|i| stage(widths[i], cfg.encoder_depths[i]))
                 .collect(),
             merges: (0..3)
-                .map(|i| PatchMerging::new(widths[i], device))
+                .map(|i| PatchMergingConfig::new(widths[i]).init(device))
                 .collect(),
-            prior_merge: prior.is_some().then(|| ConvBlock::new(deep, deep, device)),
+            prior_merge: prior
+                .is_some()
+                .then(|| ConvBlockConfig::new(deep, deep).init(device)),
             prior,
             perspective,
             decoder: (0..4)
-                .map(|i| VssStage::new(widths[3 - i], cfg.decoder_depths[i], cfg, device))
+                .map(|i| stage(widths[3 - i], cfg.decoder_depths[i]))
                 .collect(),
             expands: (0..3)
-                .map(|i| PatchExpand::new(widths[3 - i], 2, widths[2 - i], device))
+                .map(|i| PatchExpandConfig::new(widths[3 - i], 2, widths[2 - i]).init(device))
                 .collect(),
-            final_expand: PatchExpand::new(c, 4, c, device),
+            final_expand: PatchExpandConfig::new(c, 4, c).init(device),
             head: LinearConfig::new(c, NUM_CLASSES).init(device),
         }
     }
+}
 
+impl GenMapping {
     /// One forward pass, with the perspective road-map logits `M_pv` that training needs.
     pub fn forward(&self, input: NetworkInput) -> Result<NetworkOutput, ModelError> {
         self.run(input, true)

@@ -38,17 +38,19 @@ pub struct MlpView {
     pub patch_cols: usize,
 }
 
-impl MlpView {
-    /// A view transform for feature maps of `feature_len` = h·w cells with `channels` channels.
-    pub fn new(
+impl MlpViewConfig {
+    /// A view transform with fresh weights over `branch`'s feature maps of `feature_len` = h·w
+    /// cells with `channels` channels, giving `dim` channels.
+    pub fn init(
+        &self,
         branch: PerspectiveBranch,
         feature_len: usize,
         channels: usize,
         dim: usize,
-        cfg: &MlpViewConfig,
         device: &Device,
-    ) -> Self {
-        Self {
+    ) -> MlpView {
+        let cfg = self;
+        MlpView {
             branch,
             fc1: LinearConfig::new(feature_len, cfg.hidden).init(device),
             fc2: LinearConfig::new(cfg.hidden, cfg.patch_rows * cfg.patch_cols).init(device),
@@ -57,7 +59,9 @@ impl MlpView {
             patch_cols: cfg.patch_cols,
         }
     }
+}
 
+impl MlpView {
     /// - `images`: [B, cams, 3, h, w]; `placement`: the rig's [`placement`] table as a gather
     /// - returns the placed BEV features [B, C, rows, cols] on the placement grid, and with
     ///   `pv_logits` the perspective branch's `M_pv` logits (training needs them, inference not)

@@ -437,7 +437,7 @@ impl Run<'_> {
         // Seeding first makes the initial weights (and dropout) a function of `--seed`, so a
         // run can be repeated.
         self.device.seed(opts.seed);
-        let mut net = GenMapping::new(&self.cfg, &self.device);
+        let mut net = self.cfg.init(&self.device);
         let optim = AdamWConfig::new()
             .with_weight_decay(opts.weight_decay)
             .init();

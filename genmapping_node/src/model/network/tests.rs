@@ -74,7 +74,7 @@ fn inputs(cfg: &NetworkConfig, rig: &Rig, imgs: &[Vec<u8>], w: usize, h: usize) 
 fn shapes_for_six_and_seven_camera_rigs() {
     let device = Device::default();
     for cfg in [tiny(), tiny_baseline()] {
-        let net = GenMapping::new(&cfg, &device);
+        let net = cfg.init(&device);
         let baseline = cfg.mlp_view.is_some();
         // The baseline has no IPM embedding and no feature-IPM merge, only its view MLP.
         assert_eq!(net.patch_embed.is_none(), baseline);
@@ -103,7 +103,7 @@ fn shapes_for_six_and_seven_camera_rigs() {
 fn a_rig_change_changes_the_feature_ipm_and_nothing_else() {
     let device = Device::default();
     let cfg = tiny();
-    let net = GenMapping::new(&cfg, &device);
+    let net = cfg.init(&device);
     let rig = load_rig("nuscenes", 160, 90);
     let mut moved = rig.clone();
     moved.cameras[1].base_link_from_camera.translation.vector.y += 0.8;
@@ -135,11 +135,11 @@ fn a_rig_change_changes_the_feature_ipm_and_nothing_else() {
 fn save_then_load_is_bit_exact() {
     let device = Device::default();
     let cfg = tiny();
-    let net = GenMapping::new(&cfg, &device);
+    let net = cfg.init(&device);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("w.bpk");
     save_weights(&net, &path).unwrap();
-    let fresh = GenMapping::new(&cfg, &device);
+    let fresh = cfg.init(&device);
     let loaded = load_weights_file(fresh, &path).unwrap();
     let rig = load_rig("nuscenes", 160, 90);
     let imgs = random_images(6, 160, 90, 3);
@@ -162,13 +162,13 @@ fn weights_that_do_not_fit_are_an_error_naming_the_file() {
     let device = Device::default();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("other.bpk");
-    save_weights(&GenMapping::new(&tiny(), &device), &path).unwrap();
-    let lite = GenMapping::new(&NetworkConfig::named("lite").unwrap(), &device);
+    save_weights(&tiny().init(&device), &path).unwrap();
+    let lite = NetworkConfig::named("lite").unwrap().init(&device);
     let err = load_weights_file(lite, &path).unwrap_err().to_string();
     assert!(err.contains("other.bpk"), "{err}");
     let garbage = dir.path().join("garbage.bpk");
     std::fs::write(&garbage, b"not a burnpack file at all").unwrap();
-    let err = load_weights_file(GenMapping::new(&tiny(), &device), &garbage)
+    let err = load_weights_file(tiny().init(&device), &garbage)
         .unwrap_err()
         .to_string();
     assert!(err.contains("garbage.bpk"), "{err}");
@@ -180,11 +180,11 @@ fn branches_can_be_switched_off() {
     let mut cfg = tiny();
     cfg.use_prior = false;
     cfg.use_perspective = false;
-    let net = GenMapping::new(&cfg, &device);
+    let net = cfg.init(&device);
     assert!(net.prior.is_none() && net.perspective.is_none());
     let counts = net.param_counts();
     assert_eq!(counts.prior + counts.perspective, 0);
-    let full = GenMapping::new(&tiny(), &device).param_counts();
+    let full = tiny().init(&device).param_counts();
     assert!(full.prior > 0 && full.perspective > 0);
     assert_eq!(full.principal, counts.principal);
     let rig = load_rig("nuscenes", 160, 90);
@@ -228,7 +228,7 @@ fn the_baseline_sees_no_ipm_and_no_intrinsics_while_genmapping_does() {
         cam.model.fy *= 1.2;
     }
     for (cfg, camera_baked) in [(tiny_baseline(), true), (tiny(), false)] {
-        let net = GenMapping::new(&cfg, &device);
+        let net = cfg.init(&device);
         let inp = inputs(&cfg, &rig, &imgs, 160, 90);
         let base = logits(&net, &inp, &device);
         let other_lens = logits(&net, &inputs(&cfg, &zoomed, &imgs, 160, 90), &device);
@@ -265,7 +265,7 @@ fn inference_without_m_pv_gives_the_training_forwards_logits() {
     let rig = load_rig("nuscenes", 160, 90);
     let imgs = random_images(6, 160, 90, 7);
     for cfg in [tiny(), tiny_baseline()] {
-        let net = GenMapping::new(&cfg, &device);
+        let net = cfg.init(&device);
         let inp = inputs(&cfg, &rig, &imgs, 160, 90);
         let full = logits(&net, &inp, &device);
         let bev: Vec<f32> = net
@@ -284,7 +284,7 @@ fn inference_without_m_pv_gives_the_training_forwards_logits() {
 #[test]
 fn the_head_ops_and_the_fused_host_head_equal_the_plain_head() {
     let device = Device::default();
-    let mut net = GenMapping::new(&tiny(), &device);
+    let mut net = tiny().init(&device);
     let c = net.final_expand.out;
     let random = |dims: usize| Tensor::<1>::random([dims], Distribution::Normal(0.0, 1.0), &device);
     net.final_expand.norm.gamma = burn::module::Param::from_tensor(random(c));
@@ -317,9 +317,9 @@ fn the_committed_baseline_weights_fit_the_baseline_config_only() {
     let device = Device::default();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/weights/baseline.bpk");
     let baseline = NetworkConfig::named("baseline").unwrap();
-    load_weights_file(GenMapping::new(&baseline, &device), &path).unwrap();
+    load_weights_file(baseline.init(&device), &path).unwrap();
     let lite = NetworkConfig::named("lite").unwrap();
-    let err = load_weights_file(GenMapping::new(&lite, &device), &path)
+    let err = load_weights_file(lite.init(&device), &path)
         .unwrap_err()
         .to_string();
     assert!(err.contains("baseline.bpk"), "{err}");

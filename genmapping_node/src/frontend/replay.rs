@@ -27,7 +27,7 @@ use super::topics::{TF_STATIC_TOPIC, TF_TOPIC, TIMING_TOPIC};
 use super::tracker::ElementTracker;
 use super::worker::{FrameMessages, OutputConfig, OutputSink, map_job};
 use crate::bag::{Bag, BagError, BagWriter, Qos, RawMessage, RawTopic, Topic};
-use crate::classes::{ELEMENT_CLASS_NAMES, ElementClass};
+use crate::classes::{ELEMENT_CLASS_NAMES, ElementClass, NUM_CLASSES};
 pub use crate::eval::metrics::Latency;
 use crate::eval::metrics::{ApEvaluator, ApReport, IouAccumulator, IouReport};
 use crate::params::{ImageTransport, NODE_NAME, NodeIdentity, NodeParams, expand_name};
@@ -269,11 +269,10 @@ impl Truth {
                     .data
                     .iter()
                     .map(|&v| {
-                        if (0..=3).contains(&v) {
-                            v as u8
-                        } else {
-                            GT_UNLABELLED
-                        }
+                        u8::try_from(v)
+                            .ok()
+                            .filter(|&c| usize::from(c) < NUM_CLASSES)
+                            .unwrap_or(GT_UNLABELLED)
                     })
                     .collect();
                 t.semantic.insert(

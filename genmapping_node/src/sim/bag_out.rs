@@ -12,9 +12,7 @@ use std::path::{Path, PathBuf};
 
 use genmapping_msgs::builtin_interfaces::Time;
 use genmapping_msgs::genmapping::{MapElement as MapElementMsg, MapElementArray};
-use genmapping_msgs::geometry_msgs::{
-    Point, Pose, Quaternion, Transform, TransformStamped, Vector3,
-};
+use genmapping_msgs::geometry_msgs::{Point, Quaternion, Transform, TransformStamped, Vector3};
 use genmapping_msgs::nav_msgs::{MapMetaData, OccupancyGrid};
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix, NavSatStatus};
 use genmapping_msgs::std_msgs::Header;
@@ -22,6 +20,7 @@ use genmapping_msgs::tf2_msgs::TFMessage;
 
 use super::{GpsFix, MapElement, SimError, SimFrame};
 use crate::bag::{BagError, BagWriter, Qos, Topic};
+use crate::frontend::convert::map_info;
 use crate::geometry::{Rig, transform_from_isometry};
 use crate::grid::BevGrid;
 
@@ -310,22 +309,7 @@ fn truth_grid_msg(stamp: Time, grid: &BevGrid, cells: Vec<i8>) -> OccupancyGrid 
         header: header(stamp, "base_link"),
         info: MapMetaData {
             map_load_time: stamp,
-            resolution: grid.resolution as f32,
-            width: grid.cols as u32,
-            height: grid.rows as u32,
-            origin: Pose {
-                position: Point {
-                    x: grid.x_min,
-                    y: grid.y_min,
-                    z: 0.0,
-                },
-                orientation: Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.0,
-                    w: 1.0,
-                },
-            },
+            ..map_info(grid, 0.0)
         },
         data: cells,
     }

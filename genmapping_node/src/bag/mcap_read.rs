@@ -1,8 +1,9 @@
 //! MCAP storage files: a record walker of our own over a memory map, so that every fault has a
 //! byte offset and every message before it is delivered.
 //!
-//! The `mcap` crate parses the records and decompresses chunks (zstd, lz4); the walk over the
-//! top-level records, the truncation checks and the log-time ordering are done here.
+//! The `mcap` crate parses the records; the walk over the top-level records, the chunks'
+//! decompression (zstd, lz4, with sizes checked before anything is allocated) and CRC, the
+//! truncation checks and the log-time ordering are done here.
 
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};

@@ -129,20 +129,33 @@ pub fn element_array(
             .elements
             .iter()
             .zip(&ids.ids)
-            .map(|(e, &id)| MapElement {
-                class_id: e.class.id(),
-                id,
-                confidence: e.confidence,
-                closed: e.closed,
-                points: e
-                    .points
-                    .iter()
-                    .map(|p| Point {
-                        x: p[0],
-                        y: p[1],
-                        z: plane_height,
-                    })
-                    .collect(),
+            .map(|(e, &id)| {
+                element_msg(e.class, id, e.confidence, e.closed, &e.points, plane_height)
+            })
+            .collect(),
+    }
+}
+
+/// One element as a `genmapping/MapElement`, its ground-plane points lifted to height `z`.
+pub fn element_msg(
+    class: ElementClass,
+    id: u32,
+    confidence: f32,
+    closed: bool,
+    points: &[[f64; 2]],
+    z: f64,
+) -> MapElement {
+    MapElement {
+        class_id: class.id(),
+        id,
+        confidence,
+        closed,
+        points: points
+            .iter()
+            .map(|p| Point {
+                x: p[0],
+                y: p[1],
+                z,
             })
             .collect(),
     }

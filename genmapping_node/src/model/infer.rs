@@ -13,7 +13,7 @@ use super::ModelError;
 use super::config::NetworkConfig;
 use super::conv::read_vec;
 use super::gather::BevGather;
-use super::input::{FrameInputs, InputTables, prepare_with_ipm};
+use super::input::{FrameInputs, InputTables, prepare};
 use super::network::{GenMapping, NetworkInput};
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
@@ -145,7 +145,7 @@ impl MapModel {
         osm: Option<&OsmRaster>,
     ) -> Result<Prediction, ModelError> {
         let t0 = Instant::now();
-        let (inputs, ipm) = prepare_with_ipm(
+        let (inputs, ipm) = prepare(
             &self.config,
             &self.grid,
             self.plane_height,

@@ -154,35 +154,10 @@ impl InputTables {
 }
 
 /// Prepares one frame: `images` in rig order (`None`: missing camera), each at its camera's
-/// size in `rig`; `osm` on the same grid.
+/// size in `rig`; `osm` on the same grid. Also returns the IPM image (RGB8, before
+/// normalisation) the inputs were made from: what the node shows on its debug topic.
 #[allow(clippy::too_many_arguments)]
 pub fn prepare(
-    cfg: &NetworkConfig,
-    grid: &BevGrid,
-    plane_height: f64,
-    rig: &Rig,
-    images: &[Option<RgbView<'_>>],
-    osm: Option<&OsmRaster>,
-    tables: &mut InputTables,
-    with_map_ipm: bool,
-) -> Result<FrameInputs, ModelError> {
-    prepare_with_ipm(
-        cfg,
-        grid,
-        plane_height,
-        rig,
-        images,
-        osm,
-        tables,
-        with_map_ipm,
-    )
-    .map(|(inputs, _)| inputs)
-}
-
-/// [`prepare`], also returning the IPM image (RGB8, before normalisation) the inputs were
-/// made from: what the node shows on its debug topic.
-#[allow(clippy::too_many_arguments)]
-pub fn prepare_with_ipm(
     cfg: &NetworkConfig,
     grid: &BevGrid,
     plane_height: f64,
@@ -499,7 +474,7 @@ mod tests {
         };
         let mut images = vec![Some(view); 6];
         images[2] = None;
-        let inp = prepare(&cfg, &grid, 0.0, &rig, &images, None, &mut tables, true).unwrap();
+        let (inp, _) = prepare(&cfg, &grid, 0.0, &rig, &images, None, &mut tables, true).unwrap();
         assert_eq!(inp.images.len(), 6 * 3 * 64 * 176);
         let plane = 3 * 64 * 176;
         assert!(inp.images[2 * plane..3 * plane].iter().all(|&v| v == 0.0));

@@ -11,8 +11,8 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use genmapping_msgs::builtin_interfaces::Time;
-use genmapping_msgs::genmapping::{MapElement as MapElementMsg, MapElementArray};
-use genmapping_msgs::geometry_msgs::{Point, Quaternion, Transform, TransformStamped, Vector3};
+use genmapping_msgs::genmapping::MapElementArray;
+use genmapping_msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3};
 use genmapping_msgs::nav_msgs::{MapMetaData, OccupancyGrid};
 use genmapping_msgs::sensor_msgs::{CameraInfo, CompressedImage, Image, NavSatFix, NavSatStatus};
 use genmapping_msgs::std_msgs::Header;
@@ -20,7 +20,7 @@ use genmapping_msgs::tf2_msgs::TFMessage;
 
 use super::{GpsFix, MapElement, SimError, SimFrame};
 use crate::bag::{BagError, BagWriter, Qos, Topic};
-use crate::frontend::convert::map_info;
+use crate::frontend::convert::{element_msg, map_info};
 use crate::geometry::{Rig, transform_from_isometry};
 use crate::grid::BevGrid;
 
@@ -321,21 +321,7 @@ fn truth_elements_msg(stamp: Time, elements: &[MapElement]) -> MapElementArray {
         header: header(stamp, "base_link"),
         elements: elements
             .iter()
-            .map(|e| MapElementMsg {
-                class_id: e.class.id(),
-                id: e.id,
-                confidence: 1.0,
-                closed: e.closed,
-                points: e
-                    .points
-                    .iter()
-                    .map(|p| Point {
-                        x: p[0],
-                        y: p[1],
-                        z: 0.0,
-                    })
-                    .collect(),
-            })
+            .map(|e| element_msg(e.class, e.id, 1.0, e.closed, &e.points, 0.0))
             .collect(),
     }
 }

@@ -178,7 +178,7 @@ pub fn make_sample(
         }
         _ => None,
     };
-    let mut inputs = prepare(cfg, &grid, 0.0, &rig, &views, raster.as_ref(), tables, true)
+    let (mut inputs, _) = prepare(cfg, &grid, 0.0, &rig, &views, raster.as_ref(), tables, true)
         .map_err(|e| err(e.to_string()))?;
     let mut gt = rotate_labels(&frame.gt, &grid, aug.rotation);
     let pv_gt = perspective_targets(cfg, &frame);

@@ -68,6 +68,7 @@ fn inputs(cfg: &NetworkConfig, rig: &Rig, imgs: &[Vec<u8>], w: usize, h: usize) 
         false,
     )
     .unwrap()
+    .0
 }
 
 #[test]

@@ -419,56 +419,48 @@ struct Wiring<'a> {
 }
 
 impl Wiring<'_> {
+    /// Subscribes to `name` and starts its reader task; `handler` is given the resolved topic
+    /// name and returns what handles each message.
+    fn listen<M, F>(
+        &mut self,
+        name: &str,
+        kind: QosKind,
+        handler: impl FnOnce(String) -> F,
+    ) -> Result<(), NodeError>
+    where
+        M: RosMessage + DeserializeOwned + Send + Sync + 'static,
+        F: FnMut(M) + Send + 'static,
+    {
+        let (sub, topic) = self.b.subscribe::<M>(name, kind)?;
+        let handle = handler(topic.clone());
+        let log = Arc::clone(&self.shared.log);
+        self.readers
+            .push(spawn_reader(self.rt, sub, log, topic, handle));
+        Ok(())
+    }
+
     /// Camera `i`'s images, in the configured transport, and its camera info.
     fn subscribe_camera(&mut self, i: usize, cam: &str) -> Result<(), NodeError> {
         let params = self.params;
         let s = self.shared.clone();
-        let info_s = self.shared.clone();
+        let image_topic = params.image_topic(cam);
         match params.image_transport {
-            ImageTransport::Raw => {
-                let (sub, topic) = self
-                    .b
-                    .subscribe::<Image>(&params.image_topic(cam), QosKind::Sensor)?;
-                let t = topic.clone();
-                self.readers.push(spawn_reader(
-                    self.rt,
-                    sub,
-                    Arc::clone(&self.shared.log),
-                    topic,
-                    move |m: Image| image(&s, i, &t, ImageMsg::Raw(&m)),
-                ));
-            }
-            ImageTransport::Compressed => {
-                let (sub, topic) = self
-                    .b
-                    .subscribe::<CompressedImage>(&params.image_topic(cam), QosKind::Sensor)?;
-                let t = topic.clone();
-                self.readers.push(spawn_reader(
-                    self.rt,
-                    sub,
-                    Arc::clone(&self.shared.log),
-                    topic,
-                    move |m: CompressedImage| image(&s, i, &t, ImageMsg::Compressed(&m)),
-                ));
-            }
+            ImageTransport::Raw => self.listen(&image_topic, QosKind::Sensor, |t| {
+                move |m: Image| image(&s, i, &t, ImageMsg::Raw(&m))
+            })?,
+            ImageTransport::Compressed => self.listen(&image_topic, QosKind::Sensor, |t| {
+                move |m: CompressedImage| image(&s, i, &t, ImageMsg::Compressed(&m))
+            })?,
         }
-        let (sub, topic) = self
-            .b
-            .subscribe::<CameraInfo>(&params.camera_info_topic(cam), QosKind::Sensor)?;
-        let t = topic.clone();
-        self.readers.push(spawn_reader(
-            self.rt,
-            sub,
-            Arc::clone(&self.shared.log),
-            topic,
+        let s = self.shared.clone();
+        self.listen(&params.camera_info_topic(cam), QosKind::Sensor, |t| {
             move |m: CameraInfo| {
-                let r = lock(&info_s.ingest).camera_info(i, &m, Instant::now());
+                let r = lock(&s.ingest).camera_info(i, &m, Instant::now());
                 if let Err(e) = r {
-                    info_s.log.warn_throttled(&t, &e);
+                    s.log.warn_throttled(&t, &e);
                 }
-            },
-        ));
-        Ok(())
+            }
+        })
     }
 
     /// The GPS fixes, which also drive the OSM tile prefetch.
@@ -477,14 +469,8 @@ impl Wiring<'_> {
         // Fixes drive prefetch too, so tiles ahead are asked for between frames.
         let tiles = pipeline.osm().and_then(|o| o.tiles()).cloned();
         let grid = pipeline.grid();
-        let (sub, topic) = self
-            .b
-            .subscribe::<NavSatFix>(&self.params.topics.gps, QosKind::Sensor)?;
-        self.readers.push(spawn_reader(
-            self.rt,
-            sub,
-            Arc::clone(&self.shared.log),
-            topic,
+        let params = self.params;
+        self.listen(&params.topics.gps, QosKind::Sensor, |_| {
             move |m: NavSatFix| {
                 let mut ing = lock(&s.ingest);
                 ing.fix(&m, Instant::now());
@@ -495,9 +481,8 @@ impl Wiring<'_> {
                 if let (Some(t), Some(pose)) = (&tiles, pose) {
                     t.update_fix(&pose, &grid);
                 }
-            },
-        ));
-        Ok(())
+            }
+        })
     }
 
     /// The dynamic and the static transforms.
@@ -507,13 +492,7 @@ impl Wiring<'_> {
             (topics::TF_STATIC_TOPIC, QosKind::TfStatic, true),
         ] {
             let s = self.shared.clone();
-            let (sub, topic) = self.b.subscribe::<TFMessage>(name, kind)?;
-            let t = topic.clone();
-            self.readers.push(spawn_reader(
-                self.rt,
-                sub,
-                Arc::clone(&self.shared.log),
-                topic,
+            self.listen(name, kind, |t| {
                 move |m: TFMessage| {
                     let mut ing = lock(&s.ingest);
                     let errors = ing.tf(&m, is_static);
@@ -524,8 +503,8 @@ impl Wiring<'_> {
                     for e in errors {
                         s.log.warn_throttled(&t, &e);
                     }
-                },
-            ));
+                }
+            })?;
         }
         Ok(())
     }

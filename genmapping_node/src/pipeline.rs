@@ -179,13 +179,12 @@ pub struct MapOutput {
     pub grid: BevGrid,
     /// Class probabilities, shape [4, rows, cols].
     pub probs: Vec<f32>,
-    /// Cameras seeing each cell; 0 means no camera sees it (the map is unknown there).
-    pub count: Vec<u8>,
     /// Argmax class per cell (0 where no camera sees).
     pub classes: Vec<u8>,
     /// Vectorized elements in `base_link`.
     pub elements: Vec<VectorElement>,
-    /// The IPM image of the frame.
+    /// The IPM image of the frame, with the cameras seeing each cell (`ipm.count`; 0: no
+    /// camera sees it, the map is unknown there).
     pub ipm: IpmImage,
     /// Whether the OSM prior was used.
     pub prior: PriorState,
@@ -210,7 +209,7 @@ impl MapOutput {
 
     /// Whether any camera sees cell `i`.
     pub fn is_seen(&self, i: usize) -> bool {
-        self.count.get(i).is_some_and(|&c| c > 0)
+        self.ipm.count.get(i).is_some_and(|&c| c > 0)
     }
 }
 
@@ -405,7 +404,6 @@ impl Pipeline {
             stamp_ns: frame.stamp_ns,
             grid,
             probs: pred.probs,
-            count: pred.ipm.count.clone(),
             classes,
             elements,
             ipm: pred.ipm,

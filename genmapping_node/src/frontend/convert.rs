@@ -25,11 +25,6 @@ pub fn class_color(class: u8) -> ColorRGBA {
     ColorRGBA { r, g, b, a: 1.0 }
 }
 
-/// The marker namespace of a class (its name).
-pub fn class_ns(class: u8) -> &'static str {
-    classes::class_name(class)
-}
-
 /// A header in `frame_id` at `stamp_ns`.
 pub fn header(stamp_ns: i64, frame_id: &str) -> Header {
     Header {
@@ -176,7 +171,7 @@ pub fn marker_array(elements: &MapElementArray, vanished: &[(ElementClass, u32)]
             }
             Marker {
                 header: elements.header.clone(),
-                ns: class_ns(e.class_id).to_string(),
+                ns: classes::class_name(e.class_id).to_string(),
                 id: e.id as i32,
                 r#type: Marker::LINE_STRIP,
                 action: Marker::ADD,
@@ -251,7 +246,6 @@ mod tests {
             stamp_ns: 1_500_000_000,
             grid,
             probs,
-            count: vec![2, 0],
             classes: vec![1, 0],
             elements: vec![
                 VectorElement {

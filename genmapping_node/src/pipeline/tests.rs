@@ -136,7 +136,7 @@ fn a_frame_becomes_classes_elements_and_timings() {
     let n = out.grid.len();
     assert_eq!(out.stamp_ns, 42);
     assert_eq!(
-        (out.probs.len(), out.count.len(), out.classes.len()),
+        (out.probs.len(), out.ipm.count.len(), out.classes.len()),
         (4 * n, n, n)
     );
     // The stripe ahead of the front camera is a divider; cells nobody sees are background.
@@ -197,7 +197,7 @@ fn a_missing_camera_is_named_and_its_cells_go_unseen() {
         })
         .unwrap();
     assert_eq!(out.missing_cameras, vec![rig.cameras[1].model.name.clone()]);
-    let seen = |o: &MapOutput| o.count.iter().filter(|&&c| c > 0).count();
+    let seen = |o: &MapOutput| o.ipm.count.iter().filter(|&&c| c > 0).count();
     assert!(seen(&out) < seen(&full));
 }
 

@@ -435,8 +435,7 @@ fn replay_into(
     check_truth_grid(in_bag, &truth, &pipeline)?;
     let (inputs, cam_topics) = input_topics(&params)?;
     let mut ingest = Ingest::new(&params, cam_topics);
-    let w = BagWriter::create(out_dir)?;
-    let mut ctx = Ctx::new(&bag, w, &params, pipeline, opts, truth, out_dir, on_frame)?;
+    let mut ctx = Ctx::new(&bag, out_dir, &params, pipeline, opts, truth, on_frame)?;
     // The bag's clock stands in for the wall clock of the node's rate and age figures.
     let clock0 = Instant::now();
     prime_calibration(&bag, &inputs, &mut ingest, params.cameras.len(), clock0)?;
@@ -706,18 +705,17 @@ struct Ctx<'a> {
 }
 
 impl<'a> Ctx<'a> {
-    /// A replay about to map its first frame, writing through `w` into `out_dir`.
-    #[allow(clippy::too_many_arguments)]
+    /// A replay of `bag` about to map its first frame, its output bag created at `out_dir`.
     fn new(
         bag: &Bag,
-        mut w: BagWriter,
+        out_dir: &Path,
         params: &NodeParams,
         pipeline: Pipeline,
         opts: &ReplayOptions,
         truth: Truth,
-        out_dir: &Path,
         on_frame: &'a mut dyn FnMut(&FrameRecord<'_>),
     ) -> Result<Self, ReplayError> {
+        let mut w = BagWriter::create(out_dir)?;
         let outputs = Outputs::add(&mut w, bag, &pipeline, params, opts)?;
         let has_osm = pipeline.has_osm();
         let cfg = OutputConfig {

@@ -1081,6 +1081,10 @@ fn bad_sim_arguments(o: &str) -> Vec<Refusal<'_>> {
             sim(&["--islands", "--world", "lanelet2"]),
             &["--islands", "procedural worlds only"],
         ),
+        (
+            sim(&["--oblique", "--world", "lanelet2"]),
+            &["--oblique", "procedural worlds only"],
+        ),
     ]
 }
 

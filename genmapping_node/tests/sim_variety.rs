@@ -1,12 +1,19 @@
-//! World variety for real roads: raised islands in procedural worlds (`sim --islands`) and the
-//! ego turned off its route's heading (`sim --yaw-jitter`).
+//! World variety for real roads: raised islands (`sim --islands`) and oblique side roads
+//! (`sim --oblique`) in procedural worlds, and the ego turned off its route's heading
+//! (`sim --yaw-jitter`).
 
 use genmapping::classes::ElementClass;
 use genmapping::geometry::Rig;
 use genmapping::geometry::polyline::{V2, in_polygon, polyline_distance};
 use genmapping::grid::BevGrid;
+use genmapping::sim::procedural::Variety;
 use genmapping::sim::world::Surface;
 use genmapping::sim::{Simulator, procedural};
+
+const ISLANDS: Variety = Variety {
+    islands: true,
+    oblique: false,
+};
 
 fn no_cameras() -> Rig {
     Rig {
@@ -33,7 +40,7 @@ fn island_curbs_are_closed_boundaries_around_raised_ground_clear_of_the_ego() {
             "seed {seed}: islands without the option"
         );
         assert_eq!(plain.islands().count(), 0, "seed {seed}");
-        let world = procedural::generate_with(seed, 300.0, true);
+        let world = procedural::generate_with(seed, 300.0, ISLANDS);
         for o in curbs(&world) {
             // Just inside each curb the ground is raised; just outside it is asphalt.
             for (k, (a, b)) in o
@@ -102,7 +109,7 @@ fn an_island_is_in_the_ground_truth_and_the_render_of_a_frame_that_sees_it() {
     .resized(&[(160, 90); 6])
     .unwrap();
     let found = (1..=40).find_map(|seed| {
-        let world = procedural::generate_with(seed, 120.0, true);
+        let world = procedural::generate_with(seed, 120.0, ISLANDS);
         let sim = Simulator::new(world, &rig, grid, 0.5, seed, None);
         let (_, els) = sim.ground_truth(0);
         let near = els.iter().any(|e| {
@@ -198,4 +205,83 @@ fn yaw_jitter_turns_the_ego_within_its_bound_and_the_ground_truth_turns_with_it(
     )
     .with_yaw_jitter(max);
     assert_eq!(again.pose(5), turned.pose(5));
+}
+
+#[test]
+fn oblique_side_roads_leave_at_angles_with_curbs_on_the_asphalt_edge() {
+    let oblique = Variety {
+        islands: false,
+        oblique: true,
+    };
+    let mut angles = Vec::new();
+    for seed in 1..=12 {
+        let plain = procedural::generate(seed, 300.0);
+        let same = procedural::generate_with(seed, 300.0, Variety::default());
+        assert_eq!(
+            plain.elements, same.elements,
+            "seed {seed}: no variety, same world"
+        );
+        let world = procedural::generate_with(seed, 300.0, oblique);
+        // Each side road's heading against the main road's where it leaves.
+        let main = &world.roads[0].points;
+        for side in world.roads.iter().skip(1) {
+            let (a, b) = (side.points[0], side.points[side.points.len() - 1]);
+            let k = (0..main.len() - 1)
+                .min_by(|&i, &j| (main[i] - a).norm().total_cmp(&(main[j] - a).norm()))
+                .unwrap();
+            let t = (main[k + 1] - main[k]).normalize();
+            let u = (b - a).normalize();
+            angles.push(t.dot(&u).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        // Curbs run where asphalt meets raised ground (a corner's last few decimetres may
+        // touch the other road's asphalt).
+        for (name, w) in [("plain", &plain), ("oblique", &world)] {
+            let (on_edge, total) = curb_samples(w);
+            assert!(
+                on_edge as f64 >= 0.98 * total as f64,
+                "seed {seed}, {name}: {on_edge} of {total} curb samples on the asphalt's edge"
+            );
+        }
+        // The ego stays on the asphalt.
+        for p in world.ego_path.iter().step_by(3) {
+            assert_eq!(world.surface_at(p.x, p.y), Surface::Road, "seed {seed}");
+        }
+    }
+    assert!(
+        angles.len() >= 6,
+        "{} side roads in 12 worlds",
+        angles.len()
+    );
+    assert!(
+        angles.iter().all(|a| (29.0..=151.0).contains(a)),
+        "{angles:?}"
+    );
+    let skew = angles.iter().filter(|a| (**a - 90.0).abs() > 20.0).count();
+    assert!(skew * 3 >= angles.len(), "side-road angles {angles:?}");
+}
+
+/// Curb samples every 2 m of a world's boundaries: (on the asphalt's edge, total).
+fn curb_samples(world: &genmapping::sim::World) -> (usize, usize) {
+    let road = |p: V2| world.surface_at(p.x, p.y) == Surface::Road;
+    let (mut on_edge, mut total) = (0, 0);
+    for e in world
+        .elements
+        .iter()
+        .filter(|e| e.class == ElementClass::Boundary)
+    {
+        let pts: Vec<V2> = e.points.iter().map(|p| V2::new(p[0], p[1])).collect();
+        for w in pts.windows(2).step_by(4) {
+            let t = w[1] - w[0];
+            if t.norm() < 0.2 {
+                continue;
+            }
+            let n = V2::new(-t.y, t.x).normalize() * 0.25;
+            let m = (w[0] + w[1]) / 2.0;
+            total += 1;
+            if road(m + n) != road(m - n) {
+                on_edge += 1;
+            }
+        }
+    }
+    (on_edge, total)
 }

@@ -112,6 +112,15 @@ pub struct Manifest {
     /// Whether the procedural world has raised islands (`sim --islands`); absent: none.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub islands: bool,
+    /// Whether the world's road edges were varied (`sim --edges`); absent: plain.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub edges: bool,
+    /// Whether the procedural world's side roads and bends are oblique (`sim --oblique`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub oblique: bool,
+    /// Whether street furniture stands along the route (`sim --furniture`); absent: none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub furniture: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -168,6 +177,9 @@ impl Manifest {
             randomized: false,
             yaw_jitter_deg: 0.0,
             islands: false,
+            edges: false,
+            oblique: false,
+            furniture: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,

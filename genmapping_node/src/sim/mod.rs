@@ -10,6 +10,7 @@ pub mod appearance;
 pub mod bag_out;
 pub mod corrupt;
 pub mod dataset;
+pub mod edges;
 pub mod gt;
 pub mod lanelet2;
 pub mod osm_out;

@@ -145,22 +145,39 @@ struct Junction {
 
 /// Makes a procedural world from `seed` whose ego route is at least `route_m` metres long.
 pub fn generate(seed: u64, route_m: f64) -> World {
-    generate_with(seed, route_m, false)
+    generate_with(seed, route_m, Variety::default())
 }
 
-/// [`generate`], with raised islands when `islands` is set: a median between the two
+/// What a procedural world has beyond the plain one's straight-through roads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Variety {
+    /// Raised islands: medians, splitters, refuges and central islands.
+    pub islands: bool,
+    /// Side roads leaving at 30–150° instead of square, and curves down to 30 m radius.
+    pub oblique: bool,
+}
+
+/// [`generate`], with the `variety` asked for. Islands: a median between the two
 /// directions on some roads, splitter islands in the mouths of side roads, refuge islands at
 /// mid-block crossings and a central island at crossroads where the lanes leave room.
 ///
 /// Real road edges are not only the two curbs of a straight road: medians, islands and
 /// roundabouts put curbs a metre from the ego, where a network that has only seen corridor
-/// edges draws a lane line. The islands come from their own random stream, so a seed's world
-/// without them is the same as [`generate`]'s.
-pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
+/// edges draws a lane line.
+///
+/// Oblique: real road edges cross the grid at every angle (junction corners, merges,
+/// bends), while square side roads and gentle curves put nearly every edge along or across
+/// the ego's heading.
+///
+/// Each variety draws from its own random stream, so a seed's world without it is the same
+/// as [`generate`]'s.
+pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
     let mut st = Streams {
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991),
         irng: ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00),
-        islands,
+        orng: ChaCha8Rng::seed_from_u64(seed ^ 0x0b11_90e5_7a11),
+        islands: variety.islands,
+        oblique: variety.oblique,
     };
     let road = MainRoad::draw(&mut st, EGO_START + route_m + 60.0);
     let mut b = Builder {
@@ -216,12 +233,15 @@ pub fn generate_with(seed: u64, route_m: f64, islands: bool) -> World {
     .with_islands(b.islands)
 }
 
-/// The world's random streams: the main one, and the islands' own.
+/// The world's random streams: the main one, the islands' and the oblique geometry's.
 struct Streams {
     rng: ChaCha8Rng,
     irng: ChaCha8Rng,
+    orng: ChaCha8Rng,
     /// Whether the world has islands; without, the island stream is never drawn from.
     islands: bool,
+    /// Whether side roads and bends are oblique; without, its stream is never drawn from.
+    oblique: bool,
 }
 
 impl Streams {
@@ -268,7 +288,8 @@ impl MainRoad {
         let rng = &mut st.rng;
         let hw = lanes as f64 * lane_w + strip + median;
         let sidewalk: f64 = rng.random_range(2.0..3.5);
-        let (points, straights, len) = centreline(rng, need);
+        let tight = st.oblique.then_some(&mut st.orng);
+        let (points, straights, len) = centreline(&mut st.rng, tight, need);
         let s = arc_lengths(&points);
         Self {
             lanes,
@@ -293,8 +314,13 @@ impl MainRoad {
 }
 
 /// Main centreline from straight and curved pieces, 1 m apart, at least `need` long; with
-/// the straight pieces' arc-length spans and the length drawn.
-fn centreline(rng: &mut ChaCha8Rng, need: f64) -> (Vec<V2>, Vec<(f64, f64)>, f64) {
+/// the straight pieces' arc-length spans and the length drawn. With `tight`, bend radii are
+/// drawn from it down to 30 m instead.
+fn centreline(
+    rng: &mut ChaCha8Rng,
+    mut tight: Option<&mut ChaCha8Rng>,
+    need: f64,
+) -> (Vec<V2>, Vec<(f64, f64)>, f64) {
     let mut pts = vec![V2::zeros()];
     let mut heading: f64 = rng.random_range(0.0..2.0 * PI);
     let mut straights: Vec<(f64, f64)> = Vec::new();
@@ -318,7 +344,10 @@ fn centreline(rng: &mut ChaCha8Rng, need: f64) -> (Vec<V2>, Vec<(f64, f64)>, f64
             len += l.round();
             straights.push((start, len));
         } else {
-            let r: f64 = rng.random_range(60.0..200.0);
+            let mut r: f64 = rng.random_range(60.0..200.0);
+            if let Some(t) = tight.as_deref_mut() {
+                r = t.random_range(30.0..200.0);
+            }
             let ang: f64 =
                 rng.random_range(0.25..0.9) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
             let steps = (r * ang.abs()).round().max(1.0) as usize;
@@ -375,7 +404,8 @@ impl Network {
                 continue;
             }
             let s_mid = (a + z) / 2.0 + st.rng.random_range(-5.0..5.0);
-            if st.rng.random_bool(0.75) {
+            // Oblique worlds have a junction on nearly every straight: the angles are the point.
+            if st.rng.random_bool(0.75) || (st.oblique && st.orng.random_bool(0.8)) {
                 net.junction(road, s_mid, st, b);
             } else if st.rng.random_bool(0.5) {
                 net.mid_block_crossing(road, s_mid, st, b);
@@ -392,12 +422,32 @@ impl Network {
         let kind = st.rng.random_range(0..3); // 0: T left, 1: T right, 2: X
         let side_lane: f64 = st.rng.random_range(2.9..3.4);
         let cross_len: f64 = st.rng.random_range(3.0..4.5);
+        // The side road's heading off the main road's: square, or 30–150° when oblique.
+        let angle = if st.oblique {
+            st.orng.random_range(PI / 6.0..5.0 * PI / 6.0)
+        } else {
+            PI / 2.0
+        };
+        // Square exactly when not oblique: the plain world stays the same to the last bit.
+        let (u, sin, cot) = if st.oblique {
+            (
+                t * angle.cos() + n * angle.sin(),
+                angle.sin(),
+                angle.cos() / angle.sin(),
+            )
+        } else {
+            (n, 1.0, 0.0)
+        };
+        // Along the side road, where its asphalt leaves the main road's; along the main road,
+        // half the side road's mouth.
+        let clear = (hw + side_lane * cot.abs()) / sin;
+        let mouth = hw * cot.abs() + side_lane / sin;
         for dir in [1.0, -1.0] {
             if (kind == 0 && dir < 0.0) || (kind == 1 && dir > 0.0) {
                 continue;
             }
             let side_len: f64 = st.rng.random_range(50.0..90.0);
-            let path = densify(&[c, c + n * dir * side_len], 1.0);
+            let path = densify(&[c, c + u * dir * side_len], 1.0);
             self.corridors.push(Corridor {
                 points: path.clone(),
                 half_width: side_lane,
@@ -410,21 +460,21 @@ impl Network {
                 name: format!("Side Street {id}"),
                 points: path.clone(),
             });
-            let mut line_start = hw + 1.0 + 4.5 + 0.5;
+            let mut line_start = clear + 1.0 + 4.5 + 0.5;
             if st.island(0.5) {
-                let from = hw + 1.0 + cross_len + 1.0;
+                let from = clear + 1.0 + cross_len + 1.0;
                 let length: f64 = st.irng.random_range(6.0..14.0);
                 let half: f64 = st.irng.random_range(0.5..1.0);
-                b.island(splitter(c, n * dir, from, length, half), Surface::Sidewalk);
+                b.island(splitter(c, u * dir, from, length, half), Surface::Sidewalk);
                 line_start = line_start.max(from + length + 0.5);
             }
             self.side_paths.push((path, line_start));
             // The side road's own crossing at its mouth.
-            let d = hw + 1.0 + cross_len / 2.0;
-            b.zebra(c + n * dir * d, n * dir, cross_len, side_lane);
+            let d = clear + 1.0 + cross_len / 2.0;
+            b.zebra(c + u * dir * d, u * dir, cross_len, side_lane);
         }
         for dir in [1.0, -1.0] {
-            let sc = s_mid + dir * (side_lane + 1.0 + cross_len / 2.0);
+            let sc = s_mid + dir * (mouth + 1.0 + cross_len / 2.0);
             let (cc, tc) = point_at(&road.points, &road.s, sc);
             b.zebra(cc, tc, cross_len, hw);
         }
@@ -444,7 +494,7 @@ impl Network {
         }
         self.junctions.push(Junction {
             s: s_mid,
-            side_half_width: side_lane,
+            side_half_width: mouth,
             crossing_len: cross_len,
         });
     }

@@ -512,7 +512,7 @@ impl Scene<'_> {
                             along.rem_euclid(3.0) < 1.4 && p[2].rem_euclid(3.0) > 1.2
                         }
                     }
-                    BoxKind::Pedestrian => false,
+                    BoxKind::Pedestrian | BoxKind::Fixture => false,
                 };
                 if glass {
                     shade *= 0.35;

@@ -86,6 +86,8 @@ pub enum BoxKind {
     Pedestrian,
     /// A building beyond the sidewalk.
     Building,
+    /// Street furniture: a pole, a tree's trunk or crown, a barrier or fence segment.
+    Fixture,
 }
 
 /// How a box moves: along a path at constant speed from arc length `s0` at t = 0.

@@ -78,6 +78,19 @@ pub struct SimArgs {
     /// ground truth as road boundary.
     #[arg(long)]
     islands: bool,
+    /// Varied road edges: curb stones bright, dark or the paving's tone, curbs 8–22 cm high,
+    /// sidewalks of light or dark concrete, brick or asphalt (drawn from the seed).
+    #[arg(long)]
+    edges: bool,
+    /// Procedural worlds: side roads leaving at 30–150° instead of square, and bends down to
+    /// 30 m radius, so road edges cross the grid at every angle while the ego keeps to its
+    /// lane.
+    #[arg(long)]
+    oblique: bool,
+    /// Street furniture along the route's road edges: poles, trees, and on some sides a run
+    /// of concrete barriers or a site fence at the curb (drawn from the seed).
+    #[arg(long)]
+    furniture: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -128,20 +141,23 @@ pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
     Ok(rig.resized(&sizes)?)
 }
 
-/// Builds the world of the arguments (with raised islands in a procedural world when
-/// `islands` is set).
+/// Builds the world of the arguments (with the islands and oblique roads of `variety` in a
+/// procedural world).
 pub fn make_world(
     kind: WorldKind,
     map: Option<&Path>,
     seed: u64,
     route_m: f64,
-    islands: bool,
+    variety: procedural::Variety,
 ) -> Result<World> {
-    if islands && kind != WorldKind::Procedural {
+    if variety.islands && kind != WorldKind::Procedural {
         bail!("--islands adds islands to procedural worlds only (a Lanelet2 map has its own)");
     }
+    if variety.oblique && kind != WorldKind::Procedural {
+        bail!("--oblique changes procedural worlds only (a Lanelet2 map has its own geometry)");
+    }
     Ok(match kind {
-        WorldKind::Procedural => procedural::generate_with(seed, route_m, islands),
+        WorldKind::Procedural => procedural::generate_with(seed, route_m, variety),
         WorldKind::Lanelet2 => {
             let default = Path::new("params/osm/lanelet2_karlsruhe_mapping_example.osm");
             let path = map.unwrap_or(default);
@@ -173,6 +189,9 @@ pub fn run(args: SimArgs) -> Result<()> {
         randomized: args.randomize,
         yaw_jitter_deg: args.yaw_jitter,
         islands: args.islands,
+        edges: args.edges,
+        oblique: args.oblique,
+        furniture: args.furniture,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there
@@ -233,8 +252,21 @@ fn simulator(
         args.map.as_deref(),
         args.seed,
         route,
-        args.islands,
+        procedural::Variety {
+            islands: args.islands,
+            oblique: args.oblique,
+        },
     )?;
+    let world = if args.edges {
+        world.with_varied_edges()
+    } else {
+        world
+    };
+    let world = if args.furniture {
+        world.with_street_furniture()
+    } else {
+        world
+    };
     let t0 = Instant::now();
     let mut sim = Simulator::new(world, rig, grid, args.frame_period, args.seed, corruption);
     if args.randomize {

@@ -20,13 +20,18 @@ mkdir -p "$work"
 
 sim() { # look seed world frames dir
   # look: plain|rand, then +islands (procedural worlds get raised islands; +halfislands: the
-  # odd seeds only), +yawDEG (the ego turned off its heading by up to DEG)
+  # odd seeds only), +edges (varied curbs and sidewalks), +furniture (poles, trees,
+  # barriers), +oblique (side roads at 30–150°, tight bends), +yawDEG (the ego turned off its
+  # heading by up to DEG)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
     *+halfislands*) [ "$3" = procedural ] && [ $(($2 % 2)) = 1 ] && flag+=(--islands) ;;
     *+islands*) [ "$3" = procedural ] && flag+=(--islands) ;;
   esac
+  case "$1" in *+edges*) flag+=(--edges) ;; esac
+  case "$1" in *+furniture*) flag+=(--furniture) ;; esac
+  case "$1" in *+oblique*) [ "$3" = procedural ] && flag+=(--oblique) ;; esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
     --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
@@ -95,3 +100,9 @@ row plain-yaw45-photo-osmdrop plain+yaw45 lite --photometric --osm-dropout 0.5
 row plain-yaw90-photo-osmdrop plain+yaw90 lite --photometric --osm-dropout 0.5
 row plain-islands-photo-osmdrop plain+islands lite --photometric --osm-dropout 0.5
 row plain-halfislands-photo-osmdrop plain+halfislands lite --photometric --osm-dropout 0.5
+row plain-edges-photo-osmdrop plain+edges lite --photometric --osm-dropout 0.5
+row plain-furniture-photo-osmdrop plain+furniture lite --photometric --osm-dropout 0.5
+row plain-oblique-photo-osmdrop plain+oblique lite --photometric --osm-dropout 0.5
+row plain-islands-edges-photo-osmdrop plain+islands+edges lite --photometric --osm-dropout 0.5
+row plain-allfour-photo-osmdrop plain+islands+oblique+edges+furniture lite \
+  --photometric --osm-dropout 0.5

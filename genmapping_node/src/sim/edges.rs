@@ -3,8 +3,8 @@
 //!
 //! Seen through IPM, anything standing up smears outward from the camera into long streaks
 //! across the grid: a pole becomes a thin line, a barrier or fence a band that starts at the
-//! road edge. Real frames are full of them, and a network that has only seen open sidewalks
-//! and set-back buildings takes the streaks for lane paint or loses the edge under them.
+//! road edge. Real frames are full of them; the plain worlds have open sidewalks and set-back
+//! buildings only.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,7 +31,8 @@ fn edge_at(world: &World, s_route: &[f64], s: f64, side: f64) -> Option<(V2, V2,
     None
 }
 
-/// Whether an upright box at `c` of half-extent `r` stands clear of the asphalt.
+/// Whether an upright box at `c`, `half_len` along `t` and `half_w` along `n` either side,
+/// stands clear of the asphalt.
 fn off_road(world: &World, c: V2, t: V2, n: V2, half_len: f64, half_w: f64) -> bool {
     [
         (1.0, 1.0),

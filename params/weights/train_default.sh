@@ -32,22 +32,28 @@ esac
 # With STAGE=1 alone the stage-1 weights are the output.
 if [ "$stage" = 1 ]; then stage1=$out; else stage1=${STAGE1:-${out%.bpk}_stage1.bpk}; fi
 mkdir -p "$data"
-# ISLANDS=1 renders the procedural worlds with raised islands (`sim --islands`) instead, into
-# their own folders: the README's islands experiment is `ISLANDS=1 STAGE=2 OUT=W.bpk
-# STAGE1=params/weights/genmapping_lite_stage1.bpk`.
-look=(); prefix=proc
-if [ "${ISLANDS:-0}" = 1 ]; then look=(--islands); prefix=proc-islands; fi
+# SIM_FLAGS="--islands --oblique --edges --furniture" (any of them) renders the worlds with
+# that variety instead, into their own folders (`--islands` and `--oblique` change the
+# procedural worlds only); ISLANDS=1 is SIM_FLAGS=--islands. The README's islands experiment
+# is `ISLANDS=1 STAGE=2 OUT=W.bpk STAGE1=params/weights/genmapping_lite_stage1.bpk`.
+read -r -a look <<< "${SIM_FLAGS:-}"
+if [ "${ISLANDS:-0}" = 1 ]; then look+=(--islands); fi
+klook=()
+for f in "${look[@]}"; do
+  case "$f" in --islands | --oblique) ;; *) klook+=("$f") ;; esac
+done
+tag() { local t="" f; for f in "$@"; do t+="-${f#--}"; done; echo "$t"; }
 sets=()
 for seed in $(seq 1 60); do
-  d="$data/$prefix-$seed"
+  d="$data/proc$(tag "${look[@]}")-$seed"
   [ -f "$d/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world procedural \
     --seed "$seed" --frames 12 --image-size 800x450 --out "$d" "${look[@]}"
   sets+=("$d")
 done
 for seed in 101 102; do
-  d="$data/karlsruhe-$seed"
+  d="$data/karlsruhe$(tag "${klook[@]}")-$seed"
   [ -f "$d/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world lanelet2 \
-    --seed "$seed" --frames 40 --image-size 800x450 --out "$d"
+    --seed "$seed" --frames 40 --image-size 800x450 --out "$d" "${klook[@]}"
   sets+=("$d")
 done
 val="$data/val-5000"

@@ -66,10 +66,9 @@ impl World {
     /// the paving's own tone, curbs 8–22 cm high, sidewalks of light or dark concrete, brick or
     /// asphalt, verges lush or dry.
     ///
-    /// Real road edges are mostly a change of surface, not the bright stripe the plain
-    /// palette's curb face draws beside every road, and a network that has only seen that
-    /// stripe misses them. The draws come from their own stream, so the rest of the world is
-    /// the plain one's.
+    /// Real road edges are mostly a change of surface, while the plain palette's curb face
+    /// draws the same bright stripe beside every road. The draws come from their own stream,
+    /// so the rest of the world is the plain one's.
     pub fn with_varied_edges(mut self) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0xed9e_5c0b_b5a7);
         let pal = &mut self.palette;

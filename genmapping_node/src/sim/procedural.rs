@@ -344,6 +344,8 @@ fn centreline(
             len += l.round();
             straights.push((start, len));
         } else {
+            // The plain radius is drawn even when `tight` replaces it, so the main stream,
+            // and with it the rest of the world, is the plain one's.
             let mut r: f64 = rng.random_range(60.0..200.0);
             if let Some(t) = tight.as_deref_mut() {
                 r = t.random_range(30.0..200.0);
@@ -422,14 +424,10 @@ impl Network {
         let kind = st.rng.random_range(0..3); // 0: T left, 1: T right, 2: X
         let side_lane: f64 = st.rng.random_range(2.9..3.4);
         let cross_len: f64 = st.rng.random_range(3.0..4.5);
-        // The side road's heading off the main road's: square, or 30–150° when oblique.
-        let angle = if st.oblique {
-            st.orng.random_range(PI / 6.0..5.0 * PI / 6.0)
-        } else {
-            PI / 2.0
-        };
-        // Square exactly when not oblique: the plain world stays the same to the last bit.
+        // The side road's heading off the main road's: 30–150° when oblique, else square
+        // exactly (`n`, not cos(π/2)), so the plain world stays the same to the last bit.
         let (u, sin, cot) = if st.oblique {
+            let angle = st.orng.random_range(PI / 6.0..5.0 * PI / 6.0);
             (
                 t * angle.cos() + n * angle.sin(),
                 angle.sin(),

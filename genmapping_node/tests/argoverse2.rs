@@ -3,7 +3,7 @@
 //! cells computed by hand from the fixture map, GPS, the dataset and bag read back, and bad
 //! inputs refused with named errors and nothing left behind.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -10,7 +10,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-mod common;
+use crate::common;
 
 use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;

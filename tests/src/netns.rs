@@ -23,7 +23,8 @@ fn inside(test: &str) -> bool {
 /// when the body should run (we are inside); otherwise runs the test inside one, asserts it
 /// passed, and returns false (the caller then returns).
 ///
-/// `test` is the test function's name as the harness knows it (`module::name` if nested).
+/// `test` is the test function's name as the harness knows it: `file::name`, as every test file
+/// is a module of the one harness (`tests/tests/main.rs`).
 #[must_use]
 pub fn isolate(test: &str) -> bool {
     if inside(test) {

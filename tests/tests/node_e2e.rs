@@ -208,7 +208,7 @@ fn check_marker_ids(received: &Received, offline: &[MapOutput]) {
 
 #[test]
 fn node_maps_a_played_bag_like_the_offline_pipeline() {
-    if !netns::isolate("node_maps_a_played_bag_like_the_offline_pipeline") {
+    if !netns::isolate("node_e2e::node_maps_a_played_bag_like_the_offline_pipeline") {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -22,3 +22,4 @@ mod node_osm;
 mod node_package;
 mod node_params;
 mod node_recalibration;
+mod real_chance;

@@ -1,0 +1,151 @@
+"""How far above chance the node's maps of real frames are (README "Experiments", Real roads).
+
+Reads a map bag written by `genmapping replay BAG --out MAP_BAG --debug-ipm` and the input bag
+BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over the frames:
+- IoU of the node's map, and the IoU expected of the same number of cells per frame spread at
+  random over the cells the cameras see (chance);
+- for boundary, the precision within d metres (the share of predicted cells within d of a true
+  boundary cell) of the node, of a plain gradient detector on the same IPM images (the top-K
+  Sobel magnitudes, K = the node's cell count in that frame) and of random cells; and the
+  detector against the truth mirrored, which must fall to the random level if the truth is
+  registered with the images at all.
+
+Usage: .venv/bin/python docs/real_chance.py MAP_BAG BAG   (tests/setup.sh makes .venv)
+Only numpy and rosbags, so the test venv runs it.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+
+CLASSES = {1: "divider", 2: "ped_crossing", 3: "boundary"}
+RESOLUTION_M = 0.15  # the default grid's cell (docs/DESIGN.md, BEV grid)
+TOLERANCES_M = (0.5, 1.0, 2.0)
+
+
+def read(bag, topic):
+    """The messages of one topic, in log order."""
+    with AnyReader([Path(bag)]) as r:
+        cons = [c for c in r.connections if c.topic == topic]
+        if not cons:
+            sys.exit(f"{bag}: no topic {topic}")
+        return [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=cons)]
+
+
+def grid(msg):
+    return np.array(msg.data, dtype=np.int16).reshape(msg.info.height, msg.info.width)
+
+
+def shifted(m, dr, dc):
+    """m moved by (dr, dc) cells, False where it moved in from outside."""
+    out = np.zeros_like(m)
+    h, w = m.shape
+    out[max(dr, 0) : h + min(dr, 0), max(dc, 0) : w + min(dc, 0)] = m[
+        max(-dr, 0) : h + min(-dr, 0), max(-dc, 0) : w + min(-dc, 0)
+    ]
+    return out
+
+
+def dilate(m, radius):
+    """Cells within `radius` cells of a set cell (a disk)."""
+    out = m.copy()
+    r = int(radius)
+    for dr in range(-r, r + 1):
+        for dc in range(-r, r + 1):
+            if (dr or dc) and dr * dr + dc * dc <= radius * radius:
+                out |= shifted(m, dr, dc)
+    return out
+
+
+def erode(m, radius):
+    return ~dilate(~m, radius)
+
+
+def blur(img, passes=3):
+    """A Gaussian-like smoothing (repeated 1-2-1 box) that keeps edges of a few cells."""
+    for _ in range(passes):
+        p = np.pad(img, 1, mode="edge")
+        img = (p[:-2, 1:-1] + 2 * p[1:-1, 1:-1] + p[2:, 1:-1]) / 4
+        p = np.pad(img, 1, mode="edge")
+        img = (p[1:-1, :-2] + 2 * p[1:-1, 1:-1] + p[1:-1, 2:]) / 4
+    return img
+
+
+def gradient(img):
+    p = np.pad(img, 1, mode="edge")
+    gx = (p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2])
+    gy = (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:])
+    return np.hypot(gx, gy)
+
+
+def top(values, mask, k):
+    """The k cells of `mask` with the largest values."""
+    v = np.where(mask, values, -np.inf).ravel()
+    out = np.zeros(v.shape, bool)
+    if k > 0:
+        out[np.argpartition(v, -k)[-k:]] = True
+    return out.reshape(values.shape) & mask
+
+
+def main(map_bag, bag):
+    layers = {
+        c: [grid(m) for m in read(map_bag, f"/genmapping_node/map/{n}")]
+        for c, n in CLASSES.items()
+    }
+    truth = [grid(m) for m in read(bag, "/ground_truth/semantic")]
+    ipm = [
+        np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width, 3).astype(np.float32)
+        for m in read(map_bag, "/genmapping_node/debug/ipm")
+    ]
+    if not (len(truth) == len(ipm) == len(layers[1])):
+        sys.exit(f"frame counts: truth {len(truth)}, ipm {len(ipm)}, maps {len(layers[1])}")
+    iou = {c: np.zeros(4) for c in CLASSES}  # I, U, expected I, expected U
+    names = ("node", "gradient", "random", "mirrored")
+    prec = {(name, d): np.zeros(2) for name in names for d in TOLERANCES_M}
+    for i, g in enumerate(truth):
+        probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
+        # The published layers are softmax probabilities in percent; background is the rest.
+        cls = np.argmax(np.stack([100 - sum(probs)] + probs), axis=0)
+        seen = (layers[1][i] >= 0) & (g >= 0)
+        cls[~seen] = 0
+        for c in CLASSES:
+            a, b = cls == c, g == c
+            ei = a.sum() * (b & seen).sum() / max(1, seen.sum())
+            iou[c] += (np.sum(a & b), np.sum(a | b), ei, a.sum() + b.sum() - ei)
+        b = g == 3
+        if not b.any():
+            continue
+        # The rim of the unseen region is an edge of its own: the detector looks inside it.
+        inner = erode(seen, 4)
+        node = (cls == 3) & seen
+        detector = top(gradient(blur(ipm[i].mean(axis=2))), inner, int(node.sum()))
+        for d in TOLERANCES_M:
+            near = dilate(b, d / RESOLUTION_M)
+            mirrored = dilate(b[::-1, ::-1], d / RESOLUTION_M)
+            for name, cells, ref in (
+                ("node", node, near),
+                ("gradient", detector, near),
+                ("random", inner, near),
+                ("mirrored", detector, mirrored),
+            ):
+                prec[(name, d)] += (np.sum(cells & ref), cells.sum())
+    print(f"{len(truth)} frames")
+    for c, name in CLASSES.items():
+        i_, u, ei, eu = iou[c]
+        if u > 0 and (i_ > 0 or any((g == c).any() for g in truth)):
+            print(f"{name}: IoU {i_ / u:.3f}, chance {ei / eu:.3f}")
+    for d in TOLERANCES_M:
+        row = ", ".join(f"{n} {prec[(n, d)][0] / max(1, prec[(n, d)][1]):.3f}" for n in names)
+        print(f"boundary precision within {d} m: {row}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    try:
+        main(sys.argv[1], sys.argv[2])
+    except (AnyReaderError, OSError, ValueError) as e:
+        # A missing or foreign bag, or a grid whose size does not match its data.
+        sys.exit(f"real_chance: {e}")

@@ -1,0 +1,88 @@
+//! `docs/real_chance.py`, the real-roads chance check, reads a replay's maps as the replay
+//! scored them: its IoU per class is the replay's own, and on a simulated drive it finds the
+//! node far above chance, closer to the true road edges than random cells, and the gradient
+//! detector's hits falling when the truth is mirrored.
+
+use std::path::Path;
+use std::process::Command;
+
+use genmapping::frontend::replay::{ReplayOptions, replay};
+use tests::node::{node_params, pipeline, sim_bag, small_rig};
+use tests::{require_test_python, workspace_root};
+
+/// The numbers of the script's line that starts with `label`.
+fn numbers(text: &str, label: &str) -> Vec<f64> {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(label))
+        .unwrap_or_else(|| panic!("no line `{label}` in:\n{text}"));
+    line.split([' ', ','])
+        .filter_map(|w| w.parse().ok())
+        .collect()
+}
+
+/// What the script prints for the map bag `map` of the drive `bag`.
+fn chance_report(map: &Path, bag: &Path) -> String {
+    let run = Command::new(require_test_python())
+        .arg(workspace_root().join("docs/real_chance.py"))
+        .args([map, bag])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert!(
+        run.status.success(),
+        "real_chance.py failed: {}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    stdout
+}
+
+#[test]
+fn the_chance_script_scores_a_replay_as_the_replay_did() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = small_rig(800, 450);
+    let bag = sim_bag(&dir.path().join("drive"), &rig, 3, 9100);
+    let params = node_params(&[]);
+    let map = dir.path().join("map");
+    let options = ReplayOptions {
+        rate: None,
+        debug_ipm: true,
+    };
+    let report = replay(
+        &bag,
+        &map,
+        &params,
+        pipeline(&params),
+        &options,
+        &mut |_| {},
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let scores = report
+        .scores
+        .expect("a simulated drive carries ground truth");
+    let text = chance_report(&map, &bag);
+
+    for (k, class) in ["divider", "ped_crossing", "boundary"].iter().enumerate() {
+        let want = scores.iou.iou[k];
+        if !want.is_finite() {
+            continue;
+        }
+        let got = numbers(&text, &format!("{class}: "));
+        let (iou, chance) = (got[0], got[1]);
+        // The script rebuilds the class map from the published percentages, so a cell whose
+        // classes tie after rounding may go the other way.
+        assert!(
+            (iou - want).abs() < 0.01,
+            "{class}: script {iou}, replay {want}"
+        );
+        assert!(
+            chance < iou / 3.0,
+            "{class}: IoU {iou} not above chance {chance}\n{text}"
+        );
+    }
+    let p = numbers(&text, "boundary precision within 0.5 m");
+    let (node, gradient, random, mirrored) = (p[1], p[2], p[3], p[4]);
+    assert!(node > 0.7 && node > 2.0 * random, "{text}");
+    assert!(gradient > mirrored, "{text}");
+}

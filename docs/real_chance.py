@@ -8,7 +8,9 @@ BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over t
   boundary cell) of the node, of a plain gradient detector on the same IPM images (the top-K
   Sobel magnitudes, K = the node's cell count in that frame) and of random cells; and the
   detector against the truth mirrored, which must fall to the random level if the truth is
-  registered with the images at all.
+  registered with the images at all;
+- the same precision within 0.5 m in rings of range from the ego, the detector taking as many
+  cells in each ring as the node has there.
 
 Usage: .venv/bin/python docs/real_chance.py MAP_BAG BAG   (tests/setup.sh makes .venv)
 Only numpy and rosbags, so the test venv runs it.
@@ -23,6 +25,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 CLASSES = {1: "divider", 2: "ped_crossing", 3: "boundary"}
 RESOLUTION_M = 0.15  # the default grid's cell (docs/DESIGN.md, BEV grid)
 TOLERANCES_M = (0.5, 1.0, 2.0)
+RINGS_M = ((0.0, 8.0), (8.0, 15.0), (15.0, 22.0), (22.0, float("inf")))
 
 
 def read(bag, topic):
@@ -36,6 +39,15 @@ def read(bag, topic):
 
 def grid(msg):
     return np.array(msg.data, dtype=np.int16).reshape(msg.info.height, msg.info.width)
+
+
+def ranges(msg):
+    """Distance from the grid frame's origin (the ego) of every cell centre, metres."""
+    info = msg.info
+    rows, cols = np.mgrid[0 : info.height, 0 : info.width]
+    x = info.origin.position.x + (cols + 0.5) * info.resolution
+    y = info.origin.position.y + (rows + 0.5) * info.resolution
+    return np.hypot(x, y)
 
 
 def shifted(m, dr, dc):
@@ -94,7 +106,8 @@ def main(map_bag, bag):
         c: [grid(m) for m in read(map_bag, f"/genmapping_node/map/{n}")]
         for c, n in CLASSES.items()
     }
-    truth = [grid(m) for m in read(bag, "/ground_truth/semantic")]
+    truth_msgs = read(bag, "/ground_truth/semantic")
+    truth = [grid(m) for m in truth_msgs]
     ipm = [
         np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width, 3).astype(np.float32)
         for m in read(map_bag, "/genmapping_node/debug/ipm")
@@ -104,6 +117,7 @@ def main(map_bag, bag):
     iou = {c: np.zeros(4) for c in CLASSES}  # I, U, expected I, expected U
     names = ("node", "gradient", "random", "mirrored")
     prec = {(name, d): np.zeros(2) for name in names for d in TOLERANCES_M}
+    rings = {(name, r): np.zeros(2) for name in names[:3] for r in RINGS_M}
     for i, g in enumerate(truth):
         probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
         # The published layers are softmax probabilities in percent; background is the rest.
@@ -120,7 +134,20 @@ def main(map_bag, bag):
         # The rim of the unseen region is an edge of its own: the detector looks inside it.
         inner = erode(seen, 4)
         node = (cls == 3) & seen
-        detector = top(gradient(blur(ipm[i].mean(axis=2))), inner, int(node.sum()))
+        magnitude = gradient(blur(ipm[i].mean(axis=2)))
+        detector = top(magnitude, inner, int(node.sum()))
+        near = dilate(b, 0.5 / RESOLUTION_M)
+        r_m = ranges(truth_msgs[i])
+        for lo, hi in RINGS_M:
+            ring = (r_m >= lo) & (r_m < hi)
+            ring_node = node & ring
+            ring_detector = top(magnitude, inner & ring, int(ring_node.sum()))
+            for name, cells in (
+                ("node", ring_node),
+                ("gradient", ring_detector),
+                ("random", inner & ring),
+            ):
+                rings[(name, (lo, hi))] += (np.sum(cells & near), cells.sum())
         for d in TOLERANCES_M:
             near = dilate(b, d / RESOLUTION_M)
             mirrored = dilate(b[::-1, ::-1], d / RESOLUTION_M)
@@ -139,6 +166,12 @@ def main(map_bag, bag):
     for d in TOLERANCES_M:
         row = ", ".join(f"{n} {prec[(n, d)][0] / max(1, prec[(n, d)][1]):.3f}" for n in names)
         print(f"boundary precision within {d} m: {row}")
+    for lo, hi in RINGS_M:
+        if rings[("random", (lo, hi))][1] == 0:
+            continue
+        hits = {n: rings[(n, (lo, hi))] for n in names[:3]}
+        row = ", ".join(f"{n} {h[0] / max(1, h[1]):.3f}" for n, h in hits.items())
+        print(f"boundary precision within 0.5 m at {lo:g}-{hi:g} m: {row}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 //! `docs/real_chance.py`, the real-roads chance check, reads a replay's maps as the replay
 //! scored them: its IoU per class is the replay's own, and on a simulated drive it finds the
-//! node far above chance, closer to the true road edges than random cells, and the gradient
-//! detector's hits falling when the truth is mirrored.
+//! node far above chance, closer to the true road edges than random cells (also at 8-15 m from
+//! the car), and the gradient detector's hits falling when the truth is mirrored.
 
 use std::path::Path;
 use std::process::Command;
@@ -85,4 +85,7 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
     let (node, gradient, random, mirrored) = (p[1], p[2], p[3], p[4]);
     assert!(node > 0.7 && node > 2.0 * random, "{text}");
     assert!(gradient > mirrored, "{text}");
+    // The ring's label holds a number of its own (0.5 m) before node, gradient and random.
+    let ring = numbers(&text, "boundary precision within 0.5 m at 8-15 m");
+    assert!(ring[1] > 0.7 && ring[1] > 2.0 * ring[3], "{text}");
 }

@@ -19,14 +19,24 @@ fn inside(test: &str) -> bool {
     std::env::var(NETNS_ENV).is_ok_and(|v| v == test)
 }
 
+/// The name libtest gives `function` in `module` (a `module_path!()`, crate first).
+fn harness_name(module: &str, function: &str) -> String {
+    match module.split_once("::") {
+        Some((_crate, path)) => format!("{path}::{function}"),
+        None => function.to_string(),
+    }
+}
+
 /// Makes sure the calling test runs in its own loopback-only network namespace: returns true
 /// when the body should run (we are inside); otherwise runs the test inside one, asserts it
 /// passed, and returns false (the caller then returns).
 ///
-/// `test` is the test function's name as the harness knows it: `file::name`, as every test file
-/// is a module of the one harness (`tests/tests/main.rs`).
+/// `module` is the caller's `module_path!()` and `function` the test function's name; the
+/// harness knows the test as the module path without the crate (`node_e2e::function`, every
+/// test file being a module of the one harness, `tests/tests/main.rs`).
 #[must_use]
-pub fn isolate(test: &str) -> bool {
+pub fn isolate(module: &str, function: &str) -> bool {
+    let test = &harness_name(module, function);
     if inside(test) {
         return true;
     }
@@ -66,4 +76,22 @@ pub fn isolate(test: &str) -> bool {
         "test {test} failed inside its network namespace:\n{}",
         attempts.join("\n")
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::harness_name;
+
+    #[test]
+    fn the_harness_name_drops_the_crate_and_keeps_the_file_module() {
+        assert_eq!(
+            harness_name("integration::node_e2e", "maps_a_bag"),
+            "node_e2e::maps_a_bag"
+        );
+        assert_eq!(
+            harness_name("integration::node_e2e::inner", "maps_a_bag"),
+            "node_e2e::inner::maps_a_bag"
+        );
+        assert_eq!(harness_name("bag_fuzz", "reads"), "reads");
+    }
 }

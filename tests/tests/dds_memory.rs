@@ -21,7 +21,10 @@ fn rss_kib() -> u64 {
 
 #[test]
 fn unread_map_and_sensor_topics_keep_only_their_depth() {
-    if !netns::isolate("dds_memory::unread_map_and_sensor_topics_keep_only_their_depth") {
+    if !netns::isolate(
+        module_path!(),
+        "unread_map_and_sensor_topics_keep_only_their_depth",
+    ) {
         return;
     }
     let mut peer = Peer::new("memory_probe", 0, &["lo".to_string()]).unwrap();

@@ -24,7 +24,10 @@ const CYCLONE_CONFIG: &str = r#"<CycloneDDS><Domain id="any"><General>
 
 #[test]
 fn cyclone_dds_feeds_the_node_and_reads_its_maps() {
-    if !netns::isolate("node_cyclone::cyclone_dds_feeds_the_node_and_reads_its_maps") {
+    if !netns::isolate(
+        module_path!(),
+        "cyclone_dds_feeds_the_node_and_reads_its_maps",
+    ) {
         return;
     }
     let python = require_test_python();

@@ -208,7 +208,10 @@ fn check_marker_ids(received: &Received, offline: &[MapOutput]) {
 
 #[test]
 fn node_maps_a_played_bag_like_the_offline_pipeline() {
-    if !netns::isolate("node_e2e::node_maps_a_played_bag_like_the_offline_pipeline") {
+    if !netns::isolate(
+        module_path!(),
+        "node_maps_a_played_bag_like_the_offline_pipeline",
+    ) {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

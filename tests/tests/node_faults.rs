@@ -160,7 +160,10 @@ fn check_malformed_images(drive: &Drive, cameras: &[String], diags: &Receiver<Di
 
 #[test]
 fn node_keeps_mapping_through_faults_and_says_why() {
-    if !netns::isolate("node_faults::node_keeps_mapping_through_faults_and_says_why") {
+    if !netns::isolate(
+        module_path!(),
+        "node_keeps_mapping_through_faults_and_says_why",
+    ) {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

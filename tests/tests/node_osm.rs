@@ -449,7 +449,10 @@ fn check_prior_from_cache(
 
 #[test]
 fn the_node_fetches_caches_and_flags_the_map_around_the_vehicle() {
-    if !netns::isolate("node_osm::the_node_fetches_caches_and_flags_the_map_around_the_vehicle") {
+    if !netns::isolate(
+        module_path!(),
+        "the_node_fetches_caches_and_flags_the_map_around_the_vehicle",
+    ) {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -15,7 +15,7 @@ const T: Duration = Duration::from_secs(60);
 
 #[test]
 fn parameters_list_get_and_set_over_dds() {
-    if !netns::isolate("node_params::parameters_list_get_and_set_over_dds") {
+    if !netns::isolate(module_path!(), "parameters_list_get_and_set_over_dds") {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -138,8 +138,10 @@ fn check_ipm_follows_the_camera(before: &Image, after: &Image, fp_old: &[bool], 
 
 #[test]
 fn a_new_camera_pose_moves_its_footprint_in_the_next_map() {
-    if !netns::isolate("node_recalibration::a_new_camera_pose_moves_its_footprint_in_the_next_map")
-    {
+    if !netns::isolate(
+        module_path!(),
+        "a_new_camera_pose_moves_its_footprint_in_the_next_map",
+    ) {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

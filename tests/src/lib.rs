@@ -52,18 +52,26 @@ pub fn require_test_python() -> PathBuf {
 /// `rosbags` reader): `{"topics": [...], "messages": [...]}`; panics with its error output if
 /// the script fails.
 pub fn read_bag_with_rosbags(dir: &Path) -> serde_json::Value {
+    let out = run_test_script("tests/python/read_bag.py", &[dir]);
+    serde_json::from_slice(&out).unwrap_or_else(|e| panic!("read_bag.py output: {e}"))
+}
+
+/// What the repository's Python script `script` (a path from the workspace root) prints on
+/// stdout when the test Python runs it with `args`; panics with its output if it fails.
+pub fn run_test_script(script: &str, args: &[&Path]) -> Vec<u8> {
     let python = require_test_python();
     let out = std::process::Command::new(&python)
-        .arg(workspace_root().join("tests/python/read_bag.py"))
-        .arg(dir)
+        .arg(workspace_root().join(script))
+        .args(args)
         .output()
         .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
     assert!(
         out.status.success(),
-        "read_bag.py failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        "{script} failed:\n{}\n--- stdout\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
     );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("read_bag.py output: {e}"))
+    out.stdout
 }
 
 /// Collects the differences between two JSON values into `errors`, numbers compared as f64 with

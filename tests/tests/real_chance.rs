@@ -3,12 +3,10 @@
 //! node far above chance, closer to the true road edges than random cells (also at 8-15 m from
 //! the car), and the gradient detector's hits falling when the truth is mirrored.
 
-use std::path::Path;
-use std::process::Command;
-
+use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, replay};
 use tests::node::{node_params, pipeline, sim_bag, small_rig};
-use tests::{require_test_python, workspace_root};
+use tests::run_test_script;
 
 /// The numbers of the script's line that starts with `label`.
 fn numbers(text: &str, label: &str) -> Vec<f64> {
@@ -19,22 +17,6 @@ fn numbers(text: &str, label: &str) -> Vec<f64> {
     line.split([' ', ','])
         .filter_map(|w| w.parse().ok())
         .collect()
-}
-
-/// What the script prints for the map bag `map` of the drive `bag`.
-fn chance_report(map: &Path, bag: &Path) -> String {
-    let run = Command::new(require_test_python())
-        .arg(workspace_root().join("docs/real_chance.py"))
-        .args([map, bag])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    assert!(
-        run.status.success(),
-        "real_chance.py failed: {}\n{stdout}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    stdout
 }
 
 #[test]
@@ -61,9 +43,10 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
     let scores = report
         .scores
         .expect("a simulated drive carries ground truth");
-    let text = chance_report(&map, &bag);
+    let text = String::from_utf8_lossy(&run_test_script("docs/real_chance.py", &[&map, &bag]))
+        .into_owned();
 
-    for (k, class) in ["divider", "ped_crossing", "boundary"].iter().enumerate() {
+    for (k, class) in ELEMENT_CLASS_NAMES.iter().enumerate() {
         let want = scores.iou.iou[k];
         if !want.is_finite() {
             continue;

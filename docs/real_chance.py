@@ -23,8 +23,8 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 CLASSES = {1: "divider", 2: "ped_crossing", 3: "boundary"}
-RESOLUTION_M = 0.15  # the default grid's cell (docs/DESIGN.md, BEV grid)
 TOLERANCES_M = (0.5, 1.0, 2.0)
+RING_TOLERANCE_M = TOLERANCES_M[0]
 RINGS_M = ((0.0, 8.0), (8.0, 15.0), (15.0, 22.0), (22.0, float("inf")))
 
 
@@ -136,7 +136,8 @@ def main(map_bag, bag):
         node = (cls == 3) & seen
         magnitude = gradient(blur(ipm[i].mean(axis=2)))
         detector = top(magnitude, inner, int(node.sum()))
-        near = dilate(b, 0.5 / RESOLUTION_M)
+        resolution = truth_msgs[i].info.resolution
+        near = {d: dilate(b, d / resolution) for d in TOLERANCES_M}
         r_m = ranges(truth_msgs[i])
         for lo, hi in RINGS_M:
             ring = (r_m >= lo) & (r_m < hi)
@@ -147,14 +148,14 @@ def main(map_bag, bag):
                 ("gradient", ring_detector),
                 ("random", inner & ring),
             ):
-                rings[(name, (lo, hi))] += (np.sum(cells & near), cells.sum())
+                rings[(name, (lo, hi))] += (np.sum(cells & near[RING_TOLERANCE_M]), cells.sum())
         for d in TOLERANCES_M:
-            near = dilate(b, d / RESOLUTION_M)
-            mirrored = dilate(b[::-1, ::-1], d / RESOLUTION_M)
+            # The mirrored truth's neighbourhood is the truth's, mirrored (the disk is symmetric).
+            mirrored = near[d][::-1, ::-1]
             for name, cells, ref in (
-                ("node", node, near),
-                ("gradient", detector, near),
-                ("random", inner, near),
+                ("node", node, near[d]),
+                ("gradient", detector, near[d]),
+                ("random", inner, near[d]),
                 ("mirrored", detector, mirrored),
             ):
                 prec[(name, d)] += (np.sum(cells & ref), cells.sum())
@@ -171,7 +172,7 @@ def main(map_bag, bag):
             continue
         hits = {n: rings[(n, (lo, hi))] for n in names[:3]}
         row = ", ".join(f"{n} {h[0] / max(1, h[1]):.3f}" for n, h in hits.items())
-        print(f"boundary precision within 0.5 m at {lo:g}-{hi:g} m: {row}")
+        print(f"boundary precision within {RING_TOLERANCE_M} m at {lo:g}-{hi:g} m: {row}")
 
 
 if __name__ == "__main__":

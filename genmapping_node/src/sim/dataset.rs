@@ -121,6 +121,12 @@ pub struct Manifest {
     /// Whether street furniture stands along the route (`sim --furniture`); absent: none.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub furniture: bool,
+    /// Whether a city frontage walls the route (`sim --city`); absent: none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub city: bool,
+    /// Whether buses and trucks are among the vehicles (`sim --heavy`); absent: none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub heavy: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -180,6 +186,8 @@ impl Manifest {
             edges: false,
             oblique: false,
             furniture: false,
+            city: false,
+            heavy: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,

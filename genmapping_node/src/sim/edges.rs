@@ -1,5 +1,6 @@
-//! Variety at a world's road edges, drawn from the seed: curb stones and paving, and street
-//! furniture (lamp and sign poles, trees, concrete barriers and site fences).
+//! Variety at a world's road edges, drawn from the seed: curb stones and paving, street
+//! furniture (lamp and sign poles, trees, concrete barriers and site fences) and a city
+//! frontage (tall buildings right behind the sidewalk).
 //!
 //! Seen through IPM, anything standing up smears outward from the camera into long streaks
 //! across the grid: a pole becomes a thin line, a barrier or fence a band that starts at the
@@ -200,6 +201,81 @@ impl World {
     }
 }
 
+/// Whether the footprint of an upright box at `c` (`half_len` along `t`, `half_w` along `n`
+/// either side) is clear of the asphalt at every point of a 2 m lattice over it, so a long
+/// building neither bridges a side road nor cuts into the inside of a bend.
+fn footprint_off_road(world: &World, c: V2, t: V2, n: V2, half_len: f64, half_w: f64) -> bool {
+    let steps = |h: f64| (2.0 * h / 2.0).ceil().max(1.0) as i32;
+    let (sl, sw) = (steps(half_len), steps(half_w));
+    (0..=sl).all(|i| {
+        (0..=sw).all(|j| {
+            let a = -half_len + 2.0 * half_len * f64::from(i) / f64::from(sl);
+            let b = -half_w + 2.0 * half_w * f64::from(j) / f64::from(sw);
+            let q = c + t * a + n * b;
+            world.surface_at(q.x, q.y) != Surface::Road
+        })
+    })
+}
+
+impl World {
+    /// The same world with a city frontage along both edges of the ego's route: buildings
+    /// 10–55 m tall, 2–6 m behind the road edge, in near-continuous runs of glass, brick and
+    /// concrete. The draws come from their own stream, so the rest of the world is the plain
+    /// one's; the ground truth is unchanged (buildings are not map elements).
+    ///
+    /// Real downtown frames (Boston Seaport) are walled by towers a sidewalk's width from the
+    /// curb, whose IPM smear covers the grid from 8 m out, where the plain worlds' low,
+    /// set-back blocks leave the sidewalk and verge in plain view.
+    pub fn with_city_frontage(mut self) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0xc17e_f2a9_4b61);
+        let s_route = arc_lengths(&self.ego_path);
+        let len = *s_route.last().unwrap_or(&0.0);
+        let mut boxes = Vec::new();
+        for side in [1.0, -1.0] {
+            let mut s = rng.random_range(0.0..10.0);
+            while s < len {
+                let l: f64 = rng.random_range(12.0..40.0);
+                if let Some((e, t, n)) = edge_at(&self, &s_route, s + l / 2.0, side) {
+                    let back = rng.random_range(2.0..6.0);
+                    let depth = rng.random_range(10.0..20.0);
+                    let c = e + n * (back + depth / 2.0);
+                    if footprint_off_road(&self, c, t, n, l / 2.0, depth / 2.0) {
+                        let k: f32 = rng.random_range(0.0..1.0);
+                        let color = if k < 0.35 {
+                            // Glass and steel.
+                            let v: f32 = rng.random_range(0.15..0.35);
+                            [v * 0.85, v * 0.95, v * 1.1]
+                        } else if k < 0.6 {
+                            let v: f32 = rng.random_range(0.35..0.6);
+                            [v, v * 0.55, v * 0.4]
+                        } else {
+                            let v: f32 = rng.random_range(0.4..0.75);
+                            [v, v * 0.97, v * 0.9]
+                        };
+                        boxes.push(SimBox {
+                            center: c,
+                            z0: 0.0,
+                            size: [l, depth, rng.random_range(10.0..55.0)],
+                            yaw: t.y.atan2(t.x),
+                            color,
+                            kind: BoxKind::Building,
+                            motion: None,
+                        });
+                    }
+                }
+                // Mostly continuous frontage, with the odd alley or plaza.
+                s += l + if rng.random_bool(0.7) {
+                    rng.random_range(0.0..1.5)
+                } else {
+                    rng.random_range(4.0..15.0)
+                };
+            }
+        }
+        self.boxes.extend(boxes);
+        self
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,6 +340,40 @@ mod tests {
         }
         // The same seed draws the same furniture.
         let again = procedural::generate(7, 200.0).with_street_furniture();
+        assert_eq!(key(&again.boxes), key(&world.boxes));
+    }
+
+    #[test]
+    fn city_frontage_walls_the_route_off_the_asphalt_and_leaves_the_rest_alone() {
+        let plain = procedural::generate(5, 200.0);
+        let world = procedural::generate(5, 200.0).with_city_frontage();
+        assert_eq!(
+            world.elements, plain.elements,
+            "buildings are not map elements"
+        );
+        assert_eq!(world.boxes[..plain.boxes.len()].len(), plain.boxes.len());
+        let added = &world.boxes[plain.boxes.len()..];
+        assert!(added.iter().all(|b| b.kind == BoxKind::Building));
+        // Both sides of 200 m of route are mostly walled: at least 200 m of frontage.
+        let frontage: f64 = added.iter().map(|b| b.size[0]).sum();
+        assert!(frontage >= 200.0, "{frontage} m of frontage");
+        assert!(added.iter().any(|b| b.size[2] > 30.0), "no tower");
+        for b in added {
+            let (sy, cy) = b.yaw.sin_cos();
+            let (t, n) = (V2::new(cy, sy), V2::new(-sy, cy));
+            assert!(
+                footprint_off_road(&world, b.center, t, n, b.size[0] / 2.0, b.size[1] / 2.0),
+                "a building at {:?} stands on the road",
+                b.center
+            );
+        }
+        // The same seed draws the same frontage.
+        let again = procedural::generate(5, 200.0).with_city_frontage();
+        let key = |bs: &[SimBox]| {
+            bs.iter()
+                .map(|b| (b.center.x, b.size[2]))
+                .collect::<Vec<_>>()
+        };
         assert_eq!(key(&again.boxes), key(&world.boxes));
     }
 }

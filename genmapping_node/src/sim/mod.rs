@@ -16,6 +16,7 @@ pub mod lanelet2;
 pub mod osm_out;
 pub mod procedural;
 pub mod render;
+pub mod traffic;
 pub mod world;
 
 pub use appearance::Appearance;

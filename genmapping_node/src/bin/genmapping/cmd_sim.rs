@@ -91,6 +91,14 @@ pub struct SimArgs {
     /// of concrete barriers or a site fence at the curb (drawn from the seed).
     #[arg(long)]
     furniture: bool,
+    /// A city frontage: buildings 10–55 m tall a sidewalk's width behind both road edges of
+    /// the route, in near-continuous runs (drawn from the seed).
+    #[arg(long)]
+    city: bool,
+    /// Heavy vehicles: about a third of the parked cars, and of the moving ones outside the
+    /// ego's lane, become buses or box trucks 3–3.8 m tall (drawn from the seed).
+    #[arg(long)]
+    heavy: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -192,6 +200,8 @@ pub fn run(args: SimArgs) -> Result<()> {
         edges: args.edges,
         oblique: args.oblique,
         furniture: args.furniture,
+        city: args.city,
+        heavy: args.heavy,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there
@@ -264,6 +274,16 @@ fn simulator(
     };
     let world = if args.furniture {
         world.with_street_furniture()
+    } else {
+        world
+    };
+    let world = if args.city {
+        world.with_city_frontage()
+    } else {
+        world
+    };
+    let world = if args.heavy {
+        world.with_heavy_vehicles()
     } else {
         world
     };

@@ -10,7 +10,10 @@ BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over t
   detector against the truth mirrored, which must fall to the random level if the truth is
   registered with the images at all;
 - the same precision within 0.5 m in rings of range from the ego, the detector taking as many
-  cells in each ring as the node has there.
+  cells in each ring as the node has there;
+- how much boundary IoU the IPM's local edge evidence buys at all: the detector and random
+  cells told how many true boundary cells each frame has, taking that many (1x) or a multiple
+  of it, up to 4x (more cells than that only spreads them over the grid).
 
 Usage: .venv/bin/python docs/real_chance.py MAP_BAG BAG   (tests/setup.sh makes .venv)
 Only numpy and rosbags, so the test venv runs it.
@@ -26,6 +29,8 @@ CLASSES = {1: "divider", 2: "ped_crossing", 3: "boundary"}
 TOLERANCES_M = (0.5, 1.0, 2.0)
 RING_TOLERANCE_M = TOLERANCES_M[0]
 RINGS_M = ((0.0, 8.0), (8.0, 15.0), (15.0, 22.0), (22.0, float("inf")))
+# Cells the edge-evidence bound takes per frame, as multiples of the true boundary count.
+COUNT_MULTIPLES = (0.5, 1.0, 2.0, 4.0)
 
 
 def read(bag, topic):
@@ -118,6 +123,9 @@ def main(map_bag, bag):
     names = ("node", "gradient", "random", "mirrored")
     prec = {(name, d): np.zeros(2) for name in names for d in TOLERANCES_M}
     rings = {(name, r): np.zeros(2) for name in names[:3] for r in RINGS_M}
+    # The random cells of the bound come from a fixed seed, so a rerun prints the same.
+    rng = np.random.default_rng(0)
+    bound = {(name, m): np.zeros(2) for name in names[1:3] for m in COUNT_MULTIPLES}
     for i, g in enumerate(truth):
         probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
         # The published layers are softmax probabilities in percent; background is the rest.
@@ -149,6 +157,12 @@ def main(map_bag, bag):
                 ("random", inner & ring),
             ):
                 rings[(name, (lo, hi))] += (np.sum(cells & near[RING_TOLERANCE_M]), cells.sum())
+        true_count = int((b & inner).sum())
+        labelled = g >= 0
+        for name, values in (("gradient", magnitude), ("random", rng.random(b.shape))):
+            for m in COUNT_MULTIPLES:
+                cells = top(values, inner, int(m * true_count))
+                bound[(name, m)] += (np.sum(cells & b), np.sum((cells | b) & labelled))
         for d in TOLERANCES_M:
             # The mirrored truth's neighbourhood is the truth's, mirrored (the disk is symmetric).
             mirrored = near[d][::-1, ::-1]
@@ -173,6 +187,13 @@ def main(map_bag, bag):
         hits = {n: rings[(n, (lo, hi))] for n in names[:3]}
         row = ", ".join(f"{n} {h[0] / max(1, h[1]):.3f}" for n, h in hits.items())
         print(f"boundary precision within {RING_TOLERANCE_M} m at {lo:g}-{hi:g} m: {row}")
+    if bound[("random", 1.0)][1] > 0:
+        for name in names[1:3]:
+            row = ", ".join(
+                f"{m:g}x {bound[(name, m)][0] / max(1, bound[(name, m)][1]):.3f}"
+                for m in COUNT_MULTIPLES
+            )
+            print(f"boundary IoU given the true count, {name}: {row}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 //! `docs/real_chance.py`, the real-roads chance check, reads a replay's maps as the replay
 //! scored them: its IoU per class is the replay's own, and on a simulated drive it finds the
 //! node far above chance, closer to the true road edges than random cells (also at 8-15 m from
-//! the car), and the gradient detector's hits falling when the truth is mirrored.
+//! the car), the gradient detector's hits falling when the truth is mirrored, and the
+//! detector told the true count beating random cells told it.
 
 use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, replay};
@@ -71,4 +72,9 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
     // The ring's label holds a number of its own (0.5 m) before node, gradient and random.
     let ring = numbers(&text, "boundary precision within 0.5 m at 8-15 m");
     assert!(ring[1] > 0.7 && ring[1] > 2.0 * ring[3], "{text}");
+    // Told the true count, the detector finds the renderer's crisp edges far more often than
+    // random cells do ("0.5x", "1x", … are not numbers, so [1] is the 1x figure).
+    let gradient = numbers(&text, "boundary IoU given the true count, gradient");
+    let random = numbers(&text, "boundary IoU given the true count, random");
+    assert!(gradient[1] > 2.0 * random[1], "{text}");
 }

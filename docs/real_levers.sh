@@ -21,8 +21,9 @@ mkdir -p "$work"
 sim() { # look seed world frames dir
   # look: plain|rand, then +islands (procedural worlds get raised islands; +halfislands: the
   # odd seeds only), +edges (varied curbs and sidewalks), +furniture (poles, trees,
-  # barriers), +oblique (side roads at 30–150°, tight bends), +yawDEG (the ego turned off its
-  # heading by up to DEG)
+  # barriers), +oblique (side roads at 30–150°, tight bends), +city (tall buildings right
+  # behind the sidewalks), +heavy (buses and trucks among the cars), +yawDEG (the ego turned
+  # off its heading by up to DEG)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
@@ -31,6 +32,8 @@ sim() { # look seed world frames dir
   esac
   case "$1" in *+edges*) flag+=(--edges) ;; esac
   case "$1" in *+furniture*) flag+=(--furniture) ;; esac
+  case "$1" in *+city*) flag+=(--city) ;; esac
+  case "$1" in *+heavy*) flag+=(--heavy) ;; esac
   case "$1" in *+oblique*) [ "$3" = procedural ] && flag+=(--oblique) ;; esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
@@ -106,3 +109,6 @@ row plain-oblique-photo-osmdrop plain+oblique lite --photometric --osm-dropout 0
 row plain-islands-edges-photo-osmdrop plain+islands+edges lite --photometric --osm-dropout 0.5
 row plain-allfour-photo-osmdrop plain+islands+oblique+edges+furniture lite \
   --photometric --osm-dropout 0.5
+row plain-city-photo-osmdrop plain+city lite --photometric --osm-dropout 0.5
+row plain-islands-city-photo-osmdrop plain+islands+city lite --photometric --osm-dropout 0.5
+row plain-heavy-photo-osmdrop plain+heavy lite --photometric --osm-dropout 0.5

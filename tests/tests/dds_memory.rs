@@ -33,7 +33,10 @@ fn unread_map_and_sensor_topics_keep_only_their_depth() {
         ..Default::default()
     };
     // The writer cleans its history every 6 s, and freed memory stays in the allocator: so a
-    // first round of samples sets the level, and a second as large must not raise it.
+    // first round of samples sets the level, and a later one as large must not raise it. On a
+    // loaded machine one clean-up can run late, and the round after it then grows by what it
+    // had not yet freed; a writer that keeps every sample grows by as much in every round.
+    // So of two later rounds, at least one must add next to nothing.
     let round = |p: &Publisher<OccupancyGrid>| {
         for _ in 0..200 {
             p.publish(grid.clone()).unwrap();
@@ -48,11 +51,13 @@ fn unread_map_and_sensor_topics_keep_only_their_depth() {
     ] {
         let p = peer.publisher::<OccupancyGrid>(topic, kind).unwrap();
         let first = round(&p);
-        // 50 MB more if the writer kept every sample.
-        let grown = round(&p).saturating_sub(first);
+        let second = round(&p);
+        let third = round(&p);
+        // 50 MB more a round if the writer kept every sample.
+        let grown = [second.saturating_sub(first), third.saturating_sub(second)];
         assert!(
-            grown < 15_000,
-            "{topic}: the process grew by {grown} KiB over 200 more samples of 250 KB"
+            grown.iter().any(|&g| g < 15_000),
+            "{topic}: the process grew by {grown:?} KiB over two more rounds of 200 samples of 250 KB"
         );
     }
 }

@@ -267,26 +267,18 @@ fn simulator(
             oblique: args.oblique,
         },
     )?;
-    let world = if args.edges {
-        world.with_varied_edges()
-    } else {
-        world
-    };
-    let world = if args.furniture {
-        world.with_street_furniture()
-    } else {
-        world
-    };
-    let world = if args.city {
-        world.with_city_frontage()
-    } else {
-        world
-    };
-    let world = if args.heavy {
-        world.with_heavy_vehicles()
-    } else {
-        world
-    };
+    // Each variety draws from its own stream and changes its own part of the world, so one
+    // does not depend on which others are on.
+    let variety = [
+        (args.edges, World::with_varied_edges as fn(World) -> World),
+        (args.furniture, World::with_street_furniture),
+        (args.city, World::with_city_frontage),
+        (args.heavy, World::with_heavy_vehicles),
+    ];
+    let world = variety
+        .into_iter()
+        .filter(|&(on, _)| on)
+        .fold(world, |w, (_, with)| with(w));
     let t0 = Instant::now();
     let mut sim = Simulator::new(world, rig, grid, args.frame_period, args.seed, corruption);
     if args.randomize {

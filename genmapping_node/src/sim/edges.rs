@@ -351,7 +351,12 @@ mod tests {
             world.elements, plain.elements,
             "buildings are not map elements"
         );
-        assert_eq!(world.boxes[..plain.boxes.len()].len(), plain.boxes.len());
+        let key = |bs: &[SimBox]| {
+            bs.iter()
+                .map(|b| (b.center.x, b.center.y, b.size[2]))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&world.boxes[..plain.boxes.len()]), key(&plain.boxes));
         let added = &world.boxes[plain.boxes.len()..];
         assert!(added.iter().all(|b| b.kind == BoxKind::Building));
         // Both sides of 200 m of route are mostly walled: at least 200 m of frontage.
@@ -369,11 +374,6 @@ mod tests {
         }
         // The same seed draws the same frontage.
         let again = procedural::generate(5, 200.0).with_city_frontage();
-        let key = |bs: &[SimBox]| {
-            bs.iter()
-                .map(|b| (b.center.x, b.size[2]))
-                .collect::<Vec<_>>()
-        };
         assert_eq!(key(&again.boxes), key(&world.boxes));
     }
 }

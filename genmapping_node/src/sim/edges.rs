@@ -205,7 +205,8 @@ impl World {
 /// either side) is clear of the asphalt at every point of a 2 m lattice over it, so a long
 /// building neither bridges a side road nor cuts into the inside of a bend.
 fn footprint_off_road(world: &World, c: V2, t: V2, n: V2, half_len: f64, half_w: f64) -> bool {
-    let steps = |h: f64| (2.0 * h / 2.0).ceil().max(1.0) as i32;
+    const LATTICE_M: f64 = 2.0;
+    let steps = |half: f64| (2.0 * half / LATTICE_M).ceil().max(1.0) as i32;
     let (sl, sw) = (steps(half_len), steps(half_w));
     (0..=sl).all(|i| {
         (0..=sw).all(|j| {

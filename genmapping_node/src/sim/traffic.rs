@@ -32,13 +32,11 @@ impl World {
     /// so the rest of the world is the plain one's; the ground truth is unchanged.
     pub fn with_heavy_vehicles(mut self) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0x8ea7_b05e_71c3);
-        let ego_path = self.ego_path.clone();
+        let ego_path = &self.ego_path;
         for b in self.boxes.iter_mut().filter(|b| b.kind == BoxKind::Vehicle) {
-            let at = match &b.motion {
-                None => b.center,
-                Some(m) => point_at(&m.path, &m.s, m.s0).0,
-            };
-            if b.motion.is_some() && polyline_distance(at, &ego_path) < OTHER_LANE_M {
+            if let Some(m) = &b.motion
+                && polyline_distance(point_at(&m.path, &m.s, m.s0).0, ego_path) < OTHER_LANE_M
+            {
                 continue;
             }
             if !rng.random_bool(0.33) {

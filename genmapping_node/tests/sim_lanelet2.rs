@@ -81,3 +81,25 @@ fn missing_or_broken_maps_are_typed_errors() {
         "{e}"
     );
 }
+
+#[test]
+fn the_same_map_and_seed_give_the_same_world_to_the_last_bit() {
+    // The weights are rebuilt from renders of this map, so a load must not depend on the
+    // order a hash map happens to visit the nodes in.
+    let a = lanelet2::load_world(&map(), 101).unwrap();
+    for _ in 0..3 {
+        let b = lanelet2::load_world(&map(), 101).unwrap();
+        assert_eq!(
+            (
+                a.geo_origin.lat_deg.to_bits(),
+                a.geo_origin.lon_deg.to_bits()
+            ),
+            (
+                b.geo_origin.lat_deg.to_bits(),
+                b.geo_origin.lon_deg.to_bits()
+            )
+        );
+        assert_eq!(a.elements, b.elements);
+        assert_eq!(a.ego_path, b.ego_path);
+    }
+}

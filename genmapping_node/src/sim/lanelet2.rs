@@ -354,10 +354,14 @@ pub fn load_world(path: &Path, seed: u64) -> Result<World, SimError> {
     let err = lanelet_err(path);
     let parsed = parse(path)?;
     let n = parsed.nodes.len() as f64;
-    let (sa, so) = parsed
-        .nodes
-        .values()
-        .fold((0.0, 0.0), |(a, o), (la, lo)| (a + la, o + lo));
+    // Summed in id order: floating-point addition depends on the order, and a hash map's
+    // differs from one load to the next, which moved the origin (and every coordinate the
+    // renders and labels derive from it) in its last bits from run to run.
+    let mut nodes: Vec<_> = parsed.nodes.iter().collect();
+    nodes.sort_unstable_by_key(|(id, _)| **id);
+    let (sa, so) = nodes
+        .iter()
+        .fold((0.0, 0.0), |(a, o), (_, (la, lo))| (a + la, o + lo));
     let origin = LatLon::new(sa / n, so / n);
     let enu = EnuFrame::at(origin);
     let xy: HashMap<i64, V2> = parsed

@@ -158,11 +158,11 @@ def main(map_bag, bag):
             ):
                 rings[(name, (lo, hi))] += (np.sum(cells & near[RING_TOLERANCE_M]), cells.sum())
         true_count = int((b & inner).sum())
-        labelled = g >= 0
         for name, values in (("gradient", magnitude), ("random", rng.random(b.shape))):
             for m in COUNT_MULTIPLES:
+                # Both sides are labelled cells (`inner` lies inside the seen, labelled ones).
                 cells = top(values, inner, int(m * true_count))
-                bound[(name, m)] += (np.sum(cells & b), np.sum((cells | b) & labelled))
+                bound[(name, m)] += (np.sum(cells & b), np.sum(cells | b))
         for d in TOLERANCES_M:
             # The mirrored truth's neighbourhood is the truth's, mirrored (the disk is symmetric).
             mirrored = near[d][::-1, ::-1]

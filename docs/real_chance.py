@@ -2,8 +2,9 @@
 
 Reads a map bag written by `genmapping replay BAG --out MAP_BAG --debug-ipm` and the input bag
 BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over the frames:
-- IoU of the node's map, and the IoU expected of the same number of cells per frame spread at
-  random over the cells the cameras see (chance);
+- IoU of the node's map, the IoU expected of the same number of cells per frame spread at
+  random over the cells the cameras see (chance), and the IoU of calling every seen cell that
+  class (where the truth covers much of the grid, this trivial map scores well);
 - for boundary, the precision within d metres (the share of predicted cells within d of a true
   boundary cell) of the node, of a plain gradient detector on the same IPM images (the top-K
   Sobel magnitudes, K = the node's cell count in that frame) and of random cells; and the
@@ -120,6 +121,7 @@ def main(map_bag, bag):
     if not (len(truth) == len(ipm) == len(layers[1])):
         sys.exit(f"frame counts: truth {len(truth)}, ipm {len(ipm)}, maps {len(layers[1])}")
     iou = {c: np.zeros(4) for c in CLASSES}  # I, U, expected I, expected U
+    every = {c: np.zeros(2) for c in CLASSES}  # I, U of the map that calls every seen cell c
     names = ("node", "gradient", "random", "mirrored")
     prec = {(name, d): np.zeros(2) for name in names for d in TOLERANCES_M}
     rings = {(name, r): np.zeros(2) for name in names[:3] for r in RINGS_M}
@@ -136,6 +138,7 @@ def main(map_bag, bag):
             a, b = cls == c, g == c
             ei = a.sum() * (b & seen).sum() / max(1, seen.sum())
             iou[c] += (np.sum(a & b), np.sum(a | b), ei, a.sum() + b.sum() - ei)
+            every[c] += (np.sum(seen & b), np.sum(seen | b))
         b = g == 3
         if not b.any():
             continue
@@ -177,7 +180,8 @@ def main(map_bag, bag):
     for c, name in CLASSES.items():
         i_, u, ei, eu = iou[c]
         if u > 0 and (i_ > 0 or any((g == c).any() for g in truth)):
-            print(f"{name}: IoU {i_ / u:.3f}, chance {ei / eu:.3f}")
+            e = every[c][0] / max(1, every[c][1])
+            print(f"{name}: IoU {i_ / u:.3f}, chance {ei / eu:.3f}, every seen cell {e:.3f}")
     for d in TOLERANCES_M:
         row = ", ".join(f"{n} {prec[(n, d)][0] / max(1, prec[(n, d)][1]):.3f}" for n in names)
         print(f"boundary precision within {d} m: {row}")

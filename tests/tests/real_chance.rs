@@ -1,8 +1,9 @@
 //! `docs/real_chance.py`, the real-roads chance check, reads a replay's maps as the replay
 //! scored them: its IoU per class is the replay's own, and on a simulated drive it finds the
-//! node far above chance, closer to the true road edges than random cells (also at 8-15 m from
-//! the car), the gradient detector's hits falling when the truth is mirrored, and the
-//! detector told the true count beating random cells told it.
+//! node far above chance and above calling every seen cell the class, closer to the true road
+//! edges than random cells (also at 8-15 m from the car), the gradient detector's hits falling
+//! when the truth is mirrored, and the detector told the true count beating random cells told
+//! it.
 
 use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, replay};
@@ -53,7 +54,7 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
             continue;
         }
         let got = numbers(&text, &format!("{class}: "));
-        let (iou, chance) = (got[0], got[1]);
+        let (iou, chance, every) = (got[0], got[1], got[2]);
         // The script rebuilds the class map from the published percentages, so a cell whose
         // classes tie after rounding may go the other way.
         assert!(
@@ -63,6 +64,12 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
         assert!(
             chance < iou / 3.0,
             "{class}: IoU {iou} not above chance {chance}\n{text}"
+        );
+        // Calling every seen cell the class scores about the truth's share of the seen cells,
+        // far below a map that finds the lines.
+        assert!(
+            every > 0.0 && every < iou / 3.0,
+            "{class}: every seen cell {every}, chance {chance}, IoU {iou}\n{text}"
         );
     }
     let p = numbers(&text, "boundary precision within 0.5 m");

@@ -22,8 +22,9 @@ sim() { # look seed world frames dir
   # look: plain|rand, then +islands (procedural worlds get raised islands; +halfislands: the
   # odd seeds only), +edges (varied curbs and sidewalks), +furniture (poles, trees,
   # barriers), +oblique (side roads at 30–150°, tight bends), +city (tall buildings right
-  # behind the sidewalks), +heavy (buses and trucks among the cars), +yawDEG (the ego turned
-  # off its heading by up to DEG)
+  # behind the sidewalks), +heavy (buses and trucks among the cars), +lots (procedural
+  # worlds get parking lots behind the sidewalks), +yawDEG (the ego turned off its heading
+  # by up to DEG)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
@@ -34,6 +35,7 @@ sim() { # look seed world frames dir
   case "$1" in *+furniture*) flag+=(--furniture) ;; esac
   case "$1" in *+city*) flag+=(--city) ;; esac
   case "$1" in *+heavy*) flag+=(--heavy) ;; esac
+  case "$1" in *+lots*) [ "$3" = procedural ] && flag+=(--lots) ;; esac
   case "$1" in *+oblique*) [ "$3" = procedural ] && flag+=(--oblique) ;; esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
@@ -112,3 +114,5 @@ row plain-allfour-photo-osmdrop plain+islands+oblique+edges+furniture lite \
 row plain-city-photo-osmdrop plain+city lite --photometric --osm-dropout 0.5
 row plain-islands-city-photo-osmdrop plain+islands+city lite --photometric --osm-dropout 0.5
 row plain-heavy-photo-osmdrop plain+heavy lite --photometric --osm-dropout 0.5
+row plain-lots-photo-osmdrop plain+lots lite --photometric --osm-dropout 0.5
+row plain-islands-lots-photo-osmdrop plain+islands+lots lite --photometric --osm-dropout 0.5

@@ -1085,6 +1085,10 @@ fn bad_sim_arguments(o: &str) -> Vec<Refusal<'_>> {
             sim(&["--oblique", "--world", "lanelet2"]),
             &["--oblique", "procedural worlds only"],
         ),
+        (
+            sim(&["--lots", "--world", "lanelet2"]),
+            &["--lots", "procedural worlds only"],
+        ),
     ]
 }
 

@@ -1,18 +1,19 @@
-//! World variety for real roads: raised islands (`sim --islands`) and oblique side roads
-//! (`sim --oblique`) in procedural worlds, and the ego turned off its route's heading
-//! (`sim --yaw-jitter`).
+//! World variety for real roads: raised islands (`sim --islands`), oblique side roads
+//! (`sim --oblique`) and parking lots (`sim --lots`) in procedural worlds, and the ego turned
+//! off its route's heading (`sim --yaw-jitter`).
 
 use genmapping::classes::ElementClass;
 use genmapping::geometry::Rig;
 use genmapping::geometry::polyline::{V2, in_polygon, polyline_distance};
 use genmapping::grid::BevGrid;
 use genmapping::sim::procedural::Variety;
-use genmapping::sim::world::Surface;
+use genmapping::sim::world::{BoxKind, Surface, SurfaceModel};
 use genmapping::sim::{Simulator, procedural};
 
 const ISLANDS: Variety = Variety {
     islands: true,
     oblique: false,
+    lots: false,
 };
 
 fn no_cameras() -> Rig {
@@ -212,6 +213,7 @@ fn oblique_side_roads_leave_at_angles_with_curbs_on_the_asphalt_edge() {
     let oblique = Variety {
         islands: false,
         oblique: true,
+        lots: false,
     };
     let mut angles = Vec::new();
     for seed in 1..=12 {
@@ -258,6 +260,142 @@ fn oblique_side_roads_leave_at_angles_with_curbs_on_the_asphalt_edge() {
     );
     let skew = angles.iter().filter(|a| (**a - 90.0).abs() > 20.0).count();
     assert!(skew * 3 >= angles.len(), "side-road angles {angles:?}");
+}
+
+#[test]
+fn parking_lots_widen_the_asphalt_their_outline_is_boundary_and_their_paint_no_line() {
+    let lots = Variety {
+        lots: true,
+        ..Variety::default()
+    };
+    // Lots are corridors at least 6 m in half-width; the plain roads' are at most 2 × 3.6 +
+    // 2.2 = 9.4 m, so count the corridors the option adds.
+    let corridors = |w: &genmapping::sim::World| match &w.surface {
+        SurfaceModel::Corridors(cs) => cs.len(),
+        SurfaceModel::Polygons { .. } => 0,
+    };
+    let boundary_m = |w: &genmapping::sim::World| -> f64 {
+        w.elements
+            .iter()
+            .filter(|e| e.class == ElementClass::Boundary)
+            .flat_map(|e| e.points.windows(2))
+            .map(|p| V2::new(p[1][0] - p[0][0], p[1][1] - p[0][1]).norm())
+            .sum()
+    };
+    let mut placed = 0;
+    for seed in 1..=12 {
+        let plain = procedural::generate(seed, 300.0);
+        let world = procedural::generate_with(seed, 300.0, lots);
+        // Lots add no lane line or crossing, and the ego drives the same route.
+        let lines = |w: &genmapping::sim::World| -> Vec<(ElementClass, Vec<[f64; 2]>)> {
+            w.elements
+                .iter()
+                .filter(|e| e.class != ElementClass::Boundary)
+                .map(|e| (e.class, e.points.clone()))
+                .collect()
+        };
+        assert_eq!(lines(&plain), lines(&world), "seed {seed}");
+        assert_eq!(plain.ego_path, world.ego_path, "seed {seed}");
+        // Each lot is two corridors: its stadium and its driveway.
+        let added = corridors(&world) - corridors(&plain);
+        assert_eq!(added % 2, 0, "seed {seed}");
+        placed += added / 2;
+        if added > 0 {
+            // The outline adds road boundary, the stall lines add paint.
+            assert!(
+                boundary_m(&world) > boundary_m(&plain) + 30.0,
+                "seed {seed}"
+            );
+            assert!(world.paint.len() > plain.paint.len(), "seed {seed}");
+        }
+        // Every curb, the lots' included, runs where asphalt meets raised ground, and every
+        // edge of the asphalt has its curb.
+        let (on_edge, total) = curb_samples(&world);
+        assert!(
+            on_edge as f64 >= 0.98 * total as f64,
+            "seed {seed}: {on_edge} of {total} curb samples on the asphalt's edge"
+        );
+        for (name, w) in [("plain", &plain), ("lots", &world)] {
+            let (labelled, edges) = labelled_edges(w);
+            assert!(
+                labelled as f64 >= 0.98 * edges as f64,
+                "seed {seed}, {name}: {labelled} of {edges} asphalt edge samples have a curb"
+            );
+        }
+        // Parked cars, in lots and at curbs, stand on asphalt, all four corners.
+        for b in world
+            .boxes
+            .iter()
+            .filter(|b| b.kind == BoxKind::Vehicle && b.motion.is_none())
+        {
+            let (t, n) = (
+                V2::new(b.yaw.cos(), b.yaw.sin()) * (b.size[0] / 2.0),
+                V2::new(-b.yaw.sin(), b.yaw.cos()) * (b.size[1] / 2.0),
+            );
+            for c in [t + n, t - n, -t + n, -t - n] {
+                let p = b.center + c;
+                assert_eq!(
+                    world.surface_at(p.x, p.y),
+                    Surface::Road,
+                    "seed {seed}: a parked car off the asphalt at {p:?}"
+                );
+            }
+        }
+        let again = procedural::generate_with(seed, 300.0, lots);
+        assert_eq!(again.elements, world.elements, "seed {seed}");
+        assert_eq!(again.paint, world.paint, "seed {seed}");
+    }
+    assert!(placed >= 6, "{placed} lots in 12 worlds");
+}
+
+/// Samples of the asphalt's edge on a 0.5 m lattice within 40 m of the main road, away from
+/// its ends and the side roads' (whose round ends are beyond any grid and unlabelled):
+/// (within 0.75 m of a boundary, total).
+fn labelled_edges(world: &genmapping::sim::World) -> (usize, usize) {
+    let road = |p: V2| world.surface_at(p.x, p.y) == Surface::Road;
+    let main = &world.roads[0].points;
+    let inner = &main[20..main.len() - 20];
+    let ends = [main[0], main[main.len() - 1]];
+    let boundaries: Vec<Vec<V2>> = world
+        .elements
+        .iter()
+        .filter(|e| e.class == ElementClass::Boundary)
+        .map(|e| {
+            let mut p: Vec<V2> = e.points.iter().map(|q| V2::new(q[0], q[1])).collect();
+            if e.closed {
+                p.push(p[0]);
+            }
+            p
+        })
+        .collect();
+    let (lo, hi) = inner.iter().fold(
+        (V2::new(f64::MAX, f64::MAX), V2::new(f64::MIN, f64::MIN)),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    let (mut labelled, mut total) = (0, 0);
+    let step = 0.5;
+    let (nx, ny) = (
+        ((hi.x - lo.x + 80.0) / step) as usize,
+        ((hi.y - lo.y + 80.0) / step) as usize,
+    );
+    for i in 0..nx {
+        for j in 0..ny {
+            let p = V2::new(lo.x - 40.0 + i as f64 * step, lo.y - 40.0 + j as f64 * step);
+            let here = road(p);
+            let edge = here != road(p + V2::new(step, 0.0)) || here != road(p + V2::new(0.0, step));
+            if !edge
+                || polyline_distance(p, inner) > 40.0
+                || ends.iter().any(|e| (p - e).norm() < 50.0)
+            {
+                continue;
+            }
+            total += 1;
+            if boundaries.iter().any(|b| polyline_distance(p, b) < 0.75) {
+                labelled += 1;
+            }
+        }
+    }
+    (labelled, total)
 }
 
 /// Curb samples every 2 m of a world's boundaries: (on the asphalt's edge, total).

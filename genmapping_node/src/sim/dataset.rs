@@ -127,6 +127,9 @@ pub struct Manifest {
     /// Whether buses and trucks are among the vehicles (`sim --heavy`); absent: none.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub heavy: bool,
+    /// Whether the procedural world has parking lots (`sim --lots`); absent: none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub lots: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -188,6 +191,7 @@ impl Manifest {
             furniture: false,
             city: false,
             heavy: false,
+            lots: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,

@@ -155,6 +155,8 @@ pub struct Variety {
     pub islands: bool,
     /// Side roads leaving at 30–150° instead of square, and curves down to 30 m radius.
     pub oblique: bool,
+    /// Parking lots behind the sidewalks, each with a driveway, stall lines and parked cars.
+    pub lots: bool,
 }
 
 /// [`generate`], with the `variety` asked for. Islands: a median between the two
@@ -169,6 +171,10 @@ pub struct Variety {
 /// bends), while square side roads and gentle curves put nearly every edge along or across
 /// the ego's heading.
 ///
+/// Lots: a real drivable area is not only lanes. Parking lots and their driveways widen it
+/// beyond the curb, their outline is road boundary 10–25 m from the lane lines, and their
+/// stall lines are paint that is no divider.
+///
 /// Each variety draws from its own random stream, so a seed's world without it is the same
 /// as [`generate`]'s.
 pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
@@ -176,6 +182,7 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_6e4d_a991),
         irng: ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00),
         orng: ChaCha8Rng::seed_from_u64(seed ^ 0x0b11_90e5_7a11),
+        lrng: ChaCha8Rng::seed_from_u64(seed ^ 0x0010_750f_ca25),
         islands: variety.islands,
         oblique: variety.oblique,
     };
@@ -188,7 +195,10 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
         islands: Vec::new(),
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e7),
     };
-    let net = Network::lay_out(&road, &mut st, &mut b);
+    let mut net = Network::lay_out(&road, &mut st, &mut b);
+    if variety.lots {
+        net.parking_lots(&road, &mut st.lrng, &mut b);
+    }
     let dashed = main_dividers(&road, &net, &mut st.rng, &mut b);
     if road.median > 0.0 {
         median_islands(&road, &net, &mut b);
@@ -213,6 +223,9 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
     moving_cars(&road, (ego_lane, ego_speed), rng, &mut boxes);
     pedestrians(&road, rng, &mut boxes);
     buildings(&road, &net, rng, &mut boxes);
+    if variety.lots {
+        lot_stalls_and_cars(&net.lots, &mut st.lrng, &mut b, &mut boxes);
+    }
 
     let palette = palette(rng);
     let origin = LatLon::new(rng.random_range(47.0..54.0), rng.random_range(6.0..14.0));
@@ -233,11 +246,13 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
     .with_islands(b.islands)
 }
 
-/// The world's random streams: the main one, the islands' and the oblique geometry's.
+/// The world's random streams: the main one, the islands', the oblique geometry's and the
+/// parking lots'.
 struct Streams {
     rng: ChaCha8Rng,
     irng: ChaCha8Rng,
     orng: ChaCha8Rng,
+    lrng: ChaCha8Rng,
     /// Whether the world has islands; without, the island stream is never drawn from.
     islands: bool,
     /// Whether side roads and bends are oblique; without, its stream is never drawn from.
@@ -374,6 +389,26 @@ struct Network {
     crossings_s: Vec<(f64, f64)>,
     /// Side roads with the distance from the junction where their centre line starts.
     side_paths: Vec<(Vec<V2>, f64)>,
+    /// Parking lots beside the main road.
+    lots: Vec<Lot>,
+}
+
+/// A parking lot: a stadium of asphalt (a corridor around a straight axis parallel to the
+/// main road) behind the sidewalk, joined to the road by a driveway across it.
+struct Lot {
+    /// Centre of the axis.
+    centre: V2,
+    /// Unit direction of the axis (the main road's) and unit normal away from the road.
+    t: V2,
+    n: V2,
+    /// Half-length of the axis (the stalls' span) and half-depth of the asphalt.
+    half_len: f64,
+    half_depth: f64,
+    /// Along the axis from the centre: the driveway's centre, and its half-width.
+    drive_at: f64,
+    drive_half: f64,
+    /// The driveway's centre line, from the main road's centre line to the axis.
+    drive: [V2; 2],
 }
 
 impl Network {
@@ -399,6 +434,7 @@ impl Network {
             junctions: Vec::new(),
             crossings_s: Vec::new(),
             side_paths: Vec::new(),
+            lots: Vec::new(),
         };
         for &(a, z) in &road.straights {
             // The first junction may come soon after the start, never behind the ego.
@@ -545,6 +581,131 @@ impl Network {
                 .crossings_s
                 .iter()
                 .any(|&(c, l)| (s - c).abs() < l + margin)
+    }
+}
+
+impl Network {
+    /// Parking lots on the main road's straights, each side with its own draw, where the
+    /// whole stadium keeps the sidewalk between it and the road and clears every side road
+    /// and lot already placed (both sidewalks and a metre). Their long edges become curbs
+    /// with the corridors'; the round ends are added here as road boundary.
+    fn parking_lots(&mut self, road: &MainRoad, rng: &mut ChaCha8Rng, b: &mut Builder) {
+        for &(a, z) in &road.straights {
+            for side in [1.0, -1.0] {
+                if !rng.random_bool(0.6) {
+                    continue;
+                }
+                let half_depth: f64 = rng.random_range(6.0..12.0);
+                let half_len: f64 = rng.random_range(6.0..20.0);
+                let at: f64 = rng.random_range(a..z);
+                let drive_half: f64 = rng.random_range(2.8..3.5);
+                let room = half_len - drive_half - 0.5;
+                let drive_at: f64 = rng.random_range(-room..room);
+                // Behind the main road's sidewalk, which the driveway crosses.
+                let d = road.hw + road.sidewalk + half_depth;
+                let (c, t) = point_at(&road.points, &road.s, at);
+                let n = V2::new(-t.y, t.x) * side;
+                let centre = c + n * d;
+                let axis = densify(&[centre - t * half_len, centre + t * half_len], 1.0);
+                // Where the road bends towards the lot's ends, the sidewalk would be lost.
+                let keeps_sidewalk = axis
+                    .iter()
+                    .all(|p| polyline_distance(*p, &road.points) > d - 0.05);
+                let clear = self.corridors.iter().skip(1).all(|o| {
+                    let need = half_depth + o.half_width + road.sidewalk + o.sidewalk + 1.0;
+                    axis.iter().all(|p| polyline_distance(*p, &o.points) > need)
+                });
+                let drive_s = at + drive_at;
+                if !keeps_sidewalk || !clear || self.near_junction(drive_s, 2.0) {
+                    continue;
+                }
+                let (p0, _) = point_at(&road.points, &road.s, drive_s);
+                let drive = [p0, p0 + n * d];
+                self.corridors.push(Corridor {
+                    points: axis,
+                    half_width: half_depth,
+                    sidewalk: road.sidewalk,
+                });
+                self.corridors.push(Corridor {
+                    points: densify(&drive, 1.0),
+                    half_width: drive_half,
+                    sidewalk: road.sidewalk,
+                });
+                // The stadium's round ends: half circles about the axis ends, from one long
+                // edge to the other.
+                for dir in [1.0, -1.0] {
+                    let end = centre + t * (dir * half_len);
+                    let arc: Vec<V2> = (0..=16)
+                        .map(|k| {
+                            let a = PI * (k as f64 / 16.0 - 0.5);
+                            end + (t * (dir * a.cos()) + n * a.sin()) * half_depth
+                        })
+                        .collect();
+                    b.element(ElementClass::Boundary, &arc, false);
+                }
+                self.lots.push(Lot {
+                    centre,
+                    t,
+                    n,
+                    half_len,
+                    half_depth,
+                    drive_at,
+                    drive_half,
+                    drive,
+                });
+            }
+        }
+    }
+}
+
+/// Stall lines (paint, no divider) and parked cars in each lot: a row along the far edge,
+/// and one along the near edge where the lot is deep enough to leave a 6 m aisle; no stall
+/// in the driveway's mouth. Parked cars of the main road that block a driveway are removed.
+fn lot_stalls_and_cars(
+    lots: &[Lot],
+    rng: &mut ChaCha8Rng,
+    b: &mut Builder,
+    boxes: &mut Vec<SimBox>,
+) {
+    /// Depth of a stall, metres.
+    const STALL: f64 = 5.2;
+    boxes.retain(|x| {
+        x.motion.is_some()
+            || x.kind != BoxKind::Vehicle
+            || lots.iter().all(|l| {
+                crate::geometry::polyline::seg_distance(x.center, l.drive[0], l.drive[1])
+                    > l.drive_half + 2.5
+            })
+    });
+    for l in lots {
+        let width: f64 = rng.random_range(2.4..2.8);
+        let occupancy: f64 = rng.random_range(0.4..0.9);
+        let mut rows = vec![1.0];
+        if l.half_depth >= STALL + 3.0 {
+            rows.push(-1.0);
+        }
+        let count = (2.0 * l.half_len / width).floor() as usize;
+        for &row in &rows {
+            // From the curb 0.2 m in, across the stall's depth.
+            let outer = l.n * (row * (l.half_depth - 0.2));
+            let inner = l.n * (row * (l.half_depth - STALL));
+            for k in 0..=count {
+                let along = -l.half_len + k as f64 * width;
+                let in_mouth = |x: f64| row < 0.0 && (x - l.drive_at).abs() < l.drive_half + 1.0;
+                if in_mouth(along) {
+                    continue;
+                }
+                let base = l.centre + l.t * along;
+                b.quad_strip((base + outer, l.n), (base + inner, l.n), 0.1);
+                let mid = along + width / 2.0;
+                if k < count && !in_mouth(mid) && rng.random_bool(occupancy) {
+                    let at = l.centre + l.t * mid + l.n * (row * (l.half_depth - 2.9));
+                    let nose = if rng.random_bool(0.5) { 0.0 } else { PI };
+                    let yaw = l.n.y.atan2(l.n.x) + nose;
+                    boxes.push(car(rng, at, yaw, None));
+                }
+            }
+        }
     }
 }
 

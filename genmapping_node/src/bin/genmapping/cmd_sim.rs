@@ -99,6 +99,11 @@ pub struct SimArgs {
     /// ego's lane, become buses or box trucks 3–3.8 m tall (drawn from the seed).
     #[arg(long)]
     heavy: bool,
+    /// Procedural worlds: parking lots behind the sidewalks of the route's straights, each
+    /// with a driveway, stall lines and parked cars; their outline in the ground truth as road
+    /// boundary, the stall lines not labelled.
+    #[arg(long)]
+    lots: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -149,8 +154,8 @@ pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
     Ok(rig.resized(&sizes)?)
 }
 
-/// Builds the world of the arguments (with the islands and oblique roads of `variety` in a
-/// procedural world).
+/// Builds the world of the arguments (with the islands, oblique roads and parking lots of
+/// `variety` in a procedural world).
 pub fn make_world(
     kind: WorldKind,
     map: Option<&Path>,
@@ -163,6 +168,9 @@ pub fn make_world(
     }
     if variety.oblique && kind != WorldKind::Procedural {
         bail!("--oblique changes procedural worlds only (a Lanelet2 map has its own geometry)");
+    }
+    if variety.lots && kind != WorldKind::Procedural {
+        bail!("--lots adds parking lots to procedural worlds only (a Lanelet2 map has its own)");
     }
     Ok(match kind {
         WorldKind::Procedural => procedural::generate_with(seed, route_m, variety),
@@ -202,6 +210,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         furniture: args.furniture,
         city: args.city,
         heavy: args.heavy,
+        lots: args.lots,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there
@@ -265,6 +274,7 @@ fn simulator(
         procedural::Variety {
             islands: args.islands,
             oblique: args.oblique,
+            lots: args.lots,
         },
     )?;
     // Each variety draws from its own stream and changes its own part of the world, so one

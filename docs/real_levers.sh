@@ -94,6 +94,8 @@ echo "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
 row plain plain lite
 row plain-osmdrop plain lite --osm-dropout 0.5
 row plain-photo-osmdrop plain lite --photometric --osm-dropout 0.5
+row plain-photo-osmdrop0.8 plain lite --photometric --osm-dropout 0.8
+row plain-photo-osmdrop1 plain lite --photometric --osm-dropout 1.0
 row rand rand lite
 row rand-photo rand lite --photometric
 row rand-photo-osmdrop rand lite --photometric --osm-dropout 0.5

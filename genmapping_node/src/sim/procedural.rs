@@ -13,7 +13,7 @@ use super::world::{
 };
 use crate::classes::ElementClass;
 use crate::geometry::polyline::{
-    V2, arc_lengths, densify, offset, point_at, polyline_distance, split_where,
+    V2, arc_lengths, densify, offset, point_at, polyline_distance, seg_distance, split_where,
 };
 use crate::osm::LatLon;
 
@@ -582,9 +582,7 @@ impl Network {
                 .iter()
                 .any(|&(c, l)| (s - c).abs() < l + margin)
     }
-}
 
-impl Network {
     /// Parking lots on the main road's straights, each side with its own draw, where the
     /// whole stadium keeps the sidewalk between it and the road and clears every side road
     /// and lot already placed (both sidewalks and a metre). Their long edges become curbs
@@ -672,10 +670,9 @@ fn lot_stalls_and_cars(
     boxes.retain(|x| {
         x.motion.is_some()
             || x.kind != BoxKind::Vehicle
-            || lots.iter().all(|l| {
-                crate::geometry::polyline::seg_distance(x.center, l.drive[0], l.drive[1])
-                    > l.drive_half + 2.5
-            })
+            || lots
+                .iter()
+                .all(|l| seg_distance(x.center, l.drive[0], l.drive[1]) > l.drive_half + 2.5)
     });
     for l in lots {
         let width: f64 = rng.random_range(2.4..2.8);

@@ -14,7 +14,8 @@ BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over t
   cells in each ring as the node has there;
 - how much boundary IoU the IPM's local edge evidence buys at all: the detector and random
   cells told how many true boundary cells each frame has, taking that many (1x) or a multiple
-  of it, up to 4x (more cells than that only spreads them over the grid).
+  of it, up to 4x (more cells than that only spreads them over the grid); and the node's own
+  boundary probability told the same, which no threshold on the published layer can beat.
 
 Usage: .venv/bin/python docs/real_chance.py MAP_BAG BAG   (tests/setup.sh makes .venv)
 Only numpy and rosbags, so the test venv runs it.
@@ -127,7 +128,11 @@ def main(map_bag, bag):
     rings = {(name, r): np.zeros(2) for name in names[:3] for r in RINGS_M}
     # The random cells of the bound come from a fixed seed, so a rerun prints the same.
     rng = np.random.default_rng(0)
-    bound = {(name, m): np.zeros(2) for name in names[1:3] for m in COUNT_MULTIPLES}
+    bound_names = ("node", "gradient", "random")
+    bound = {(name, m): np.zeros(2) for name in bound_names for m in COUNT_MULTIPLES}
+    # Ties among the published whole percents are broken at random, from a stream of its own
+    # so that the random cells stay the same.
+    ties = np.random.default_rng(1)
     for i, g in enumerate(truth):
         probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
         # The published layers are softmax probabilities in percent; background is the rest.
@@ -161,7 +166,12 @@ def main(map_bag, bag):
             ):
                 rings[(name, (lo, hi))] += (np.sum(cells & near[RING_TOLERANCE_M]), cells.sum())
         true_count = int((b & inner).sum())
-        for name, values in (("gradient", magnitude), ("random", rng.random(b.shape))):
+        probability = probs[2] + ties.random(b.shape)
+        for name, values in (
+            ("node", probability),
+            ("gradient", magnitude),
+            ("random", rng.random(b.shape)),
+        ):
             for m in COUNT_MULTIPLES:
                 # Both sides are labelled cells (`inner` lies inside the seen, labelled ones).
                 cells = top(values, inner, int(m * true_count))
@@ -192,7 +202,7 @@ def main(map_bag, bag):
         row = ", ".join(f"{n} {h[0] / max(1, h[1]):.3f}" for n, h in hits.items())
         print(f"boundary precision within {RING_TOLERANCE_M} m at {lo:g}-{hi:g} m: {row}")
     if bound[("random", 1.0)][1] > 0:
-        for name in names[1:3]:
+        for name in bound_names:
             row = ", ".join(
                 f"{m:g}x {bound[(name, m)][0] / max(1, bound[(name, m)][1]):.3f}"
                 for m in COUNT_MULTIPLES

@@ -2,8 +2,8 @@
 //! scored them: its IoU per class is the replay's own, and on a simulated drive it finds the
 //! node far above chance and above calling every seen cell the class, closer to the true road
 //! edges than random cells (also at 8-15 m from the car), the gradient detector's hits falling
-//! when the truth is mirrored, and the detector told the true count beating random cells told
-//! it.
+//! when the truth is mirrored, and the detector and the node's boundary probability told the
+//! true count beating random cells told it.
 
 use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, replay};
@@ -84,4 +84,7 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
     let gradient = numbers(&text, "boundary IoU given the true count, gradient");
     let random = numbers(&text, "boundary IoU given the true count, random");
     assert!(gradient[1] > 2.0 * random[1], "{text}");
+    // So does the node's own boundary probability, which finds the edges far better still.
+    let node = numbers(&text, "boundary IoU given the true count, node");
+    assert!(node[1] > 0.5 && node[1] > 2.0 * gradient[1], "{text}");
 }

@@ -268,8 +268,7 @@ fn parking_lots_widen_the_asphalt_their_outline_is_boundary_and_their_paint_no_l
         lots: true,
         ..Variety::default()
     };
-    // Lots are corridors at least 6 m in half-width; the plain roads' are at most 2 × 3.6 +
-    // 2.2 = 9.4 m, so count the corridors the option adds.
+    // The option adds corridors to the plain world's and changes none of them.
     let corridors = |w: &genmapping::sim::World| match &w.surface {
         SurfaceModel::Corridors(cs) => cs.len(),
         SurfaceModel::Polygons { .. } => 0,
@@ -282,18 +281,18 @@ fn parking_lots_widen_the_asphalt_their_outline_is_boundary_and_their_paint_no_l
             .map(|p| V2::new(p[1][0] - p[0][0], p[1][1] - p[0][1]).norm())
             .sum()
     };
+    let lines = |w: &genmapping::sim::World| -> Vec<(ElementClass, Vec<[f64; 2]>)> {
+        w.elements
+            .iter()
+            .filter(|e| e.class != ElementClass::Boundary)
+            .map(|e| (e.class, e.points.clone()))
+            .collect()
+    };
     let mut placed = 0;
     for seed in 1..=12 {
         let plain = procedural::generate(seed, 300.0);
         let world = procedural::generate_with(seed, 300.0, lots);
         // Lots add no lane line or crossing, and the ego drives the same route.
-        let lines = |w: &genmapping::sim::World| -> Vec<(ElementClass, Vec<[f64; 2]>)> {
-            w.elements
-                .iter()
-                .filter(|e| e.class != ElementClass::Boundary)
-                .map(|e| (e.class, e.points.clone()))
-                .collect()
-        };
         assert_eq!(lines(&plain), lines(&world), "seed {seed}");
         assert_eq!(plain.ego_path, world.ego_path, "seed {seed}");
         // Each lot is two corridors: its stadium and its driveway.

@@ -686,9 +686,10 @@ fn lot_stalls_and_cars(
             // From the curb 0.2 m in, across the stall's depth.
             let outer = l.n * (row * (l.half_depth - 0.2));
             let inner = l.n * (row * (l.half_depth - STALL));
+            // The driveway enters the near row (the one facing the road).
+            let in_mouth = |x: f64| row < 0.0 && (x - l.drive_at).abs() < l.drive_half + 1.0;
             for k in 0..=count {
                 let along = -l.half_len + k as f64 * width;
-                let in_mouth = |x: f64| row < 0.0 && (x - l.drive_at).abs() < l.drive_half + 1.0;
                 if in_mouth(along) {
                     continue;
                 }

@@ -23,8 +23,8 @@ sim() { # look seed world frames dir
   # odd seeds only), +edges (varied curbs and sidewalks), +furniture (poles, trees,
   # barriers), +oblique (side roads at 30–150°, tight bends), +city (tall buildings right
   # behind the sidewalks), +heavy (buses and trucks among the cars), +lots (procedural
-  # worlds get parking lots behind the sidewalks), +yawDEG (the ego turned off its heading
-  # by up to DEG)
+  # worlds get parking lots behind the sidewalks), +wide (procedural main roads of one to four
+  # lanes each way, the ego in any lane), +yawDEG (the ego turned off its heading by up to DEG)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
@@ -36,6 +36,7 @@ sim() { # look seed world frames dir
   case "$1" in *+city*) flag+=(--city) ;; esac
   case "$1" in *+heavy*) flag+=(--heavy) ;; esac
   case "$1" in *+lots*) [ "$3" = procedural ] && flag+=(--lots) ;; esac
+  case "$1" in *+wide*) [ "$3" = procedural ] && flag+=(--wide) ;; esac
   case "$1" in *+oblique*) [ "$3" = procedural ] && flag+=(--oblique) ;; esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
@@ -118,3 +119,5 @@ row plain-islands-city-photo-osmdrop plain+islands+city lite --photometric --osm
 row plain-heavy-photo-osmdrop plain+heavy lite --photometric --osm-dropout 0.5
 row plain-lots-photo-osmdrop plain+lots lite --photometric --osm-dropout 0.5
 row plain-islands-lots-photo-osmdrop plain+islands+lots lite --photometric --osm-dropout 0.5
+row plain-wide-photo-osmdrop plain+wide lite --photometric --osm-dropout 0.5
+row plain-islands-wide-photo-osmdrop plain+islands+wide lite --photometric --osm-dropout 0.5

@@ -1089,6 +1089,10 @@ fn bad_sim_arguments(o: &str) -> Vec<Refusal<'_>> {
             sim(&["--lots", "--world", "lanelet2"]),
             &["--lots", "procedural worlds only"],
         ),
+        (
+            sim(&["--wide", "--world", "lanelet2"]),
+            &["--wide", "procedural worlds only"],
+        ),
     ]
 }
 

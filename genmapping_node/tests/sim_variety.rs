@@ -1,6 +1,6 @@
 //! World variety for real roads: raised islands (`sim --islands`), oblique side roads
-//! (`sim --oblique`) and parking lots (`sim --lots`) in procedural worlds, and the ego turned
-//! off its route's heading (`sim --yaw-jitter`).
+//! (`sim --oblique`), parking lots (`sim --lots`) and wide roads (`sim --wide`) in procedural
+//! worlds, and the ego turned off its route's heading (`sim --yaw-jitter`).
 
 use genmapping::classes::ElementClass;
 use genmapping::geometry::Rig;
@@ -14,6 +14,7 @@ const ISLANDS: Variety = Variety {
     islands: true,
     oblique: false,
     lots: false,
+    wide: false,
 };
 
 fn no_cameras() -> Rig {
@@ -214,6 +215,7 @@ fn oblique_side_roads_leave_at_angles_with_curbs_on_the_asphalt_edge() {
         islands: false,
         oblique: true,
         lots: false,
+        wide: false,
     };
     let mut angles = Vec::new();
     for seed in 1..=12 {
@@ -421,4 +423,117 @@ fn curb_samples(world: &genmapping::sim::World) -> (usize, usize) {
         }
     }
     (on_edge, total)
+}
+
+/// Signed offsets (metres, left positive) at which the ego's lateral line at `t` seconds
+/// crosses elements of `class`, within 20 m.
+fn lateral_crossings(w: &genmapping::sim::World, t: f64, class: ElementClass) -> Vec<f64> {
+    let (x, y, yaw) = w.ego_pose_at(t);
+    let (o, n) = (V2::new(x, y), V2::new(-yaw.sin(), yaw.cos()));
+    let mut out = Vec::new();
+    for e in w.elements.iter().filter(|e| e.class == class) {
+        let pts: Vec<V2> = e.points.iter().map(|p| V2::new(p[0], p[1])).collect();
+        for s in pts.windows(2) {
+            // o + u·n = s0 + v·(s1 − s0), v in [0, 1).
+            let d = s[1] - s[0];
+            let den = n.x * (-d.y) - n.y * (-d.x);
+            if den.abs() < 1e-9 {
+                continue;
+            }
+            let r = s[0] - o;
+            let u = (r.x * (-d.y) - r.y * (-d.x)) / den;
+            let v = (n.x * r.y - n.y * r.x) / den;
+            if (0.0..1.0).contains(&v) && u.abs() <= 20.0 {
+                out.push(u);
+            }
+        }
+    }
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+#[test]
+fn wide_roads_put_the_ego_in_any_of_up_to_four_lanes_and_the_curb_anywhere() {
+    let wide = Variety {
+        wide: true,
+        ..Variety::default()
+    };
+    // Per world: the distance from the ego to the nearest road edge on its right, and the
+    // number of lane lines between the two curbs, on the straight a few seconds into the
+    // route (the median over three poses, so a junction mouth at one does not decide).
+    let profile = |w: &genmapping::sim::World| -> Option<(f64, usize)> {
+        let mut right = Vec::new();
+        let mut lines = Vec::new();
+        for t in [2.0, 6.0, 10.0] {
+            let b = lateral_crossings(w, t, ElementClass::Boundary);
+            let (Some(&r), Some(&l)) =
+                (b.iter().rfind(|&&u| u < 0.0), b.iter().find(|&&u| u > 0.0))
+            else {
+                continue;
+            };
+            let d = lateral_crossings(w, t, ElementClass::Divider);
+            // The ego drives in a lane: no lane line under it.
+            assert!(
+                d.iter().all(|u| u.abs() > 1.2),
+                "{} seed {}: lane line {d:?} under the ego",
+                w.kind,
+                w.seed
+            );
+            right.push(-r);
+            lines.push(d.iter().filter(|&&u| u > r && u < l).count());
+        }
+        if right.len() < 2 {
+            return None;
+        }
+        right.sort_by(f64::total_cmp);
+        lines.sort();
+        Some((right[right.len() / 2], lines[lines.len() / 2]))
+    };
+    let (mut plain_right, mut wide_right, mut wide_lines) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 1..=40 {
+        let plain = procedural::generate(seed, 300.0);
+        let w = procedural::generate_with(seed, 300.0, wide);
+        assert_eq!(
+            w.elements,
+            procedural::generate_with(seed, 300.0, wide).elements,
+            "seed {seed}: deterministic"
+        );
+        if let Some((r, _)) = profile(&plain) {
+            plain_right.push(r);
+        }
+        if let Some((r, n)) = profile(&w) {
+            wide_right.push(r);
+            wide_lines.push(n);
+        }
+    }
+    let span = |v: &[f64]| {
+        (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(0.0, f64::max),
+        )
+    };
+    let (_, plain_hi) = span(&plain_right);
+    let (wide_lo, wide_hi) = span(&wide_right);
+    assert!(plain_right.len() >= 30 && wide_right.len() >= 30);
+    // The plain worlds' right edge lies 2–8 m from the ego; wide worlds reach 10 m and more.
+    assert!(plain_hi < 8.0, "plain right edges {plain_right:?}");
+    assert!(
+        wide_lo < 4.0 && wide_hi > 9.5,
+        "wide right edges {wide_right:?}"
+    );
+    // A third of the wide worlds put the right edge more than 5 m away, twice the plain share.
+    let beyond_5m = |v: &[f64]| v.iter().filter(|&&r| r > 5.0).count() as f64 / v.len() as f64;
+    assert!(
+        beyond_5m(&wide_right) >= 0.3 && beyond_5m(&wide_right) >= 2.0 * beyond_5m(&plain_right),
+        "right edges beyond 5 m: plain {plain_right:?}, wide {wide_right:?}"
+    );
+    // One to four lanes each way: from one line (a centre line) to seven between the curbs.
+    assert!(
+        wide_lines.iter().any(|&n| n >= 5),
+        "lane lines {wide_lines:?}"
+    );
+    assert!(
+        wide_lines.iter().any(|&n| n <= 1),
+        "lane lines {wide_lines:?}"
+    );
 }

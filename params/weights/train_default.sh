@@ -32,15 +32,15 @@ esac
 # With STAGE=1 alone the stage-1 weights are the output.
 if [ "$stage" = 1 ]; then stage1=$out; else stage1=${STAGE1:-${out%.bpk}_stage1.bpk}; fi
 mkdir -p "$data"
-# SIM_FLAGS="--islands --oblique --edges --furniture --city --heavy --lots" (any of them)
-# renders the worlds with that variety instead, into their own folders (`--islands`,
-# `--oblique` and `--lots` change the procedural worlds only); ISLANDS=1 is SIM_FLAGS=--islands. The README's islands experiment
+# SIM_FLAGS="--islands --oblique --edges --furniture --city --heavy --lots --wide" (any of
+# them) renders the worlds with that variety instead, into their own folders (`--islands`,
+# `--oblique`, `--lots` and `--wide` change the procedural worlds only); ISLANDS=1 is SIM_FLAGS=--islands. The README's islands experiment
 # is `ISLANDS=1 STAGE=2 OUT=W.bpk STAGE1=params/weights/genmapping_lite_stage1.bpk`.
 read -r -a look <<< "${SIM_FLAGS:-}"
 if [ "${ISLANDS:-0}" = 1 ]; then look+=(--islands); fi
 klook=()
 for f in "${look[@]}"; do
-  case "$f" in --islands | --oblique | --lots) ;; *) klook+=("$f") ;; esac
+  case "$f" in --islands | --oblique | --lots | --wide) ;; *) klook+=("$f") ;; esac
 done
 tag() { local t="" f; for f in "$@"; do t+="-${f#--}"; done; echo "$t"; }
 sets=()

@@ -130,6 +130,10 @@ pub struct Manifest {
     /// Whether the procedural world has parking lots (`sim --lots`); absent: none.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub lots: bool,
+    /// Whether the procedural main road has one to four lanes each way with the ego in any
+    /// (`sim --wide`); absent: one or two, the ego in the outer lane or either of two.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub wide: bool,
     /// Ground truth line thickness, cells.
     pub gt_thickness_cells: f32,
     /// Complete frames, in order.
@@ -192,6 +196,7 @@ impl Manifest {
             city: false,
             heavy: false,
             lots: false,
+            wide: false,
             gt_thickness_cells: super::GT_THICKNESS_CELLS,
             frames: Vec::new(),
             labelled_classes: None,

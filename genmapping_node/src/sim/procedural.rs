@@ -20,6 +20,9 @@ use crate::osm::LatLon;
 /// Where the ego starts on its route (metres from the start of the main road), so that the
 /// grid's 30 m behind the ego is already on the road.
 const EGO_START: f64 = 40.0;
+/// Lanes each way of a wide-roads world's main road, drawn uniformly from this list: two and
+/// three lanes are the common city arterials, one and four the ends.
+const WIDE_LANES: [usize; 6] = [1, 2, 2, 3, 3, 4];
 
 /// A lane-line paint style.
 #[derive(Clone, Copy)]
@@ -157,6 +160,8 @@ pub struct Variety {
     pub oblique: bool,
     /// Parking lots behind the sidewalks, each with a driveway, stall lines and parked cars.
     pub lots: bool,
+    /// Main roads of one to four lanes each way, the ego in any lane of its direction.
+    pub wide: bool,
 }
 
 /// [`generate`], with the `variety` asked for. Islands: a median between the two
@@ -175,6 +180,11 @@ pub struct Variety {
 /// beyond the curb, their outline is road boundary 10–25 m from the lane lines, and their
 /// stall lines are paint that is no divider.
 ///
+/// Wide: the plain main road has one or two lanes each way and the ego in its outer lane
+/// (or either of two), so its road edges lie at a few fixed offsets from the ego, and a
+/// network learns those offsets as much as what an edge looks like. Real roads put the
+/// ego in any lane of up to four, with the curb anywhere from 2 m to 15 m away.
+///
 /// Each variety draws from its own random stream, so a seed's world without it is the same
 /// as [`generate`]'s.
 pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
@@ -183,6 +193,9 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
         irng: ChaCha8Rng::seed_from_u64(seed ^ 0x151a_4d5e_ed00),
         orng: ChaCha8Rng::seed_from_u64(seed ^ 0x0b11_90e5_7a11),
         lrng: ChaCha8Rng::seed_from_u64(seed ^ 0x0010_750f_ca25),
+        wrng: variety
+            .wide
+            .then(|| ChaCha8Rng::seed_from_u64(seed ^ 0x0000_0a1d_e1a4)),
         islands: variety.islands,
         oblique: variety.oblique,
     };
@@ -207,11 +220,14 @@ pub fn generate_with(seed: u64, route_m: f64, variety: Variety) -> World {
     curbs(&net.corridors, &mut b);
 
     // Ego lane: right-hand traffic, a lane right of the centre line.
-    let ego_lane = if road.lanes == 2 && st.rng.random_bool(0.5) {
+    let mut ego_lane = if road.lanes == 2 && st.rng.random_bool(0.5) {
         0.5
     } else {
         road.lanes as f64 - 0.5
     };
+    if let Some(w) = st.wrng.as_mut() {
+        ego_lane = w.random_range(0..road.lanes) as f64 + 0.5;
+    }
     let ego_path = offset(&road.points, -road.median - ego_lane * road.lane_w);
     let ego_speed: f64 = st.rng.random_range(6.0..11.0);
 
@@ -253,6 +269,8 @@ struct Streams {
     irng: ChaCha8Rng,
     orng: ChaCha8Rng,
     lrng: ChaCha8Rng,
+    /// The wide roads' stream, present only with them.
+    wrng: Option<ChaCha8Rng>,
     /// Whether the world has islands; without, the island stream is never drawn from.
     islands: bool,
     /// Whether side roads and bends are oblique; without, its stream is never drawn from.
@@ -291,7 +309,10 @@ impl MainRoad {
     /// Draws the cross-section and a centreline at least `need` metres long.
     fn draw(st: &mut Streams, need: f64) -> Self {
         let rng = &mut st.rng;
-        let lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
+        let mut lanes: usize = if rng.random_bool(0.5) { 1 } else { 2 };
+        if let Some(w) = st.wrng.as_mut() {
+            lanes = WIDE_LANES[w.random_range(0..WIDE_LANES.len())];
+        }
         let lane_w: f64 = rng.random_range(3.0..3.6);
         let strip = if rng.random_bool(0.6) { 2.2 } else { 0.5 };
         // The median comes from the island stream.
@@ -422,10 +443,10 @@ impl Network {
             }],
             roads: vec![RoadWay {
                 id: 1,
-                highway: if road.lanes == 2 {
-                    "secondary"
-                } else {
-                    "residential"
+                highway: match road.lanes {
+                    1 => "residential",
+                    2 => "secondary",
+                    _ => "primary",
                 }
                 .into(),
                 name: "Main Street".into(),
@@ -728,7 +749,7 @@ fn main_dividers(
         width: rng.random_range(0.12..0.15),
         dash: None,
     };
-    let centre_style = if road.lanes == 2 || rng.random_bool(0.4) {
+    let centre_style = if road.lanes >= 2 || rng.random_bool(0.4) {
         solid
     } else {
         dashed
@@ -738,9 +759,10 @@ fn main_dividers(
     if road.median == 0.0 {
         lines.push((0.0, centre_style));
     }
-    if road.lanes == 2 {
-        lines.push((road.lane_w + road.median, dashed));
-        lines.push((-road.lane_w - road.median, dashed));
+    for k in 1..road.lanes {
+        let off = k as f64 * road.lane_w + road.median;
+        lines.push((off, dashed));
+        lines.push((-off, dashed));
     }
     for (off, style) in lines {
         let line = offset(&road.points, off);
@@ -912,8 +934,11 @@ fn moving_cars(
             boxes.push(car(rng, c, t.y.atan2(t.x), Some(motion)));
         }
     }
-    if road.lanes == 2 {
-        let other = if ego_lane < 1.0 { 1.5 } else { 0.5 };
+    // The other own-direction lanes (on a plain road, at most one).
+    for other in (0..road.lanes).map(|k| k as f64 + 0.5) {
+        if other == ego_lane {
+            continue;
+        }
         let (p, s) = road.lane(-median - other * lane_w);
         let mut s0 = rng.random_range(0.0..40.0);
         while s0 < len {

@@ -104,6 +104,11 @@ pub struct SimArgs {
     /// boundary, the stall lines not labelled.
     #[arg(long)]
     lots: bool,
+    /// Procedural worlds: a main road of one to four lanes each way (drawn from the seed), the
+    /// ego in any lane of its direction, so the road edges lie anywhere from 2 m to 15 m
+    /// from the ego.
+    #[arg(long)]
+    wide: bool,
     #[command(flatten)]
     grid: GridArgs,
 }
@@ -154,7 +159,7 @@ pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
     Ok(rig.resized(&sizes)?)
 }
 
-/// Builds the world of the arguments (with the islands, oblique roads and parking lots of
+/// Builds the world of the arguments (with the islands, oblique roads, parking lots and wide roads of
 /// `variety` in a procedural world).
 pub fn make_world(
     kind: WorldKind,
@@ -171,6 +176,9 @@ pub fn make_world(
     }
     if variety.lots && kind != WorldKind::Procedural {
         bail!("--lots adds parking lots to procedural worlds only (a Lanelet2 map has its own)");
+    }
+    if variety.wide && kind != WorldKind::Procedural {
+        bail!("--wide widens procedural worlds only (a Lanelet2 map has its own lanes)");
     }
     Ok(match kind {
         WorldKind::Procedural => procedural::generate_with(seed, route_m, variety),
@@ -211,6 +219,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         city: args.city,
         heavy: args.heavy,
         lots: args.lots,
+        wide: args.wide,
         ..Manifest::new(&rig, grid, [origin.lat_deg, origin.lon_deg])
     };
     // Every output is checked before any is written: a bag folder that is already there
@@ -275,6 +284,7 @@ fn simulator(
             islands: args.islands,
             oblique: args.oblique,
             lots: args.lots,
+            wide: args.wide,
         },
     )?;
     // Each variety draws from its own stream and changes its own part of the world, so one

@@ -181,9 +181,9 @@ pub struct Variety {
 /// stall lines are paint that is no divider.
 ///
 /// Wide: the plain main road has one or two lanes each way and the ego in its outer lane
-/// (or either of two), so its road edges lie at a few fixed offsets from the ego, and a
-/// network learns those offsets as much as what an edge looks like. Real roads put the
-/// ego in any lane of up to four, with the curb anywhere from 2 m to 15 m away.
+/// (or either of two), so its road edges lie at a few offsets from the ego (of the boundary
+/// cells, 40 % 1.5–6 m to the right and none within 1.5 m). Real roads put the ego in any
+/// lane of up to four, with the curb anywhere from 2 m to 15 m away.
 ///
 /// Each variety draws from its own random stream, so a seed's world without it is the same
 /// as [`generate`]'s.

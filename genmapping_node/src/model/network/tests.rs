@@ -316,12 +316,16 @@ fn the_head_ops_and_the_fused_host_head_equal_the_plain_head() {
 #[test]
 fn the_committed_baseline_weights_fit_the_baseline_config_only() {
     let device = Device::default();
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../params/weights/baseline.bpk");
-    let baseline = NetworkConfig::named("baseline").unwrap();
-    load_weights_file(baseline.init(&device), &path).unwrap();
-    let lite = NetworkConfig::named("lite").unwrap();
-    let err = load_weights_file(lite.init(&device), &path)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("baseline.bpk"), "{err}");
+    for name in ["baseline.bpk", "baseline_stage1.bpk"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../params/weights")
+            .join(name);
+        let baseline = NetworkConfig::named("baseline").unwrap();
+        load_weights_file(baseline.init(&device), &path).unwrap();
+        let lite = NetworkConfig::named("lite").unwrap();
+        let err = load_weights_file(lite.init(&device), &path)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(name), "{err}");
+    }
 }

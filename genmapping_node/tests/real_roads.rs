@@ -10,11 +10,10 @@ use genmapping::model::MapModel;
 use genmapping::pipeline::{Pipeline, PipelineConfig};
 use genmapping::real::openlane;
 
-/// Divider IoU the embedded weights must keep on the two OpenLane frames (they score 0.188;
-/// the target floor for the whole real set is 0.20, not yet reached; the stage-1 synthetic
-/// weights scored 0.000).
-const DIVIDER_FLOOR: f64 = 0.15;
-/// Boundary IoU to keep there (0.430 now; 0.278 with the stage-1 weights).
+/// Divider IoU the embedded weights must reach on the two OpenLane frames: the target floor
+/// of the whole real set (they score 0.258; the stage-1 synthetic weights scored 0.000).
+const DIVIDER_FLOOR: f64 = 0.20;
+/// Boundary IoU to keep there (0.429 now; 0.278 with the stage-1 weights).
 const BOUNDARY_FLOOR: f64 = 0.35;
 
 fn data(name: &str) -> PathBuf {

@@ -159,8 +159,8 @@ pub fn resize_rig(rig: &Rig, size: Option<(u32, u32)>) -> Result<Rig> {
     Ok(rig.resized(&sizes)?)
 }
 
-/// Builds the world of the arguments (with the islands, oblique roads, parking lots and wide roads of
-/// `variety` in a procedural world).
+/// Builds the world of the arguments (with the islands, oblique roads, parking lots and wide
+/// roads of `variety` in a procedural world).
 pub fn make_world(
     kind: WorldKind,
     map: Option<&Path>,

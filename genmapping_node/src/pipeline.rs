@@ -181,6 +181,8 @@ pub struct MapOutput {
     pub probs: Vec<f32>,
     /// Argmax class per cell (0 where no camera sees).
     pub classes: Vec<u8>,
+    /// Drivable-area probability per cell [rows, cols], from a network with the drivable head.
+    pub drivable: Option<Vec<f32>>,
     /// Vectorized elements in `base_link`.
     pub elements: Vec<VectorElement>,
     /// The IPM image of the frame, with the cameras seeing each cell (`ipm.count`; 0: no
@@ -267,6 +269,66 @@ pub fn argmax_classes(probs: &[f32], count: &[u8], cells: usize) -> Vec<u8> {
         }
     }
     classes
+}
+
+/// Half-width in cells of the drawn drivable outline: the ground truth draws boundaries
+/// [`crate::sim::GT_THICKNESS_CELLS`] (5) cells wide.
+const OUTLINE_RADIUS: i64 = 2;
+
+/// The probability that the drivable area's edge passes within [`OUTLINE_RADIUS`] cells of each
+/// cell, drawn as the ground truth draws a boundary: for two seen 4-neighbours with drivable
+/// probabilities p and q, p(1 − q) + q(1 − p) (one is drivable and the other not), the largest
+/// such value within the radius. Pairs with an unseen cell count for nothing (no edge against
+/// unseen cells or beyond the grid); unseen cells get 0.
+pub fn drivable_edge(drivable: &[f32], count: &[u8], rows: usize, cols: usize) -> Vec<f32> {
+    let n = rows * cols;
+    let seen = |i: usize| count.get(i).copied().unwrap_or(0) > 0;
+    let p = |i: usize| drivable.get(i).copied().unwrap_or(0.0).clamp(0.0, 1.0);
+    let pair = |i: usize, j: usize| {
+        if seen(i) && seen(j) {
+            p(i) * (1.0 - p(j)) + p(j) * (1.0 - p(i))
+        } else {
+            0.0
+        }
+    };
+    // The edge between a cell and its right or lower neighbour is drawn from the cell itself:
+    // half a cell off the true edge, and the line as wide as a ground-truth one.
+    let mut edge = vec![0f32; n];
+    for r in 0..rows {
+        for c in 0..cols {
+            let i = r * cols + c;
+            let right = if c + 1 < cols { pair(i, i + 1) } else { 0.0 };
+            let down = if r + 1 < rows { pair(i, i + cols) } else { 0.0 };
+            edge[i] = right.max(down);
+        }
+    }
+    let mut out = vec![0f32; n];
+    let rad = OUTLINE_RADIUS;
+    let (ri, ci) = (rows as i64, cols as i64);
+    for r in 0..ri {
+        for c in 0..ci {
+            let i = (r * ci + c) as usize;
+            if !seen(i) {
+                continue;
+            }
+            let mut best = 0f32;
+            for dr in -rad..=rad {
+                for dc in -rad..=rad {
+                    let (rr, cc) = (r + dr, c + dc);
+                    if dr * dr + dc * dc <= rad * rad + 1
+                        && rr >= 0
+                        && cc >= 0
+                        && rr < ri
+                        && cc < ci
+                    {
+                        best = best.max(edge[(rr * ci + cc) as usize]);
+                    }
+                }
+            }
+            out[i] = best;
+        }
+    }
+    out
 }
 
 impl Pipeline {
@@ -371,7 +433,7 @@ impl Pipeline {
         let osm_ms = ms(t);
 
         let t = Instant::now();
-        let pred = self
+        let mut pred = self
             .model
             .predict(frame.rig, &frame.images, raster.as_ref())?;
         let model_ms = ms(t);
@@ -386,6 +448,14 @@ impl Pipeline {
         }
 
         let t = Instant::now();
+        if let Some(d) = &pred.drivable {
+            // The drivable area's edge is a second estimate of the boundary: the boundary
+            // plane takes the larger of the two before the argmax.
+            let edge = drivable_edge(d, &pred.ipm.count, grid.rows, grid.cols);
+            for (p, &e) in pred.probs[3 * n..4 * n].iter_mut().zip(&edge) {
+                *p = p.max(e);
+            }
+        }
         let classes = argmax_classes(&pred.probs, &pred.ipm.count, n);
         let planes = [1, 2, 3].map(|c| pred.probs[c * n..(c + 1) * n].to_vec());
         let elements = vectorize(&classes, Some(&planes), &grid, &self.config.vectorize);
@@ -405,6 +475,7 @@ impl Pipeline {
             grid,
             probs: pred.probs,
             classes,
+            drivable: pred.drivable,
             elements,
             ipm: pred.ipm,
             prior,

@@ -115,6 +115,44 @@ fn the_fixture_scene_converts_with_boundary_ground_truth_and_the_original_jpegs(
                 .iter()
                 .all(|e| e.class == ElementClass::Boundary)
         );
+        // The drivable area is the raster's, and the boundary is drawn along its outline:
+        // every boundary cell has a cell within 3 of it where drivability changes.
+        let d = &f.frame.drivable;
+        assert_eq!(d.len(), gt.len(), "frame {k}: drivable.png");
+        assert!(
+            d.iter().all(|&v| v <= 1),
+            "the raster covers the whole grid"
+        );
+        let on = count(d, 1);
+        assert!(
+            on > 1000 && on < d.len() - 1000,
+            "frame {k}: {on} drivable cells"
+        );
+        let g = ds.grid().unwrap();
+        let changes = |i: usize| {
+            let (r, c) = (i / g.cols, i % g.cols);
+            (c + 1 < g.cols && d[i + 1] != d[i]) || (r + 1 < g.rows && d[i + g.cols] != d[i])
+        };
+        let far = (0..gt.len())
+            .filter(|&i| gt[i] == 3)
+            .filter(|&i| {
+                let (r, c) = ((i / g.cols) as i64, (i % g.cols) as i64);
+                !(-3..=3).any(|dr| {
+                    (-3..=3).any(|dc| {
+                        let (rr, cc) = (r + dr, c + dc);
+                        rr >= 0
+                            && cc >= 0
+                            && rr < g.rows as i64
+                            && cc < g.cols as i64
+                            && changes((rr * g.cols as i64 + cc) as usize)
+                    })
+                })
+            })
+            .count();
+        assert!(
+            far * 50 < boundary,
+            "frame {k}: {far} of {boundary} boundary cells are off the drivable outline"
+        );
     }
     assert!(
         stamps.windows(2).all(|w| w[1] - w[0] > 4_000_000_000),

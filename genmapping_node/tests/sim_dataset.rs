@@ -102,6 +102,10 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
         "perspective GT differs"
     );
     assert!(back.elements == frames[1].elements, "polylines differ");
+    assert!(
+        back.drivable == frames[1].drivable && back.drivable.contains(&1),
+        "drivable area differs"
+    );
     assert_eq!(back.pose, frames[1].pose);
     assert_eq!(ds.rig().cameras.len(), 6);
     assert_eq!(ds.rig().cameras[0].model.width, 160);
@@ -110,6 +114,27 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
     assert!(ds.rig().source.contains("nuScenes"), "{}", ds.rig().source);
     // A second writer into the same folder is refused.
     assert!(DatasetWriter::create(&out, manifest(&rig, &sim), &rig, Some(&xml)).is_err());
+    // A frame without drivable.png (a real scene's) reads with an empty plane; a plane of
+    // other values, or of another size, is an error naming the file.
+    let drv = out.join("frames/000001/drivable.png");
+    std::fs::remove_file(&drv).unwrap();
+    assert!(ds.frame(1).unwrap().drivable.is_empty());
+    let g = BevGrid::default();
+    image::GrayImage::from_raw(g.cols as u32, g.rows as u32, vec![7; g.len()])
+        .unwrap()
+        .save(&drv)
+        .unwrap();
+    let err = ds.frame(1).unwrap_err().to_string();
+    assert!(
+        err.contains("drivable.png") && err.contains("value 7"),
+        "{err}"
+    );
+    image::GrayImage::from_raw(4, 3, vec![0; 12])
+        .unwrap()
+        .save(&drv)
+        .unwrap();
+    let err = ds.frame(1).unwrap_err().to_string();
+    assert!(err.contains("drivable.png") && err.contains("4×3"), "{err}");
 }
 
 fn mad(a: &[u8], b: &[u8]) -> f64 {

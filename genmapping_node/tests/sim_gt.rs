@@ -146,3 +146,124 @@ fn lines_are_five_cells_thick_and_unflipped() {
     // y = +7.5 m is row 150 (row 0 at y = −15): the PNG layout is not flipped.
     assert!(rows.contains(&150), "{rows:?}");
 }
+
+/// Per cell, whether the drivable plane changes between it and a 4-neighbour.
+fn drivable_edges(g: &BevGrid, d: &[u8]) -> Vec<bool> {
+    let mut edge = vec![false; g.len()];
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let i = r * g.cols + c;
+            let right = c + 1 < g.cols && d[i + 1] != d[i];
+            let down = r + 1 < g.rows && d[i + g.cols] != d[i];
+            if right || down {
+                edge[i] = true;
+                edge[if right { i + 1 } else { i + g.cols }] = true;
+            }
+        }
+    }
+    edge
+}
+
+/// Share of the cells in `from` that have a cell of `to` within `radius` cells.
+fn share_near(g: &BevGrid, from: &[bool], to: &[bool], radius: i64) -> f64 {
+    let (mut n, mut near) = (0usize, 0usize);
+    for r in 0..g.rows as i64 {
+        for c in 0..g.cols as i64 {
+            if !from[(r * g.cols as i64 + c) as usize] {
+                continue;
+            }
+            n += 1;
+            let hit = (-radius..=radius).any(|dr| {
+                (-radius..=radius).any(|dc| {
+                    let (rr, cc) = (r + dr, c + dc);
+                    rr >= 0
+                        && cc >= 0
+                        && rr < g.rows as i64
+                        && cc < g.cols as i64
+                        && to[(rr * g.cols as i64 + cc) as usize]
+                })
+            });
+            near += usize::from(hit);
+        }
+    }
+    if n == 0 { 1.0 } else { near as f64 / n as f64 }
+}
+
+#[test]
+fn the_drivable_plane_is_the_road_surface_and_its_outline_is_the_boundary() {
+    let g = BevGrid::default();
+    let no_cameras = genmapping::geometry::Rig {
+        name: "none".into(),
+        source: String::new(),
+        cameras: vec![],
+    };
+    let all = procedural::Variety {
+        islands: true,
+        oblique: true,
+        lots: true,
+        wide: true,
+    };
+    let map = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../params/osm/lanelet2_karlsruhe_mapping_example.osm");
+    let mut worlds: Vec<(String, genmapping::sim::World)> = Vec::new();
+    for seed in [3, 8, 21] {
+        worlds.push((format!("plain {seed}"), procedural::generate(seed, 120.0)));
+        worlds.push((
+            format!("varied {seed}"),
+            procedural::generate_with(seed, 120.0, all),
+        ));
+    }
+    worlds.push((
+        "karlsruhe".into(),
+        genmapping::sim::lanelet2::load_world(&map, 1).unwrap(),
+    ));
+    for (name, world) in worlds {
+        let s = genmapping::sim::Simulator::new(world, &no_cameras, g, 0.5, 5, None);
+        for frame in [0, 6] {
+            let d = s.drivable(frame);
+            assert_eq!(d.len(), g.len());
+            assert!(d.iter().all(|&v| v <= 1), "{name}: values 0 and 1 only");
+            // The ego stands on the road, and the cells agree with the world's surface.
+            let p = s.pose(frame);
+            assert_eq!(
+                at(&g, &d, 0.1, 0.1),
+                1,
+                "{name} frame {frame}: ego off the road"
+            );
+            let (sn, cs) = p.yaw.sin_cos();
+            for (x, y) in [(12.0, 4.0), (-20.0, -9.0), (25.0, 13.5)] {
+                let (wx, wy) = (p.x + cs * x - sn * y, p.y + sn * x + cs * y);
+                let road = s.world().surface_at(wx, wy) == genmapping::sim::world::Surface::Road;
+                // The sample points are not cell centres: skip those within a cell of an edge.
+                let c = ((x - g.x_min) / g.resolution) as usize;
+                let r = ((y - g.y_min) / g.resolution) as usize;
+                let cell = d[r * g.cols + c];
+                let around = [(0, 1), (1, 0), (0, -1), (-1, 0)].iter().all(|(dr, dc)| {
+                    d[(r as i64 + dr) as usize * g.cols + (c as i64 + dc) as usize] == cell
+                });
+                if around {
+                    assert_eq!(cell == 1, road, "{name} frame {frame} at ({x}, {y})");
+                }
+            }
+            let (gt, _) = s.ground_truth(frame);
+            let boundary: Vec<bool> = gt.iter().map(|&v| v == 3).collect();
+            let edges = drivable_edges(&g, &d);
+            let on_line = share_near(&g, &boundary, &edges, 3);
+            let outlined = share_near(&g, &edges, &boundary, 3);
+            // Lanelet2 maps draw curbstones where the asphalt goes on (between a lane and a
+            // parking area, say): there about two thirds of them lie on the outline (measured
+            // 0.65–0.71, and 0.83–0.89 of the outline on a boundary). Procedural curbs are the
+            // outline (measured 1.000 both ways).
+            let floor = if name == "karlsruhe" {
+                [0.55, 0.75]
+            } else {
+                [0.99, 0.99]
+            };
+            assert!(
+                on_line > floor[0] && outlined > floor[1],
+                "{name} frame {frame}: {on_line:.3} of the boundary cells lie on the drivable \
+                 outline, {outlined:.3} of the outline on a boundary"
+            );
+        }
+    }
+}

@@ -300,3 +300,61 @@ fn trains_on_a_converted_dataset_that_labels_one_class() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success() && text.contains("divider n/a"), "{text}");
 }
+
+#[test]
+fn the_drivable_head_starts_from_headless_weights_and_learns_the_road_surface() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("ds");
+    sim(&data, 6, 4);
+    // Weights of the network without the head, as a stage 1 trained before it.
+    let headless = dir.path().join("w0.bpk");
+    let mut opts = TrainOptions::new(vec![data.clone()], headless.clone());
+    opts.config = tiny_config(dir.path());
+    opts.augment = false;
+    opts.epochs = 1;
+    train(&opts, |_| {}, |_| {}).unwrap();
+    let cfg = dir.path().join("tiny_drivable.yaml");
+    std::fs::write(&cfg, format!("{TINY}drivable_head: true\n")).unwrap();
+    let out = dir.path().join("w.bpk");
+    let mut opts = TrainOptions::new(vec![data.clone()], out.clone());
+    opts.config = cfg.to_string_lossy().into_owned();
+    opts.init = Some(headless.clone());
+    opts.augment = false;
+    opts.lr = 3e-3;
+    opts.min_lr = 1e-3;
+    opts.epochs = 40;
+    opts.seed = 1;
+    train(&opts, |_| {}, |_| {}).unwrap();
+    // Headless weights do not fit the network with the head outside `--init`.
+    assert!(MapModel::load(&opts.config, Some(&headless)).is_err());
+    let mut model = MapModel::load(&opts.config, Some(&out)).unwrap();
+    let ds = genmapping::sim::Dataset::open(&data).unwrap();
+    model.set_grid(ds.grid().unwrap(), 0.0);
+    let (mut agree, mut seen) = (0usize, 0usize);
+    for k in 0..ds.len() {
+        let loaded = ds.load(k).unwrap();
+        let pred = model
+            .predict(&loaded.rig, &loaded.frame.views(), None)
+            .unwrap();
+        let p = pred.drivable.expect("the network has the head");
+        for ((&truth, &prob), &count) in loaded.frame.drivable.iter().zip(&p).zip(&pred.ipm.count) {
+            if count > 0 {
+                seen += 1;
+                agree += usize::from((prob > 0.5) == (truth == 1));
+            }
+        }
+    }
+    let accuracy = agree as f64 / seen as f64;
+    assert!(
+        accuracy > 0.9,
+        "drivable accuracy on the training frames {accuracy:.3}"
+    );
+    // A network without the head predicts no drivable area.
+    let mut plain = MapModel::load(&tiny_config(dir.path()), Some(&headless)).unwrap();
+    plain.set_grid(ds.grid().unwrap(), 0.0);
+    let loaded = ds.load(0).unwrap();
+    let pred = plain
+        .predict(&loaded.rig, &loaded.frame.views(), None)
+        .unwrap();
+    assert!(pred.drivable.is_none());
+}

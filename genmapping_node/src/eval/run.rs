@@ -51,6 +51,10 @@ pub struct EvalReport {
     pub iou: IouReport,
     /// Chamfer AP per class and mAP.
     pub ap: ApReport,
+    /// Drivable-area cells in the intersection and the union (predicted probability > 0.5
+    /// against the dataset's `drivable.png`, seen cells of known drivability), when both the
+    /// network and the dataset have them.
+    pub drivable: Option<[u64; 2]>,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames per second of the model (preparation and network, not disk reads).
@@ -74,6 +78,10 @@ pub struct EvalJson {
     /// Cells in the intersection and the union per labelled class, summed over the frames,
     /// as `[intersection, union]`: what pools several datasets' IoU.
     pub cells: std::collections::BTreeMap<String, [u64; 2]>,
+    /// Drivable-area IoU, when the network and the dataset both have a drivable area.
+    pub drivable_iou: Option<f64>,
+    /// Its `[intersection, union]` cells.
+    pub drivable_cells: Option<[u64; 2]>,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames per second.
@@ -107,9 +115,18 @@ impl EvalReport {
                 .filter(|(_, (l, _))| **l)
                 .map(|(n, (_, (i, u)))| ((*n).to_owned(), [i, u]))
                 .collect(),
+            drivable_iou: self.drivable_iou(),
+            drivable_cells: self.drivable,
             frames: self.frames,
             fps: self.fps,
         }
+    }
+
+    /// Drivable-area IoU, when measured (and the union is not empty).
+    pub fn drivable_iou(&self) -> Option<f64> {
+        self.drivable
+            .filter(|[_, u]| *u > 0)
+            .map(|[i, u]| i as f64 / u as f64)
     }
 }
 
@@ -175,6 +192,7 @@ pub fn evaluate(
     let mut iou = IouAccumulator::with_labelled(labelled);
     let mut ap = ApEvaluator::with_labelled(labelled);
     let mut model_s = 0.0;
+    let mut drivable: Option<[u64; 2]> = None;
     for (i, k) in (first..first + n).enumerate() {
         let LoadedFrame {
             frame: mut f,
@@ -211,6 +229,19 @@ pub fn evaluate(
             .map_err(|e| err(format!("frame {k}: {e}")))?;
         model_s += out.times.total_ms * 1e-3;
         iou.add(&out.classes, &f.gt, None);
+        if let Some(p) = &out.drivable
+            && f.drivable.len() == p.len()
+        {
+            let acc = drivable.get_or_insert([0, 0]);
+            for ((&truth, &prob), &count) in f.drivable.iter().zip(p).zip(&out.ipm.count) {
+                if count == 0 || truth > 1 {
+                    continue;
+                }
+                let (t, q) = (truth == 1, prob > 0.5);
+                acc[0] += u64::from(t && q);
+                acc[1] += u64::from(t || q);
+            }
+        }
         let truth: Vec<VectorElement> = f
             .elements
             .iter()
@@ -227,6 +258,7 @@ pub fn evaluate(
     Ok(EvalReport {
         iou: iou.report(),
         ap: ap.report(),
+        drivable,
         frames: n,
         fps: if model_s > 0.0 {
             n as f64 / model_s

@@ -247,6 +247,7 @@ mod tests {
             grid,
             probs,
             classes: vec![1, 0],
+            drivable: None,
             elements: vec![
                 VectorElement {
                     class: ElementClass::Divider,

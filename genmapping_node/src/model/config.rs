@@ -52,6 +52,10 @@ pub struct NetworkConfig {
     /// How the IPM image's colours are normalised before the network sees them.
     #[serde(default)]
     pub ipm_normalization: IpmNormalization,
+    /// Whether the network also predicts the drivable area, whose edge the pipeline takes as a
+    /// second estimate of the road boundary.
+    #[serde(default)]
+    pub drivable_head: bool,
 }
 
 /// Normalisation of the IPM image.

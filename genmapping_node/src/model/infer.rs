@@ -33,6 +33,8 @@ pub struct Prediction {
     /// Class probabilities [4, rows, cols] (softmax; background, divider, ped_crossing,
     /// boundary).
     pub probs: Vec<f32>,
+    /// Probability that each cell is drivable [rows, cols], when the network has the head.
+    pub drivable: Option<Vec<f32>>,
     /// The IPM image the network saw (RGB8, before normalisation), with the cameras that see
     /// each cell; its grid is the prediction's.
     pub ipm: IpmImage,
@@ -157,10 +159,11 @@ impl MapModel {
         )?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        let probs = self.forward_probs(&inputs)?;
+        let (probs, drivable) = self.forward_probs_drivable(&inputs)?;
         let forward_ms = t1.elapsed().as_secs_f64() * 1e3;
         Ok(Prediction {
             probs,
+            drivable,
             ipm,
             prepare_ms,
             forward_ms,
@@ -169,13 +172,31 @@ impl MapModel {
 
     /// Class probabilities [4, rows, cols] for prepared inputs.
     pub fn forward_probs(&self, inputs: &FrameInputs) -> Result<Vec<f32>, ModelError> {
-        let logits = self
+        Ok(self.forward_probs_drivable(inputs)?.0)
+    }
+
+    /// Class probabilities [4, rows, cols] and, with the head, drivable probabilities
+    /// [rows, cols] for prepared inputs.
+    pub fn forward_probs_drivable(
+        &self,
+        inputs: &FrameInputs,
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), ModelError> {
+        let (logits, drivable) = self
             .net
-            .forward_bev(to_network_input(&[inputs], &self.device))?;
+            .forward_bev_drivable(to_network_input(&[inputs], &self.device))?;
         let [_, classes, rows, cols] = logits.dims();
         let mut v = read_vec(logits, "logits")?;
         softmax_classes(&mut v, classes, rows * cols);
-        Ok(v)
+        let drivable = match drivable {
+            Some(d) => Some(
+                read_vec(d, "drivable logits")?
+                    .into_iter()
+                    .map(|z| 1.0 / (1.0 + (-z).exp()))
+                    .collect(),
+            ),
+            None => None,
+        };
+        Ok((v, drivable))
     }
 }
 

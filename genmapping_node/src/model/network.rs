@@ -244,6 +244,8 @@ pub struct GenMapping {
     pub final_expand: PatchExpand,
     /// Class logits.
     pub head: Linear,
+    /// Drivable-area logit, beside the class logits (with `drivable_head`).
+    pub drivable: Option<Linear>,
 }
 
 /// The network's inputs for a batch.
@@ -267,6 +269,8 @@ pub struct NetworkOutput {
     pub logits: Tensor<4>,
     /// Perspective road-map logits `M_pv` [B, cams, 2, h, w], when the branch is on.
     pub pv_logits: Option<Tensor<5>>,
+    /// Drivable-area logits [B, 1, rows, cols], when the network has the head.
+    pub drivable_logits: Option<Tensor<4>>,
 }
 
 impl NetworkConfig {
@@ -334,6 +338,9 @@ impl NetworkConfig {
                 .collect(),
             final_expand: PatchExpandConfig::new(c, 4, c).init(device),
             head: LinearConfig::new(c, NUM_CLASSES).init(device),
+            drivable: cfg
+                .drivable_head
+                .then(|| LinearConfig::new(c, 1).init(device)),
         }
     }
 }
@@ -348,6 +355,16 @@ impl GenMapping {
     /// [`Self::forward`]'s, without decoding `M_pv` (inference).
     pub fn forward_bev(&self, input: NetworkInput) -> Result<Tensor<4>, ModelError> {
         Ok(self.run(input, false)?.logits)
+    }
+
+    /// The BEV class logits and, with the head, the drivable-area logits, without decoding
+    /// `M_pv` (inference).
+    pub fn forward_bev_drivable(
+        &self,
+        input: NetworkInput,
+    ) -> Result<(Tensor<4>, Option<Tensor<4>>), ModelError> {
+        let out = self.run(input, false)?;
+        Ok((out.logits, out.drivable_logits))
     }
 
     fn run(&self, input: NetworkInput, with_pv: bool) -> Result<NetworkOutput, ModelError> {
@@ -427,16 +444,27 @@ impl GenMapping {
                 x = self.expands[i].forward(x) + skips[2 - i].clone();
             }
         }
-        let logits = self.head_logits(x)?.narrow(2, 0, rows).narrow(3, 0, cols);
-        debug_assert_eq!(logits.dims()[0], b);
-        Ok(NetworkOutput { logits, pv_logits })
+        let all = self.head_logits(x)?.narrow(2, 0, rows).narrow(3, 0, cols);
+        debug_assert_eq!(all.dims()[0], b);
+        let (logits, drivable_logits) = match self.drivable {
+            Some(_) => (
+                all.clone().narrow(1, 0, NUM_CLASSES),
+                Some(all.narrow(1, NUM_CLASSES, 1)),
+            ),
+            None => (all, None),
+        };
+        Ok(NetworkOutput {
+            logits,
+            pv_logits,
+            drivable_logits,
+        })
     }
 }
 
 impl GenMapping {
-    /// The ×4 expansion, its LayerNorm and the class head: [B, H, W, C] → [B, 4, 4H, 4W]. On
-    /// a plain device one fused host pass ([`super::head`]); under autodiff Burn ops, whose
-    /// values are the same.
+    /// The ×4 expansion, its LayerNorm and the class head: [B, H, W, C] → [B, K, 4H, 4W], K
+    /// the 4 classes and, with the head, the drivable logit last. On a plain device one fused
+    /// host pass ([`super::head`]); under autodiff Burn ops, whose values are the same.
     fn head_logits(&self, x: Tensor<4>) -> Result<Tensor<4>, ModelError> {
         if x.device().is_autodiff() {
             return Ok(self.head_logits_ops(x));
@@ -452,10 +480,18 @@ impl GenMapping {
         let [b, h, w, _] = x.dims();
         let p = fe.factor;
         let y = fe.expand.forward(x).reshape([b, h, w, p * p, fe.out]);
-        let y = self.head.forward(fe.norm.forward(y)); // [B, H, W, p², classes]
-        y.reshape([b, h, w, p, p, NUM_CLASSES])
+        let y = fe.norm.forward(y);
+        let (y, k) = match &self.drivable {
+            // [B, H, W, p², classes + 1]
+            Some(d) => (
+                Tensor::cat(vec![self.head.forward(y.clone()), d.forward(y)], 4),
+                NUM_CLASSES + 1,
+            ),
+            None => (self.head.forward(y), NUM_CLASSES), // [B, H, W, p², classes]
+        };
+        y.reshape([b, h, w, p, p, k])
             .permute([0, 5, 1, 3, 2, 4])
-            .reshape([b, NUM_CLASSES, h * p, w * p])
+            .reshape([b, k, h * p, w * p])
     }
 
     /// [`Self::head_logits`] in one host pass.
@@ -470,16 +506,32 @@ impl GenMapping {
             Some(p) => read_vec(p.val(), "final norm shift")?,
             None => vec![0.0; fe.out],
         };
-        let head = read_vec(flat(self.head.weight.val()), "head")?;
-        let bias = match &self.head.bias {
-            Some(p) => read_vec(p.val(), "head bias")?,
-            None => vec![0.0; NUM_CLASSES],
+        let read_head = |l: &Linear, k: usize, what: &str| -> Result<_, ModelError> {
+            let w = read_vec(flat(l.weight.val()), what)?;
+            let b = match &l.bias {
+                Some(p) => read_vec(p.val(), what)?,
+                None => vec![0.0; k],
+            };
+            Ok((w, b))
         };
+        let (mut head, mut bias) = read_head(&self.head, NUM_CLASSES, "head")?;
+        let mut k = NUM_CLASSES;
+        if let Some(d) = &self.drivable {
+            // The drivable logit as a fifth column of the `[C, classes]` head.
+            let (dw, db) = read_head(d, 1, "drivable head")?;
+            head = head
+                .chunks_exact(NUM_CLASSES)
+                .zip(&dw)
+                .flat_map(|(row, &extra)| row.iter().copied().chain(std::iter::once(extra)))
+                .collect();
+            bias.extend(db);
+            k += 1;
+        }
         let xs = read_vec(x, "head input")?;
         let weights = HeadWeights {
             channels: c,
             factor: fe.factor,
-            classes: NUM_CLASSES,
+            classes: k,
             expand: &expand,
             gamma: &gamma,
             beta: &beta,
@@ -490,7 +542,7 @@ impl GenMapping {
         let logits = head_forward(&xs, b, h, w, &weights);
         let p = fe.factor;
         Ok(Tensor::from_data(
-            TensorData::new(logits, [b, NUM_CLASSES, h * p, w * p]),
+            TensorData::new(logits, [b, k, h * p, w * p]),
             &device,
         ))
     }

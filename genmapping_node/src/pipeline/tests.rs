@@ -52,6 +52,7 @@ impl MapPredictor for BrightnessModel {
             probs[i] = 1.0 - probs[n + i] - boundary;
         }
         Ok(Prediction {
+            drivable: None,
             probs,
             ipm,
             prepare_ms: 0.0,
@@ -260,4 +261,48 @@ fn the_prior_needs_a_map_a_fix_and_a_heading() {
         run(Some(LatLon::new(f64::NAN, lon)), Some(0.0)),
         PriorState::Failed(_)
     ));
+}
+
+#[test]
+fn the_drivable_edge_is_drawn_five_cells_wide_along_seen_edges_only() {
+    let (rows, cols) = (20, 30);
+    // A road of rows 6..=13 across the whole grid, every cell seen.
+    let drivable: Vec<f32> = (0..rows * cols)
+        .map(|i| {
+            if (6..=13).contains(&(i / cols)) {
+                0.9
+            } else {
+                0.1
+            }
+        })
+        .collect();
+    let seen = vec![1u8; rows * cols];
+    let edge = drivable_edge(&drivable, &seen, rows, cols);
+    let row = |e: &[f32], r: usize| e[r * cols + 7];
+    assert!(edge.iter().all(|e| (0.0..=1.0).contains(e)));
+    // Across the edge one side is drivable and the other not: 0.9·0.9 + 0.1·0.1 = 0.82. The
+    // edges lie between rows 5|6 and 13|14, drawn from rows 5 and 13 and five rows around them;
+    // within the road or beyond it, two cells alike still differ with 0.9·0.1 + 0.1·0.9 = 0.18.
+    for r in 0..rows {
+        let near = (3..=7).contains(&r) || (11..=15).contains(&r);
+        let want = if near { 0.82 } else { 0.18 };
+        assert!(
+            (row(&edge, r) - want).abs() < 1e-5,
+            "row {r}: {}",
+            row(&edge, r)
+        );
+    }
+    // Against unseen cells there is no edge, and unseen cells get none.
+    let mut half = seen.clone();
+    for v in &mut half[..6 * cols] {
+        *v = 0;
+    }
+    let edge = drivable_edge(&drivable, &half, rows, cols);
+    assert!((0..6).all(|r| row(&edge, r) == 0.0));
+    assert!((row(&edge, 7) - 0.18).abs() < 1e-5 && (row(&edge, 13) - 0.82).abs() < 1e-5);
+    // A certain road and a certain verge: the edge is certain, the rest 0.
+    let sure: Vec<f32> = drivable.iter().map(|&p| p.round()).collect();
+    let edge = drivable_edge(&sure, &seen, rows, cols);
+    assert_eq!(row(&edge, 5), 1.0);
+    assert_eq!(row(&edge, 9), 0.0);
 }

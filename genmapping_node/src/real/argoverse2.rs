@@ -1113,6 +1113,7 @@ fn make_frame(
         ego_poses,
         images,
         gt,
+        drivable: Vec::new(),
         elements,
     })
 }

@@ -123,6 +123,9 @@ pub struct RealFrame {
     /// BEV ground truth in the scene's grid: class ids 0–3, [`GT_UNLABELLED`] where the source
     /// labels nothing.
     pub gt: Vec<u8>,
+    /// Drivable area in the scene's grid (1, 0, [`crate::sim::DRIVABLE_UNKNOWN`]), when the
+    /// source has it as a raster; empty otherwise.
+    pub drivable: Vec<u8>,
     /// Ground-truth polylines in `base_link` at `stamp_ns`, clipped to the grid.
     pub elements: Vec<MapElement>,
 }

@@ -33,7 +33,7 @@ use crate::classes::ElementClass;
 use crate::geometry::{CameraModel, Distortion, Rig, RigCamera};
 use crate::grid::BevGrid;
 use crate::osm::LatLon;
-use crate::sim::MapElement;
+use crate::sim::{DRIVABLE_UNKNOWN, MapElement};
 
 /// The six cameras in the order of the shipped nuScenes rig (`params/rigs/nuscenes.yaml`).
 pub const CAMERAS: [&str; 6] = [
@@ -1010,15 +1010,19 @@ fn make_frame(
         }
     };
     let (mut gt, elements) = frame_ground_truth(&world, &pose, grid);
+    let mut drivable = Vec::new();
     if let Some(crop) = labelled_here {
-        // Cells beyond the raster's extent are not labelled at all.
+        // Cells beyond the raster's extent are not labelled at all; the others are the
+        // raster's drivable area.
+        drivable = vec![DRIVABLE_UNKNOWN; grid.len()];
         let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
         for row in 0..grid.rows {
             for col in 0..grid.cols {
                 let (x, y) = grid.cell_center(row, col);
                 let (gx, gy) = (pose.x + c * x - s * y, pose.y + s * x + c * y);
-                if crop.at(gx, gy) == GT_UNLABELLED {
-                    gt[row * grid.cols + col] = GT_UNLABELLED;
+                match crop.at(gx, gy) {
+                    GT_UNLABELLED => gt[row * grid.cols + col] = GT_UNLABELLED,
+                    v => drivable[row * grid.cols + col] = v,
                 }
             }
         }
@@ -1038,6 +1042,7 @@ fn make_frame(
         ego_poses,
         images,
         gt,
+        drivable,
         elements,
     })
 }

@@ -668,6 +668,7 @@ pub fn make_frame(
             height,
         }],
         gt,
+        drivable: Vec::new(),
         elements,
     })
 }

@@ -138,6 +138,7 @@ impl RealWriter {
                 })
                 .collect(),
             perspective_gt: None,
+            drivable: (!frame.drivable.is_empty()).then_some(frame.drivable.as_slice()),
             gt: &frame.gt,
             elements: &frame.elements,
             rig: Some(&frame.rig),

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::world::MapElement;
-use super::{CameraImage, GpsFix, Pose2, SimError, SimFrame};
+use super::{CameraImage, DRIVABLE_UNKNOWN, GpsFix, Pose2, SimError, SimFrame};
 use crate::classes::ElementClass;
 use crate::geometry::Rig;
 use crate::grid::BevGrid;
@@ -22,6 +22,8 @@ pub const FORMAT_VERSION: u32 = 2;
 pub const GT_UNLABELLED: u8 = 255;
 /// File name of a frame's own calibration (version 2, `per_frame_calibration`).
 pub const FRAME_CALIBRATION_FILE: &str = "calibration.yaml";
+/// A frame's drivable area (optional; the simulator writes it).
+pub const DRIVABLE_FILE: &str = "drivable.png";
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "genmapping-sim";
 /// File name of the calibration (the rig YAML as rendered).
@@ -380,6 +382,8 @@ pub struct FrameFiles<'a> {
     pub images: Vec<ImageData<'a>>,
     /// Perspective ground truth per camera (image size), when the dataset stores it.
     pub perspective_gt: Option<&'a [Vec<u8>]>,
+    /// Drivable area in the manifest grid (0, 1, [`DRIVABLE_UNKNOWN`]), when the frame has one.
+    pub drivable: Option<&'a [u8]>,
     /// BEV ground truth in the manifest grid ([`GT_UNLABELLED`] where nothing is labelled).
     pub gt: &'a [u8],
     /// Ground-truth polylines in `base_link`.
@@ -480,6 +484,7 @@ impl DatasetWriter {
                 .pv_gt
                 .then_some(frame.perspective_gt.as_slice()),
             gt: &frame.gt,
+            drivable: (!frame.drivable.is_empty()).then_some(frame.drivable.as_slice()),
             elements: &frame.elements,
             rig: None,
         };
@@ -526,6 +531,16 @@ impl DatasetWriter {
                 g.rows
             )));
         }
+        if let Some(d) = frame.drivable
+            && d.len() != g.cols * g.rows
+        {
+            return Err(SimError::BadArgument(format!(
+                "frame {index}: drivable area of {} cells for a {}×{} grid",
+                d.len(),
+                g.cols,
+                g.rows
+            )));
+        }
         if frame.rig.is_some() != self.manifest.per_frame_calibration {
             return Err(SimError::BadArgument(format!(
                 "frame {index}: a frame calibration must be given exactly when the dataset \
@@ -566,6 +581,15 @@ impl DatasetWriter {
             image::ExtendedColorType::L8,
             frame.gt,
         ));
+        if let Some(d) = frame.drivable {
+            pngs.push((
+                t.join(DRIVABLE_FILE),
+                g.cols,
+                g.rows,
+                image::ExtendedColorType::L8,
+                d,
+            ));
+        }
         pngs.par_iter()
             .map(|(p, w, h, c, d)| write_png(p, *w, *h, *c, d))
             .collect::<Result<Vec<()>, SimError>>()?;
@@ -773,6 +797,7 @@ impl Dataset {
             serde_json::from_str(&read_json("gt.json")?).map_err(|e| fmt_err("gt.json", e))?;
         let grid = self.grid()?;
         let gt = read_gt(&fdir.join("gt.png"), &grid)?;
+        let drivable = read_drivable(&fdir.join(DRIVABLE_FILE), &grid)?;
         let rig = self.frame_rig(&fdir)?;
         let (images, pv) = self.read_images(&fdir, &rig, &meta)?;
         let frame = SimFrame {
@@ -785,6 +810,7 @@ impl Dataset {
             gt,
             elements: polys.elements,
             perspective_gt: pv,
+            drivable,
         };
         Ok(LoadedFrame { frame, rig, meta })
     }
@@ -906,6 +932,35 @@ fn read_gt(gt_path: &Path, grid: &BevGrid) -> Result<Vec<u8>, SimError> {
         });
     }
     Ok(gt)
+}
+
+/// The drivable area in `path` (empty when the frame has none), checked against `grid` and
+/// the values 0, 1 and [`DRIVABLE_UNKNOWN`].
+fn read_drivable(path: &Path, grid: &BevGrid) -> Result<Vec<u8>, SimError> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let d = read_png(path)?.into_luma8();
+    if (d.width() as usize, d.height() as usize) != (grid.cols, grid.rows) {
+        return Err(SimError::Format {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{}×{} is not the grid's {}×{}",
+                d.width(),
+                d.height(),
+                grid.cols,
+                grid.rows
+            ),
+        });
+    }
+    let d = d.into_raw();
+    if let Some(bad) = d.iter().find(|&&v| v > 1 && v != DRIVABLE_UNKNOWN) {
+        return Err(SimError::Format {
+            path: path.to_path_buf(),
+            reason: format!("cell value {bad} is neither 0, 1 nor {DRIVABLE_UNKNOWN}"),
+        });
+    }
+    Ok(d)
 }
 
 /// A frame as read back, with what version 2 adds to it.

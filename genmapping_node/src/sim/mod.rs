@@ -32,6 +32,7 @@ use std::path::PathBuf;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -148,7 +149,13 @@ pub struct SimFrame {
     pub elements: Vec<MapElement>,
     /// The ground truth projected into each camera (class ids, image size), rig order.
     pub perspective_gt: Vec<Vec<u8>>,
+    /// Drivable area per cell, grid layout: 1 on asphalt, 0 off it, [`DRIVABLE_UNKNOWN`] where
+    /// it is not known; empty when the frame has none (real datasets).
+    pub drivable: Vec<u8>,
 }
+
+/// A cell of [`SimFrame::drivable`] whose drivability is not known.
+pub const DRIVABLE_UNKNOWN: u8 = 255;
 
 impl SimFrame {
     /// The camera images as borrowed views, rig order, every camera present.
@@ -280,6 +287,27 @@ impl Simulator {
         (gt, els)
     }
 
+    /// Drivable area at frame `index`: per grid cell, 1 where its centre is on the road surface
+    /// (asphalt, not an island or a sidewalk), else 0. In procedural worlds the road boundary
+    /// class is exactly this area's outline, so a network can learn the edge from the regions
+    /// on both sides of it.
+    pub fn drivable(&self, index: usize) -> Vec<u8> {
+        let p = self.pose(index);
+        let (s, c) = p.yaw.sin_cos();
+        let g = &self.grid;
+        let mut out = vec![0u8; g.len()];
+        out.par_chunks_mut(g.cols)
+            .enumerate()
+            .for_each(|(row, line)| {
+                for (col, v) in line.iter_mut().enumerate() {
+                    let (x, y) = g.cell_center(row, col);
+                    let (wx, wy) = (p.x + c * x - s * y, p.y + s * x + c * y);
+                    *v = u8::from(self.world.surface_at(wx, wy) == world::Surface::Road);
+                }
+            });
+        out
+    }
+
     /// Exposure of camera `cam` in frame `index` (seeded variation of gain and white balance).
     pub fn exposure(&self, index: usize, cam: usize) -> Exposure {
         let mut rng =
@@ -359,6 +387,7 @@ impl Simulator {
             gt,
             elements,
             perspective_gt: pv,
+            drivable: self.drivable(index),
         }
     }
 

@@ -15,8 +15,8 @@ use crate::grid::BevGrid;
 use crate::model::config::NetworkConfig;
 use crate::model::input::{FrameInputs, InputTables, flip_plane_rows, prepare, rotate_rig};
 use crate::osm::{EgoPose, OsmPrior, OsmPriorConfig};
-use crate::sim::SimFrame;
 use crate::sim::dataset::{Dataset, GT_UNLABELLED};
+use crate::sim::{DRIVABLE_UNKNOWN, SimFrame};
 
 /// Largest rotation of BiDA's forward augmentation (paper: ±10°).
 pub const MAX_ROTATION_DEG: f64 = 10.0;
@@ -28,6 +28,9 @@ pub struct Sample {
     pub inputs: FrameInputs,
     /// BEV class ids [rows, cols], augmented like the inputs.
     pub gt: Vec<u8>,
+    /// Drivable area [rows, cols] (0, 1, [`DRIVABLE_UNKNOWN`]), augmented like the inputs, when
+    /// the dataset stores one.
+    pub drivable: Option<Vec<u8>>,
     /// Perspective marking (1) vs background (0) per camera [cams, h, w] at the config size.
     pub pv_gt: Vec<u8>,
     /// Which cameras delivered an image.
@@ -181,14 +184,21 @@ pub fn make_sample(
     let (mut inputs, _) = prepare(cfg, &grid, 0.0, &rig, &views, raster.as_ref(), tables, true)
         .map_err(|e| err(e.to_string()))?;
     let mut gt = rotate_labels(&frame.gt, &grid, aug.rotation);
+    // Cells turned in from beyond the grid have no known drivability.
+    let mut drivable = (frame.drivable.len() == grid.len())
+        .then(|| rotate_plane(&frame.drivable, &grid, aug.rotation, DRIVABLE_UNKNOWN));
     let pv_gt = perspective_targets(cfg, &frame);
     if aug.flip {
         inputs.flip_rows();
         flip_plane_rows(&mut gt, grid.rows, grid.cols);
+        if let Some(d) = drivable.as_mut() {
+            flip_plane_rows(d, grid.rows, grid.cols);
+        }
     }
     Ok(Sample {
         inputs,
         gt,
+        drivable,
         pv_gt,
         present: vec![true; frame.images.len()],
         labelled: src.dataset.labelled(),
@@ -208,11 +218,16 @@ pub fn project_ground_truth(rig: &crate::geometry::Rig, grid: &BevGrid, gt: &[u8
 /// The label grid turned by `theta` about the ego origin, nearest neighbour:
 /// out(c) = in(R(−θ) c); cells that come from outside the grid are background.
 pub fn rotate_labels(gt: &[u8], grid: &BevGrid, theta: f64) -> Vec<u8> {
+    rotate_plane(gt, grid, theta, 0)
+}
+
+/// A grid plane turned like [`rotate_labels`], cells from outside the grid set to `fill`.
+fn rotate_plane(gt: &[u8], grid: &BevGrid, theta: f64, fill: u8) -> Vec<u8> {
     if theta == 0.0 {
         return gt.to_vec();
     }
     let (s, c) = (-theta).sin_cos();
-    let mut out = vec![0u8; gt.len()];
+    let mut out = vec![fill; gt.len()];
     for row in 0..grid.rows {
         for col in 0..grid.cols {
             let (x, y) = grid.cell_center(row, col);

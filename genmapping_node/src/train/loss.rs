@@ -1,7 +1,8 @@
-//! The three losses of docs/DESIGN.md (Network): `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) +
-//! α3·L1(mapIPM(p_pv), 1 − p_bg(M_bev))` over valid cells (the last is Cross-View Map Learning).
+//! The losses of docs/DESIGN.md (Network): `α1·CE(M_bev, GT) + α2·CE(M_pv, GT_pv) +
+//! α3·L1(mapIPM(p_pv), 1 − p_bg(M_bev))` over valid cells (the last is Cross-View Map Learning),
+//! plus `α4·BCE(drivable logits, drivable area)` for a network with the drivable head.
 
-use burn::tensor::activation::{log_softmax, softmax};
+use burn::tensor::activation::{log_sigmoid, log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::data::Sample;
@@ -14,6 +15,8 @@ use crate::model::network::{NetworkOutput, PV_CLASSES};
 pub struct LossWeights {
     /// α1, α2, α3 (paper: 1, 1, 0.1).
     pub alpha: [f32; 3],
+    /// α4, the drivable-area term's weight.
+    pub drivable: f32,
     /// Per-class weights of the BEV cross-entropy (background, divider, ped_crossing,
     /// boundary): the thin classes cover a few percent of the grid, so they weigh more.
     pub bev_class: [f32; NUM_CLASSES],
@@ -25,6 +28,7 @@ impl Default for LossWeights {
     fn default() -> Self {
         Self {
             alpha: [1.0, 1.0, 0.1],
+            drivable: 1.0,
             bev_class: [1.0, 3.0, 3.0, 3.0],
             pv_class: [1.0, 3.0],
         }
@@ -43,6 +47,8 @@ pub struct Targets {
     pv_gt: Tensor<2, Int>,
     pv_weight: Tensor<2>,
     map_ipm: BevGather,
+    /// Drivable target and weight per cell ([B, 1, rows, cols] each), when a sample has one.
+    drivable: Option<(Tensor<4>, Tensor<4>)>,
 }
 
 impl Targets {
@@ -57,7 +63,19 @@ impl Targets {
         let mut pv_weight = Vec::new();
         let partial = batch.iter().any(|s| s.labelled.contains(&false));
         let mut allowed = Vec::new();
+        let any_drivable = batch.iter().any(|s| s.drivable.is_some());
+        let mut drivable = Vec::new();
+        let mut drivable_weight = Vec::new();
         for s in batch {
+            if any_drivable {
+                // Seen cells of known drivability; a sample without the plane weighs nothing.
+                for (i, &c) in s.inputs.count.iter().enumerate() {
+                    let d = s.drivable.as_ref().and_then(|d| d.get(i).copied());
+                    let known = matches!(d, Some(0 | 1)) && c > 0;
+                    drivable.push(f32::from(u8::from(d == Some(1))));
+                    drivable_weight.push(f32::from(u8::from(known)));
+                }
+            }
             for (&g, &c) in s.gt.iter().zip(&s.inputs.count) {
                 // Unlabelled cells (and anything that is not a class id) weigh nothing.
                 let known = usize::from(g) < NUM_CLASSES;
@@ -110,6 +128,13 @@ impl Targets {
             pv_gt: Tensor::from_data(TensorData::new(pv_gt, [b * m, 1]), device),
             pv_weight: Tensor::from_data(TensorData::new(pv_weight, [b * m, 1]), device),
             map_ipm: BevGather::new(&tables, grid.rows, grid.cols, device),
+            drivable: any_drivable.then(|| {
+                let shape = [b, 1, grid.rows, grid.cols];
+                (
+                    Tensor::from_data(TensorData::new(drivable, shape), device),
+                    Tensor::from_data(TensorData::new(drivable_weight, shape), device),
+                )
+            }),
         }
     }
 }
@@ -125,6 +150,8 @@ pub struct Losses {
     pub pv: Tensor<1>,
     /// CVML L1, zero without the perspective branch.
     pub cvml: Tensor<1>,
+    /// BCE of the drivable head, zero without the head or a drivable target.
+    pub drivable: Tensor<1>,
 }
 
 /// Weighted mean cross-entropy of `logits` [N, C] against `target` [N, 1].
@@ -144,6 +171,14 @@ fn weighted_set_ce(logits: Tensor<2>, allowed: Tensor<2>, weight: Tensor<2>) -> 
     let lse = (masked - m.clone()).exp().sum_dim(1).log() + m;
     let denom = weight.clone().sum().clamp_min(1e-6);
     (lse.neg() * weight).sum() / denom
+}
+
+/// Weighted mean binary cross-entropy of logits `z` against targets `y` in {0, 1}.
+fn weighted_bce<const D: usize>(z: Tensor<D>, y: Tensor<D>, weight: Tensor<D>) -> Tensor<1> {
+    // −[y·log σ(z) + (1 − y)·log σ(−z)], in the stable log-sigmoid form.
+    let bce = (y.clone() * log_sigmoid(z.clone()) + (y.neg() + 1.0) * log_sigmoid(z.neg())).neg();
+    let denom = weight.clone().sum().clamp_min(1e-6);
+    (bce * weight).sum() / denom
 }
 
 /// The losses of `out` against `t`.
@@ -178,12 +213,20 @@ pub fn losses(out: &NetworkOutput, t: &Targets, w: &LossWeights) -> Losses {
         }
         None => (Tensor::zeros([1], &device), Tensor::zeros([1], &device)),
     };
-    let total = bev.clone() * w.alpha[0] + pv.clone() * w.alpha[1] + cvml.clone() * w.alpha[2];
+    let drivable = match (&out.drivable_logits, &t.drivable) {
+        (Some(z), Some((y, weight))) => weighted_bce(z.clone(), y.clone(), weight.clone()),
+        _ => Tensor::zeros([1], &device),
+    };
+    let total = bev.clone() * w.alpha[0]
+        + pv.clone() * w.alpha[1]
+        + cvml.clone() * w.alpha[2]
+        + drivable.clone() * w.drivable;
     Losses {
         total,
         bev,
         pv,
         cvml,
+        drivable,
     }
 }
 
@@ -228,5 +271,22 @@ mod tests {
         let p1 = probs(&[0.1, 1.5, 0.3, -0.4]);
         let want = (-(p0[0] + p0[2]).ln() * 1.0 - p1[3].ln() * 3.0) / 4.0;
         assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+    }
+
+    #[test]
+    fn binary_cross_entropy_is_its_definition_even_for_huge_logits() {
+        let device = Device::flex();
+        let t = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [1, 4]), &device);
+        let z = [2.0f32, -1.0, 300.0, -300.0];
+        let y = [1.0f32, 1.0, 0.0, 0.0];
+        let w = [1.0f32, 2.0, 0.5, 0.0];
+        let got: f32 = weighted_bce(t(z.to_vec()), t(y.to_vec()), t(w.to_vec())).into_scalar();
+        // log(1 + e^x) without overflow.
+        let softplus = |x: f32| x.max(0.0) + (-x.abs()).exp().ln_1p();
+        let want = (softplus(-2.0) + 2.0 * softplus(1.0) + 0.5 * softplus(300.0)) / 3.5;
+        assert!(
+            got.is_finite() && (got - want).abs() < 1e-3,
+            "{got} vs {want}"
+        );
     }
 }

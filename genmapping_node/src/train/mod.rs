@@ -456,7 +456,19 @@ impl Run<'_> {
                     "--init and --resume exclude each other (a resumed run has its weights)".into(),
                 ));
             }
-            net = load_weights_file(net, init)?;
+            net = match load_weights_file(net.clone(), init) {
+                Ok(loaded) => loaded,
+                Err(e) if net.drivable.is_some() => {
+                    // Weights of the same network without the drivable head (a stage 1 trained
+                    // before it): every other layer starts from them, the head fresh.
+                    let head = net.drivable.take();
+                    let mut loaded = load_weights_file(net, init).map_err(|_| e)?;
+                    loaded.drivable = head;
+                    tracing::info!("{} has no drivable head; it starts fresh", init.display());
+                    loaded
+                }
+                Err(e) => return Err(e.into()),
+            };
             tracing::info!("starting from the weights in {}", init.display());
         }
         match &opts.resume {

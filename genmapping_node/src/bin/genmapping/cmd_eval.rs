@@ -81,6 +81,9 @@ fn print(name: &str, r: &EvalReport) {
         r.frames,
         r.fps
     );
+    if let Some(d) = r.drivable_iou() {
+        println!("{name}: drivable area IoU {}", cell(d));
+    }
 }
 
 /// Runs `genmapping eval`.

@@ -313,6 +313,69 @@ fn the_head_ops_and_the_fused_host_head_equal_the_plain_head() {
     }
 }
 
+/// With the drivable head, the ops and the fused host head give the same class logits as
+/// without it plus `drivable(final_expand(x))` as a fifth plane, and the network's outputs split
+/// them: class logits unchanged by the head, drivable logits on the grid.
+#[test]
+fn the_drivable_head_is_a_fifth_plane_in_both_heads_and_split_off_in_the_output() {
+    let device = Device::default();
+    let mut cfg = tiny();
+    cfg.drivable_head = true;
+    let mut net = cfg.init(&device);
+    let c = net.final_expand.out;
+    let random = |dims: usize| Tensor::<1>::random([dims], Distribution::Normal(0.0, 1.0), &device);
+    net.final_expand.norm.beta = Some(burn::module::Param::from_tensor(random(c)));
+    let head = net.drivable.as_mut().expect("the config asks for the head");
+    head.bias = Some(burn::module::Param::from_tensor(random(1)));
+    let x = Tensor::<4>::random([1, 3, 5, c], Distribution::Normal(0.0, 1.0), &device);
+    let vals = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_into_vec().unwrap() };
+    let normed = net.final_expand.forward(x.clone());
+    let mut plain = vals(net.head.forward(normed.clone()).permute([0, 3, 1, 2]));
+    let drivable_head = net.drivable.as_ref().expect("head");
+    plain.extend(vals(drivable_head.forward(normed).permute([0, 3, 1, 2])));
+    for (name, got) in [
+        ("ops", vals(net.head_logits_ops(x.clone()))),
+        ("host", vals(net.head_logits_host(x.clone()).unwrap())),
+    ] {
+        assert_eq!(got.len(), plain.len(), "{name}");
+        for (i, (a, b)) in got.iter().zip(&plain).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-4 * b.abs().max(1.0),
+                "{name}[{i}]: {a} vs {b}"
+            );
+        }
+    }
+    let rig = load_rig("nuscenes", 160, 90);
+    let inp = inputs(&cfg, &rig, &random_images(6, 160, 90, 5), 160, 90);
+    let out = net.forward(to_network_input(&[&inp], &device)).unwrap();
+    let grid = small_grid();
+    assert_eq!(out.logits.dims(), [1, NUM_CLASSES, grid.rows, grid.cols]);
+    let d = out.drivable_logits.expect("drivable logits");
+    assert_eq!(d.dims(), [1, 1, grid.rows, grid.cols]);
+    let (bev, host_d) = net
+        .forward_bev_drivable(to_network_input(&[&inp], &device))
+        .unwrap();
+    let (a, b) = (vals(out.logits), vals(bev));
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| (x - y).abs() <= 1e-4 * y.abs().max(1.0))
+    );
+    let (a, b) = (vals(d), vals(host_d.expect("inference drivable logits")));
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| (x - y).abs() <= 1e-4 * y.abs().max(1.0))
+    );
+    // Without the head the network has no drivable output.
+    let plain_net = tiny().init(&device);
+    assert!(plain_net.drivable.is_none());
+    let out = plain_net
+        .forward(to_network_input(&[&inp], &device))
+        .unwrap();
+    assert!(out.drivable_logits.is_none());
+}
+
 #[test]
 fn the_committed_baseline_weights_fit_the_baseline_config_only() {
     let device = Device::default();

@@ -121,3 +121,9 @@ row plain-lots-photo-osmdrop plain+lots lite --photometric --osm-dropout 0.5
 row plain-islands-lots-photo-osmdrop plain+islands+lots lite --photometric --osm-dropout 0.5
 row plain-wide-photo-osmdrop plain+wide lite --photometric --osm-dropout 0.5
 row plain-islands-wide-photo-osmdrop plain+islands+wide lite --photometric --osm-dropout 0.5
+# The drivable-area head: the network also predicts the drivable area, and the pipeline draws
+# its outline as boundary. Sets rendered before `sim` wrote drivable.png train without it.
+cfg="$work/lite_drivable.yaml"
+sed 's/^name: lite$/name: lite_drivable/' params/models/lite.yaml > "$cfg"
+echo "drivable_head: true" >> "$cfg"
+row plain-islands-wide-photo-osmdrop-drivable plain+islands+wide "$cfg" --photometric --osm-dropout 0.5

@@ -911,27 +911,12 @@ impl Dataset {
 
 /// The BEV ground truth in `gt_path`, checked against `grid` and the class ids.
 fn read_gt(gt_path: &Path, grid: &BevGrid) -> Result<Vec<u8>, SimError> {
-    let gt = read_png(gt_path)?.into_luma8();
-    if (gt.width() as usize, gt.height() as usize) != (grid.cols, grid.rows) {
-        return Err(SimError::Format {
-            path: gt_path.to_path_buf(),
-            reason: format!(
-                "{}×{} is not the grid's {}×{}",
-                gt.width(),
-                gt.height(),
-                grid.cols,
-                grid.rows
-            ),
-        });
-    }
-    let gt = gt.into_raw();
-    if let Some(bad) = gt.iter().find(|&&v| v > 3 && v != GT_UNLABELLED) {
-        return Err(SimError::Format {
-            path: gt_path.to_path_buf(),
-            reason: format!("cell value {bad} is neither a class id 0–3 nor {GT_UNLABELLED}"),
-        });
-    }
-    Ok(gt)
+    read_plane(
+        gt_path,
+        grid,
+        |v| v <= 3 || v == GT_UNLABELLED,
+        || format!("a class id 0–3 nor {GT_UNLABELLED}"),
+    )
 }
 
 /// The drivable area in `path` (empty when the frame has none), checked against `grid` and
@@ -940,27 +925,43 @@ fn read_drivable(path: &Path, grid: &BevGrid) -> Result<Vec<u8>, SimError> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let d = read_png(path)?.into_luma8();
-    if (d.width() as usize, d.height() as usize) != (grid.cols, grid.rows) {
+    read_plane(
+        path,
+        grid,
+        |v| v <= 1 || v == DRIVABLE_UNKNOWN,
+        || format!("0, 1 nor {DRIVABLE_UNKNOWN}"),
+    )
+}
+
+/// An L8 grid plane in `path`, checked against `grid`'s size and, per cell, `valid` (the
+/// error says the value is neither `allowed()`).
+fn read_plane(
+    path: &Path,
+    grid: &BevGrid,
+    valid: impl Fn(u8) -> bool,
+    allowed: impl Fn() -> String,
+) -> Result<Vec<u8>, SimError> {
+    let plane = read_png(path)?.into_luma8();
+    if (plane.width() as usize, plane.height() as usize) != (grid.cols, grid.rows) {
         return Err(SimError::Format {
             path: path.to_path_buf(),
             reason: format!(
                 "{}×{} is not the grid's {}×{}",
-                d.width(),
-                d.height(),
+                plane.width(),
+                plane.height(),
                 grid.cols,
                 grid.rows
             ),
         });
     }
-    let d = d.into_raw();
-    if let Some(bad) = d.iter().find(|&&v| v > 1 && v != DRIVABLE_UNKNOWN) {
+    let plane = plane.into_raw();
+    if let Some(bad) = plane.iter().find(|&&v| !valid(v)) {
         return Err(SimError::Format {
             path: path.to_path_buf(),
-            reason: format!("cell value {bad} is neither 0, 1 nor {DRIVABLE_UNKNOWN}"),
+            reason: format!("cell value {bad} is neither {}", allowed()),
         });
     }
-    Ok(d)
+    Ok(plane)
 }
 
 /// A frame as read back, with what version 2 adds to it.

@@ -177,7 +177,8 @@ pub struct MapOutput {
     pub stamp_ns: i64,
     /// The grid every per-cell field uses.
     pub grid: BevGrid,
-    /// Class probabilities, shape [4, rows, cols].
+    /// Class probabilities, shape [4, rows, cols]; with the drivable head, the boundary plane
+    /// raised to [`drivable_edge`] (the planes then need not sum to 1).
     pub probs: Vec<f32>,
     /// Argmax class per cell (0 where no camera sees).
     pub classes: Vec<u8>,

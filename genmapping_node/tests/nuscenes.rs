@@ -129,29 +129,13 @@ fn the_fixture_scene_converts_with_boundary_ground_truth_and_the_original_jpegs(
             "frame {k}: {on} drivable cells"
         );
         let g = ds.grid().unwrap();
-        let changes = |i: usize| {
-            let (r, c) = (i / g.cols, i % g.cols);
-            (c + 1 < g.cols && d[i + 1] != d[i]) || (r + 1 < g.rows && d[i + g.cols] != d[i])
-        };
-        let far = (0..gt.len())
-            .filter(|&i| gt[i] == 3)
-            .filter(|&i| {
-                let (r, c) = ((i / g.cols) as i64, (i % g.cols) as i64);
-                !(-3..=3).any(|dr| {
-                    (-3..=3).any(|dc| {
-                        let (rr, cc) = (r + dr, c + dc);
-                        rr >= 0
-                            && cc >= 0
-                            && rr < g.rows as i64
-                            && cc < g.cols as i64
-                            && changes((rr * g.cols as i64 + cc) as usize)
-                    })
-                })
-            })
-            .count();
+        let on_line: Vec<bool> = gt.iter().map(|&v| v == 3).collect();
+        let edges = common::drivable_edges(&g, d);
+        // Fewer than one boundary cell in 50 is off the outline.
+        let near = common::share_near(&g, &on_line, &edges, 3);
         assert!(
-            far * 50 < boundary,
-            "frame {k}: {far} of {boundary} boundary cells are off the drivable outline"
+            near > 0.98,
+            "frame {k}: {near:.3} of the {boundary} boundary cells are on the drivable outline"
         );
     }
     assert!(

@@ -1,6 +1,8 @@
 //! The ground truth rasterizer follows docs/DESIGN.md (Classes): continuous dividers, crossing
 //! outlines, boundary > ped_crossing > divider, 5 cells thick.
 
+use crate::common;
+
 use genmapping::classes::ElementClass;
 use genmapping::grid::BevGrid;
 use genmapping::sim::{MapElement, procedural, rasterize_elements};
@@ -147,48 +149,6 @@ fn lines_are_five_cells_thick_and_unflipped() {
     assert!(rows.contains(&150), "{rows:?}");
 }
 
-/// Per cell, whether the drivable plane changes between it and a 4-neighbour.
-fn drivable_edges(g: &BevGrid, d: &[u8]) -> Vec<bool> {
-    let mut edge = vec![false; g.len()];
-    for r in 0..g.rows {
-        for c in 0..g.cols {
-            let i = r * g.cols + c;
-            let right = c + 1 < g.cols && d[i + 1] != d[i];
-            let down = r + 1 < g.rows && d[i + g.cols] != d[i];
-            if right || down {
-                edge[i] = true;
-                edge[if right { i + 1 } else { i + g.cols }] = true;
-            }
-        }
-    }
-    edge
-}
-
-/// Share of the cells in `from` that have a cell of `to` within `radius` cells.
-fn share_near(g: &BevGrid, from: &[bool], to: &[bool], radius: i64) -> f64 {
-    let (mut n, mut near) = (0usize, 0usize);
-    for r in 0..g.rows as i64 {
-        for c in 0..g.cols as i64 {
-            if !from[(r * g.cols as i64 + c) as usize] {
-                continue;
-            }
-            n += 1;
-            let hit = (-radius..=radius).any(|dr| {
-                (-radius..=radius).any(|dc| {
-                    let (rr, cc) = (r + dr, c + dc);
-                    rr >= 0
-                        && cc >= 0
-                        && rr < g.rows as i64
-                        && cc < g.cols as i64
-                        && to[(rr * g.cols as i64 + cc) as usize]
-                })
-            });
-            near += usize::from(hit);
-        }
-    }
-    if n == 0 { 1.0 } else { near as f64 / n as f64 }
-}
-
 #[test]
 fn the_drivable_plane_is_the_road_surface_and_its_outline_is_the_boundary() {
     let g = BevGrid::default();
@@ -247,12 +207,12 @@ fn the_drivable_plane_is_the_road_surface_and_its_outline_is_the_boundary() {
             }
             let (gt, _) = s.ground_truth(frame);
             let boundary: Vec<bool> = gt.iter().map(|&v| v == 3).collect();
-            let edges = drivable_edges(&g, &d);
-            let on_line = share_near(&g, &boundary, &edges, 3);
-            let outlined = share_near(&g, &edges, &boundary, 3);
+            let edges = common::drivable_edges(&g, &d);
+            let on_line = common::share_near(&g, &boundary, &edges, 3);
+            let outlined = common::share_near(&g, &edges, &boundary, 3);
             // Lanelet2 maps draw curbstones where the asphalt goes on (between a lane and a
             // parking area, say): there about two thirds of them lie on the outline (measured
-            // 0.65–0.71, and 0.83–0.89 of the outline on a boundary). Procedural curbs are the
+            // 0.65–0.71, and 0.85–0.89 of the outline on a boundary). Procedural curbs are the
             // outline (measured 1.000 both ways).
             let floor = if name == "karlsruhe" {
                 [0.55, 0.75]

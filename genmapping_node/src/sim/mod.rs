@@ -38,7 +38,7 @@ use thiserror::Error;
 
 use crate::geometry::{GeometryError, Rig};
 use crate::grid::BevGrid;
-use crate::osm::geodesy::EnuFrame;
+use crate::osm::geodesy::{EnuFrame, ego_to_enu};
 
 /// Default frame period, seconds.
 pub const DEFAULT_FRAME_PERIOD_S: f64 = 0.5;
@@ -293,7 +293,6 @@ impl Simulator {
     /// on both sides of it.
     pub fn drivable(&self, index: usize) -> Vec<u8> {
         let p = self.pose(index);
-        let (s, c) = p.yaw.sin_cos();
         let g = &self.grid;
         let mut out = vec![0u8; g.len()];
         out.par_chunks_mut(g.cols)
@@ -301,8 +300,8 @@ impl Simulator {
             .for_each(|(row, line)| {
                 for (col, v) in line.iter_mut().enumerate() {
                     let (x, y) = g.cell_center(row, col);
-                    let (wx, wy) = (p.x + c * x - s * y, p.y + s * x + c * y);
-                    *v = u8::from(self.world.surface_at(wx, wy) == world::Surface::Road);
+                    let (e, n) = ego_to_enu(x, y, p.yaw);
+                    *v = u8::from(self.world.surface_at(p.x + e, p.y + n) == world::Surface::Road);
                 }
             });
         out

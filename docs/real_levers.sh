@@ -24,7 +24,8 @@ sim() { # look seed world frames dir
   # barriers), +oblique (side roads at 30–150°, tight bends), +city (tall buildings right
   # behind the sidewalks), +heavy (buses and trucks among the cars), +lots (procedural
   # worlds get parking lots behind the sidewalks), +wide (procedural main roads of one to four
-  # lanes each way, the ego in any lane), +yawDEG (the ego turned off its heading by up to DEG)
+  # lanes each way, the ego in any lane), +yawDEG (the ego turned off its heading by up to DEG),
+  # +karl6 (see sets)
   local flag=()
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
@@ -43,9 +44,12 @@ sim() { # look seed world frames dir
     --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
 }
 sets() { # look
-  local out=()
-  for s in $(seq 1 30); do sim "$1" "$s" procedural 12 "$work/$1-proc-$s"; out+=("$work/$1-proc-$s"); done
-  sim "$1" 101 lanelet2 40 "$work/$1-karl-101"; out+=("$work/$1-karl-101")
+  # +karl6: the same budget, but 240 of its frames from six Karlsruhe routes (seeds 101–106)
+  # and the rest from procedural worlds 1–15, for more of the Lanelet2 map's real geometry.
+  local out=() procs=30 karls=(101)
+  case "$1" in *+karl6*) procs=15 karls=(101 102 103 104 105 106) ;; esac
+  for s in $(seq 1 "$procs"); do sim "$1" "$s" procedural 12 "$work/$1-proc-$s"; out+=("$work/$1-proc-$s"); done
+  for s in "${karls[@]}"; do sim "$1" "$s" lanelet2 40 "$work/$1-karl-$s"; out+=("$work/$1-karl-$s"); done
   (IFS=,; echo "${out[*]}")
 }
 val="$work/val-5000"
@@ -121,6 +125,8 @@ row plain-lots-photo-osmdrop plain+lots lite --photometric --osm-dropout 0.5
 row plain-islands-lots-photo-osmdrop plain+islands+lots lite --photometric --osm-dropout 0.5
 row plain-wide-photo-osmdrop plain+wide lite --photometric --osm-dropout 0.5
 row plain-islands-wide-photo-osmdrop plain+islands+wide lite --photometric --osm-dropout 0.5
+row plain-islands-wide-karl6-photo-osmdrop plain+islands+wide+karl6 lite --photometric --osm-dropout 0.5
+row plain-islands-wide-yaw15-photo-osmdrop plain+islands+wide+yaw15 lite --photometric --osm-dropout 0.5
 # The drivable-area head: the network also predicts the drivable area, and the pipeline draws
 # its outline as boundary. Sets rendered before `sim` wrote drivable.png train without it.
 cfg="$work/lite_drivable.yaml"

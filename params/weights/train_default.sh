@@ -34,8 +34,8 @@ esac
 if [ "$stage" = 1 ]; then stage1=$out; else stage1=${STAGE1:-${out%.bpk}_stage1.bpk}; fi
 mkdir -p "$data"
 # Stage 1 renders plain worlds. Stage 2 renders the worlds of SIM_FLAGS (default "--islands
-# --wide"; any of --islands --oblique --edges --furniture --city --heavy --lots --wide, or
-# SIM_FLAGS= for plain worlds) into folders of their own; --islands, --oblique, --lots and
+# --wide"; any of --islands --oblique --edges --furniture --city --heavy --lots --wide
+# --yaw-jitter DEG, or SIM_FLAGS= for plain worlds) into folders of their own; --islands, --oblique, --lots and
 # --wide change the procedural worlds only. ISLANDS=1 is SIM_FLAGS=--islands. The README's
 # world experiments are `SIM_FLAGS=... STAGE=2 OUT=W.bpk
 # STAGE1=params/weights/genmapping_lite_stage1.bpk`.

@@ -81,6 +81,20 @@ fn dataset_round_trip_and_interrupted_run_keeps_only_whole_frames() {
     let mut broken = sim.frame(2);
     broken.images[3].rgb.truncate(10);
     assert!(w.write_frame(&broken).is_err());
+    // A ground truth or drivable area of another size than the grid is refused, by name,
+    // before anything of the frame is written.
+    for what in ["ground truth", "drivable area"] {
+        let mut bad = sim.frame(2);
+        match what {
+            "ground truth" => bad.gt.truncate(10),
+            _ => bad.drivable.truncate(10),
+        }
+        let e = w.write_frame(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{what} of 10 cells for a 400×200 grid")),
+            "{e}"
+        );
+    }
     let ds = Dataset::open(&out).unwrap();
     assert_eq!(ds.len(), 2);
     assert_eq!(ds.manifest().frames.len(), 2);

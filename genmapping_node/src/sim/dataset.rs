@@ -523,23 +523,19 @@ impl DatasetWriter {
             )));
         }
         let g = self.manifest.grid;
-        if frame.gt.len() != g.cols * g.rows {
-            return Err(SimError::BadArgument(format!(
-                "frame {index}: ground truth of {} cells for a {}×{} grid",
-                frame.gt.len(),
-                g.cols,
-                g.rows
-            )));
-        }
-        if let Some(d) = frame.drivable
-            && d.len() != g.cols * g.rows
-        {
-            return Err(SimError::BadArgument(format!(
-                "frame {index}: drivable area of {} cells for a {}×{} grid",
-                d.len(),
-                g.cols,
-                g.rows
-            )));
+        let fits_grid = |what: &str, cells: usize| {
+            if cells == g.cols * g.rows {
+                Ok(())
+            } else {
+                Err(SimError::BadArgument(format!(
+                    "frame {index}: {what} of {cells} cells for a {}×{} grid",
+                    g.cols, g.rows
+                )))
+            }
+        };
+        fits_grid("ground truth", frame.gt.len())?;
+        if let Some(d) = frame.drivable {
+            fits_grid("drivable area", d.len())?;
         }
         if frame.rig.is_some() != self.manifest.per_frame_calibration {
             return Err(SimError::BadArgument(format!(

@@ -1,7 +1,8 @@
 //! Replay from the command line: a simulated drive recorded as a bag goes through
 //! `genmapping replay`; the output bag holds every output topic, one message per frame, and
 //! its grids are what the pipeline makes of the same frames read from the dataset; the
-//! ground truth in the bag is scored as the offline IoU says. Bad arguments are named.
+//! ground truth in the bag is scored as the offline IoU says. Bad arguments are named. The
+//! contact-sheet script (docs/real_sheet.py) lays out the renders of two replays.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -218,6 +219,129 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
     );
     assert!(stdout.contains("latency per frame: median"), "{stdout}");
     check_marker_ids_unique(&written);
+}
+
+/// The Python with the test peers (`$GENMAPPING_PYTHON`, else the workspace's `.venv`, which
+/// tests/setup.sh makes); a missing one fails the test rather than skipping it.
+fn test_python() -> PathBuf {
+    let python = match std::env::var_os("GENMAPPING_PYTHON") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => root().join(".venv/bin/python"),
+    };
+    assert!(
+        python.exists(),
+        "the test Python {} does not exist: run tests/setup.sh",
+        python.display()
+    );
+    python
+}
+
+/// Mean absolute difference per channel between the sheet at (`x`, `y`) and `panel` shrunk
+/// `k` times by averaging k×k blocks.
+fn shrunk_distance(
+    sheet: &image::RgbImage,
+    x: u32,
+    y: u32,
+    panel: &image::RgbImage,
+    k: u32,
+) -> f64 {
+    let (w, h) = (panel.width() / k, panel.height() / k);
+    let mut sum = 0.0;
+    for sy in 0..h {
+        for sx in 0..w {
+            for ch in 0..3 {
+                let mut block = 0.0;
+                for dy in 0..k {
+                    for dx in 0..k {
+                        block += f64::from(panel.get_pixel(sx * k + dx, sy * k + dy)[ch]);
+                    }
+                }
+                let want = block / f64::from(k * k);
+                sum += (f64::from(sheet.get_pixel(x + sx, y + sy)[ch]) - want).abs();
+            }
+        }
+    }
+    sum / f64::from(w * h * 3)
+}
+
+#[test]
+fn the_sheet_script_shows_every_frame_of_two_replays_beside_the_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, bag) = drive(tmp.path());
+    // Trained and untrained weights draw different maps, so a panel put in the wrong slot
+    // shows.
+    let trained = root().join("params/weights/genmapping_lite.bpk");
+    let untrained = untrained_weights(tmp.path());
+    let (png_a, png_b) = (tmp.path().join("png_a"), tmp.path().join("png_b"));
+    replay(&bag, &trained, &tmp.path().join("map_a"), &png_a);
+    replay(&bag, &untrained, &tmp.path().join("map_b"), &png_b);
+    let sheet_path = tmp.path().join("sheet.png");
+    let run = |b: &Path| {
+        Command::new(test_python())
+            .current_dir(root())
+            .arg("docs/real_sheet.py")
+            .args([sheet_path.as_os_str(), png_a.as_os_str(), b.as_os_str()])
+            .args(["--per-row", "3"])
+            .output()
+            .expect("run docs/real_sheet.py")
+    };
+    let out = run(&png_b);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sheet = image::open(&sheet_path).unwrap().to_rgb8();
+    let mosaic = |dir: &Path, k: usize| {
+        image::open(dir.join(format!("frame_{k:04}.png")))
+            .unwrap()
+            .to_rgb8()
+    };
+    // Without a prior a mosaic is IPM, prediction, truth, polylines, 10 px apart.
+    let first = mosaic(&png_a, 0);
+    let (pw, ph) = ((first.width() - 30) / 4, first.height());
+    assert_eq!(4 * pw + 30, first.width(), "four panels");
+    let (sw, sh) = (pw / 4, ph / 4);
+    // A tile: label strip of 14 px over three panels 2 px apart; tiles 10 px apart.
+    let (tile_w, tile_h) = (3 * sw + 4, sh + 14);
+    let rows = FRAMES.div_ceil(3) as u32;
+    assert_eq!(
+        sheet.dimensions(),
+        (3 * (tile_w + 10) - 10, rows * (tile_h + 10) - 10)
+    );
+    let panel = |m: &image::RgbImage, i: u32| {
+        image::imageops::crop_imm(m, i * (pw + 10), 0, pw, ph).to_image()
+    };
+    for k in 0..FRAMES {
+        let (a, b) = (mosaic(&png_a, k), mosaic(&png_b, k));
+        let (pred_a, pred_b, truth) = (panel(&a, 1), panel(&b, 1), panel(&a, 2));
+        let x0 = (k % 3) as u32 * (tile_w + 10);
+        let y0 = (k / 3) as u32 * (tile_h + 10) + 14;
+        for (slot, want, other, name) in [
+            (0, &pred_a, &pred_b, "first replay's prediction"),
+            (1, &pred_b, &pred_a, "second replay's prediction"),
+            (2, &truth, &pred_b, "truth"),
+        ] {
+            let x = x0 + slot * (sw + 2);
+            let (d, d_other) = (
+                shrunk_distance(&sheet, x, y0, want, 4),
+                shrunk_distance(&sheet, x, y0, other, 4),
+            );
+            // The palette of 256 colours costs a few levels; the other panel is far off.
+            assert!(
+                d < 4.0 && d_other > 3.0 * d,
+                "frame {k}, {name}: {d:.2} from it, {d_other:.2} from the other"
+            );
+        }
+    }
+    // A replay that lacks a frame of the first is refused by name, and the sheet is kept.
+    std::fs::remove_file(png_b.join("frame_0002.png")).unwrap();
+    let before = std::fs::read(&sheet_path).unwrap();
+    let out = run(&png_b);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("lacks frame_0002.png"), "{stderr}");
+    assert_eq!(std::fs::read(&sheet_path).unwrap(), before);
 }
 
 #[test]

@@ -15,7 +15,13 @@ BAG (its `/ground_truth/semantic`), and prints per labelled class, pooled over t
 - how much boundary IoU the IPM's local edge evidence buys at all: the detector and random
   cells told how many true boundary cells each frame has, taking that many (1x) or a multiple
   of it, up to 4x (more cells than that only spreads them over the grid); and the node's own
-  boundary probability told the same, which no threshold on the published layer can beat.
+  boundary probability told the same, which no threshold on the published layer can beat;
+- per class, the share of the node's cells and of the true ones whose line runs within 15°,
+  15–45° or beyond 45° of the ego's heading (the grid's x axis; the direction from the
+  structure tensor of the class mask), and how much a frame's cells overlap those of a frame
+  ten or more frames away (mean IoU over such pairs; n/a for a shorter drive): a map drawn
+  from a template rather than from the images runs along the heading and looks alike from
+  frame to frame.
 
 Usage: .venv/bin/python docs/real_chance.py MAP_BAG BAG   (tests/setup.sh makes .venv)
 Only numpy and rosbags, so the test venv runs it.
@@ -33,6 +39,10 @@ RING_TOLERANCE_M = TOLERANCES_M[0]
 RINGS_M = ((0.0, 8.0), (8.0, 15.0), (15.0, 22.0), (22.0, float("inf")))
 # Cells the edge-evidence bound takes per frame, as multiples of the true boundary count.
 COUNT_MULTIPLES = (0.5, 1.0, 2.0, 4.0)
+# Bins of line direction against the heading, degrees.
+DIRECTION_BINS = (15.0, 45.0)
+# Frames at least this far apart are "elsewhere" for the template overlap (5 s of key frames).
+DISTANT_FRAMES = 10
 
 
 def read(bag, topic):
@@ -99,6 +109,38 @@ def gradient(img):
     return np.hypot(gx, gy)
 
 
+def directions(mask):
+    """Degrees (0–90) between the line through each cell and the grid's x axis (the heading)."""
+    f = blur(mask.astype(np.float64), passes=8)
+    p = np.pad(f, 1, mode="edge")
+    gx = (p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2])
+    gy = (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:])
+    # The structure tensor, smoothed over a line's width, gives the dominant gradient
+    # direction; the line runs across it.
+    jxx, jyy, jxy = (blur(v, passes=18) for v in (gx * gx, gy * gy, gx * gy))
+    gradient_deg = np.degrees(np.abs(0.5 * np.arctan2(2 * jxy, jxx - jyy)))
+    return np.abs(90.0 - gradient_deg)
+
+
+def direction_shares(masks):
+    """Share of the set cells of `masks` in each bin of DIRECTION_BINS (and beyond)."""
+    counts = np.zeros(len(DIRECTION_BINS) + 1)
+    for m in masks:
+        if m.any():
+            counts += np.bincount(np.digitize(directions(m)[m], DIRECTION_BINS), minlength=len(counts))
+    return counts / max(1.0, counts.sum())
+
+
+def distant_overlap(masks):
+    """Mean IoU of the masks of frames DISTANT_FRAMES or more apart; None with no such pair."""
+    v = [
+        np.sum(masks[i] & masks[j]) / max(1, np.sum(masks[i] | masks[j]))
+        for i in range(len(masks))
+        for j in range(i + DISTANT_FRAMES, len(masks))
+    ]
+    return float(np.mean(v)) if v else None
+
+
 def top(values, mask, k):
     """The k cells of `mask` with the largest values."""
     v = np.where(mask, values, -np.inf).ravel()
@@ -133,12 +175,17 @@ def main(map_bag, bag):
     # Ties among the published whole percents are broken at random, from a stream of its own
     # so that the random cells stay the same.
     ties = np.random.default_rng(1)
+    node_masks = {c: [] for c in CLASSES}
+    truth_masks = {c: [] for c in CLASSES}
     for i, g in enumerate(truth):
         probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
         # The published layers are softmax probabilities in percent; background is the rest.
         cls = np.argmax(np.stack([100 - sum(probs)] + probs), axis=0)
         seen = (layers[1][i] >= 0) & (g >= 0)
         cls[~seen] = 0
+        for c in CLASSES:
+            node_masks[c].append(cls == c)
+            truth_masks[c].append(g == c)
         for c in CLASSES:
             a, b = cls == c, g == c
             ei = a.sum() * (b & seen).sum() / max(1, seen.sum())
@@ -208,6 +255,19 @@ def main(map_bag, bag):
                 for m in COUNT_MULTIPLES
             )
             print(f"boundary IoU given the true count, {name}: {row}")
+    bins = ("<15", "15-45", ">45")
+    fmt = lambda v: "n/a" if v is None else f"{v:.3f}"
+    for c, name in CLASSES.items():
+        labelled = any(m.any() for m in truth_masks[c])
+        for who, masks in (("node", node_masks[c]), ("truth", truth_masks[c])):
+            if who == "truth" and not labelled:
+                continue
+            shares = " ".join(f"{b} {v:.2f}" for b, v in zip(bins, direction_shares(masks)))
+            print(f"{name} line directions from the heading (deg), {who}: {shares}")
+        row = f"node {fmt(distant_overlap(node_masks[c]))}"
+        if labelled:
+            row += f", truth {fmt(distant_overlap(truth_masks[c]))}"
+        print(f"{name} IoU between frames {DISTANT_FRAMES}+ apart: {row}")
 
 
 if __name__ == "__main__":

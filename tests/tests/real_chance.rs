@@ -3,7 +3,8 @@
 //! node far above chance and above calling every seen cell the class, closer to the true road
 //! edges than random cells (also at 8-15 m from the car), the gradient detector's hits falling
 //! when the truth is mirrored, and the detector and the node's boundary probability told the
-//! true count beating random cells told it.
+//! true count beating random cells told it; the node's boundary runs along the heading as
+//! much as the truth's does, and a drive this short has no frames far enough apart to compare.
 
 use genmapping::classes::ELEMENT_CLASS_NAMES;
 use genmapping::frontend::replay::{ReplayOptions, replay};
@@ -87,4 +88,26 @@ fn the_chance_script_scores_a_replay_as_the_replay_did() {
     // So does the node's own boundary probability, which finds the edges far better still.
     let node = numbers(&text, "boundary IoU given the true count, node");
     assert!(node[1] > 0.5 && node[1] > 2.0 * gradient[1], "{text}");
+    // Line directions: three shares that add up to one, the node's boundary as much along
+    // the heading as the truth's on the renderer's straight road.
+    let node = numbers(
+        &text,
+        "boundary line directions from the heading (deg), node",
+    );
+    let truth = numbers(
+        &text,
+        "boundary line directions from the heading (deg), truth",
+    );
+    // The bins' labels ("<15", "15-45", ">45") are not numbers, so the shares are all there is.
+    let shares = |v: &[f64]| [v[0], v[1], v[2]];
+    let (node, truth) = (shares(&node), shares(&truth));
+    assert!((node.iter().sum::<f64>() - 1.0).abs() < 0.02, "{text}");
+    assert!(
+        truth[0] > 0.5 && (node[0] - truth[0]).abs() < 0.15,
+        "{text}"
+    );
+    assert!(
+        text.contains("boundary IoU between frames 10+ apart: node n/a, truth n/a"),
+        "{text}"
+    );
 }

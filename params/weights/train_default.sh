@@ -41,6 +41,11 @@ mkdir -p "$data"
 # STAGE1=params/weights/genmapping_lite_stage1.bpk`.
 if [ "${ISLANDS:-0}" = 1 ]; then SIM_FLAGS=--islands; fi
 read -r -a look2 <<< "${SIM_FLAGS---islands --wide}"
+# Stage 1 can take another look and more train flags too (README "Real roads", the one-stage
+# row: SIM_FLAGS1="--islands --wide" TRAIN_FLAGS1="--photometric --osm-dropout 0.5" STAGE=1
+# OUT=W.bpk); unset, stage 1 is the synthetic recipe above.
+read -r -a look1 <<< "${SIM_FLAGS1-}"
+read -r -a train1 <<< "${TRAIN_FLAGS1-}"
 tag() { local t="" f; for f in "$@"; do t+="-${f#--}"; done; echo "$t"; }
 render() { # LOOK…: renders the training worlds in that look, prints their folders joined by commas
   local look=("$@") klook=() sets=() f seed d
@@ -69,9 +74,9 @@ if [ "${1:-}" = "--resume" ]; then resume=1; shift; fi
 if [ "$stage" != 2 ]; then
   # A fresh run replaces the weights it rebuilds; --resume continues them instead.
   r=(--force); if [ $resume = 1 ]; then r=(--resume "$stage1"); fi
-  all=$(render)
+  all=$(render "${look1[@]}")
   "$gm" train --config "$config" --data "$all" --val-data "$val" \
-    --epochs 6 --stop-after 5 --batch 2 --seed 1 --out "$stage1" "${r[@]}" "$@"
+    --epochs 6 --stop-after 5 --batch 2 --seed 1 "${train1[@]}" --out "$stage1" "${r[@]}" "$@"
 fi
 if [ "$stage" != 1 ]; then
   r=(--init "$stage1" --force)

@@ -51,6 +51,8 @@ def main():
     ap.add_argument("--shrink", type=int, default=4)
     ap.add_argument("--title", default="")
     a = ap.parse_args()
+    if a.per_row < 1 or a.shrink < 1:
+        sys.exit("real_sheet: --per-row and --shrink take whole numbers of at least 1")
     dirs = [Path(d) for d in a.renders]
     frames = sorted(p.name for p in dirs[0].glob("frame_*.png"))
     if not frames:
@@ -90,4 +92,8 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (OSError, ValueError) as e:
+        # An unreadable or foreign PNG (Pillow's errors are of these kinds), or an unwritable OUT.
+        sys.exit(f"real_sheet: {e}")

@@ -342,6 +342,17 @@ fn the_sheet_script_shows_every_frame_of_two_replays_beside_the_truth() {
     assert!(!out.status.success());
     assert!(stderr.contains("lacks frame_0002.png"), "{stderr}");
     assert_eq!(std::fs::read(&sheet_path).unwrap(), before);
+    // So is a render that is not a PNG, named, with no traceback.
+    std::fs::write(png_a.join("frame_0000.png"), b"not a png").unwrap();
+    let out = run(&png_a);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("real_sheet: ") && stderr.contains("frame_0000.png"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("Traceback"), "{stderr}");
+    assert_eq!(std::fs::read(&sheet_path).unwrap(), before);
 }
 
 #[test]

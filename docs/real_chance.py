@@ -102,19 +102,21 @@ def blur(img, passes=3):
     return img
 
 
-def gradient(img):
+def sobel(img):
+    """The Sobel derivatives along columns (x) and rows (y)."""
     p = np.pad(img, 1, mode="edge")
     gx = (p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2])
     gy = (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:])
-    return np.hypot(gx, gy)
+    return gx, gy
+
+
+def gradient(img):
+    return np.hypot(*sobel(img))
 
 
 def directions(mask):
     """Degrees (0–90) between the line through each cell and the grid's x axis (the heading)."""
-    f = blur(mask.astype(np.float64), passes=8)
-    p = np.pad(f, 1, mode="edge")
-    gx = (p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2])
-    gy = (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:])
+    gx, gy = sobel(blur(mask.astype(np.float64), passes=8))
     # The structure tensor, smoothed over a line's width, gives the dominant gradient
     # direction; the line runs across it.
     jxx, jyy, jxy = (blur(v, passes=18) for v in (gx * gx, gy * gy, gx * gy))
@@ -184,10 +186,9 @@ def main(map_bag, bag):
         seen = (layers[1][i] >= 0) & (g >= 0)
         cls[~seen] = 0
         for c in CLASSES:
-            node_masks[c].append(cls == c)
-            truth_masks[c].append(g == c)
-        for c in CLASSES:
             a, b = cls == c, g == c
+            node_masks[c].append(a)
+            truth_masks[c].append(b)
             ei = a.sum() * (b & seen).sum() / max(1, seen.sum())
             iou[c] += (np.sum(a & b), np.sum(a | b), ei, a.sum() + b.sum() - ei)
             every[c] += (np.sum(seen & b), np.sum(seen | b))
@@ -255,7 +256,8 @@ def main(map_bag, bag):
                 for m in COUNT_MULTIPLES
             )
             print(f"boundary IoU given the true count, {name}: {row}")
-    bins = ("<15", "15-45", ">45")
+    lo, hi = DIRECTION_BINS
+    bins = (f"<{lo:g}", f"{lo:g}-{hi:g}", f">{hi:g}")
     fmt = lambda v: "n/a" if v is None else f"{v:.3f}"
     for c, name in CLASSES.items():
         labelled = any(m.any() for m in truth_masks[c])

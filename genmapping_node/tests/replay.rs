@@ -19,6 +19,8 @@ use genmapping::vectorize::VectorizeConfig;
 use genmapping_msgs::nav_msgs::OccupancyGrid;
 use genmapping_msgs::visualization_msgs::MarkerArray;
 
+use crate::common::python::require_test_python;
+
 const FRAMES: usize = 4;
 
 fn root() -> PathBuf {
@@ -221,21 +223,6 @@ fn replay_writes_the_pipelines_maps_and_scores_them() {
     check_marker_ids_unique(&written);
 }
 
-/// The Python with the test peers (`$GENMAPPING_PYTHON`, else the workspace's `.venv`, which
-/// tests/setup.sh makes); a missing one fails the test rather than skipping it.
-fn test_python() -> PathBuf {
-    let python = match std::env::var_os("GENMAPPING_PYTHON") {
-        Some(p) if !p.is_empty() => PathBuf::from(p),
-        _ => root().join(".venv/bin/python"),
-    };
-    assert!(
-        python.exists(),
-        "the test Python {} does not exist: run tests/setup.sh",
-        python.display()
-    );
-    python
-}
-
 /// Mean absolute difference per channel between the sheet at (`x`, `y`) and `panel` shrunk
 /// `k` times by averaging k×k blocks.
 fn shrunk_distance(
@@ -277,7 +264,7 @@ fn the_sheet_script_shows_every_frame_of_two_replays_beside_the_truth() {
     replay(&bag, &untrained, &tmp.path().join("map_b"), &png_b);
     let sheet_path = tmp.path().join("sheet.png");
     let run = |b: &Path| {
-        Command::new(test_python())
+        Command::new(require_test_python())
             .current_dir(root())
             .arg("docs/real_sheet.py")
             .args([sheet_path.as_os_str(), png_a.as_os_str(), b.as_os_str()])

@@ -10,6 +10,10 @@ pub mod node;
 // The Overpass stand-in is shared with the library's own tile tests.
 #[path = "../../genmapping_node/tests/common/overpass.rs"]
 pub mod overpass;
+// So is the lookup of the test Python.
+#[path = "../../genmapping_node/tests/common/python.rs"]
+mod python;
+pub use python::{require_test_python, test_python};
 pub mod registry;
 pub mod schema;
 
@@ -25,27 +29,6 @@ pub fn workspace_root() -> PathBuf {
 /// The committed test data folder, `tests/fixtures`.
 pub fn fixtures_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")
-}
-
-/// The Python with the test peers installed: `$GENMAPPING_PYTHON`, else `<root>/.venv/bin/python`.
-pub fn test_python() -> PathBuf {
-    match std::env::var_os("GENMAPPING_PYTHON") {
-        Some(p) if !p.is_empty() => PathBuf::from(p),
-        _ => workspace_root().join(".venv/bin/python"),
-    }
-}
-
-/// Panics with setup instructions unless the test Python exists; returns its path.
-pub fn require_test_python() -> PathBuf {
-    let python = test_python();
-    // A missing peer is a failure, not a skip: a green run must mean the check really ran.
-    assert!(
-        python.exists(),
-        "the test Python {} does not exist: run tests/setup.sh (creates .venv from \
-         tests/python/requirements.txt) or set GENMAPPING_PYTHON to a Python with those packages",
-        python.display()
-    );
-    python
 }
 
 /// Everything in the bag at `dir` as `tests/python/read_bag.py` prints it (the independent

@@ -5,6 +5,8 @@ use std::path::Path;
 
 use genmapping::grid::BevGrid;
 
+pub mod python;
+
 /// Asserts that a failed conversion left nothing at any of `outputs`, nor at their
 /// `.partial` siblings (where the converters write until they finish).
 pub fn assert_nothing_left(outputs: &[&Path], context: &str) {

@@ -23,6 +23,7 @@ genmapping_node:
       resolution: 0.15              # metres per cell -> 400 x 200
     ipm:
       plane_height: 0.0             # ground plane z in base_link, metres
+      decode_pixels_per_cell: 2.0   # JPEGs decode at the smallest DCT scale keeping this at the far corner
     osm:
       # Sources of the prior, asked in this order; all off by default. A source answers only
       # inside its coverage (the extract's bounds, the tiles in the folder).

@@ -47,6 +47,11 @@ pub const MAX_OSM_TIMEOUT_S: f64 = 600.0;
 /// Longest `osm.prefetch_ahead` accepted, metres.
 pub const MAX_PREFETCH_AHEAD_M: f64 = 5000.0;
 
+/// Default `ipm.decode_pixels_per_cell`: the default weights were trained on the nuScenes rig
+/// at 800×450, 1.8–2.8 px per cell at the default grid's far corner, and a coarser decode
+/// blurs the lane paint the IPM image shows them (README "Node").
+pub const DEFAULT_DECODE_PIXELS_PER_CELL: f64 = 2.0;
+
 /// How camera images arrive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ImageTransport {
@@ -148,6 +153,8 @@ impl GridParams {
 pub struct IpmParams {
     /// Height of the ground plane in `base_link`, metres.
     pub plane_height: f64,
+    /// Image pixels per grid cell a JPEG's reduced decode keeps at the grid's far corner.
+    pub decode_pixels_per_cell: f64,
 }
 
 /// OSM prior (`osm.*`).
@@ -314,7 +321,10 @@ impl Default for NodeParams {
                 range_y: [-15.0, 15.0],
                 resolution: 0.15,
             },
-            ipm: IpmParams { plane_height: 0.0 },
+            ipm: IpmParams {
+                plane_height: 0.0,
+                decode_pixels_per_cell: DEFAULT_DECODE_PIXELS_PER_CELL,
+            },
             osm: OsmParams {
                 map_file: None,
                 tiles_dir: None,
@@ -516,6 +526,12 @@ const TABLE: &[(&str, ParamType, &str, &str)] = &[
         ParamType::Double,
         "Height of the IPM ground plane in base_link, metres",
         "finite",
+    ),
+    (
+        "ipm.decode_pixels_per_cell",
+        ParamType::Double,
+        "Image pixels per grid cell that JPEG decoding keeps at the grid's far corner (JPEGs decode at the smallest DCT scale that keeps them)",
+        "finite, >= 0.125, at most 64",
     ),
     (
         "osm.map_file",
@@ -1181,6 +1197,12 @@ impl NodeParams {
                 |_| true,
                 "must be finite",
             ),
+            decode_pixels_per_cell: r.checked_double(
+                "ipm.decode_pixels_per_cell",
+                d.ipm.decode_pixels_per_cell,
+                |x| (0.125..=64.0).contains(&x),
+                "must be 0.125 to 64 pixels per cell",
+            ),
         };
 
         let osm = r.osm(&d);
@@ -1276,6 +1298,10 @@ impl NodeParams {
             (
                 "ipm.plane_height",
                 ParamValue::Double(self.ipm.plane_height),
+            ),
+            (
+                "ipm.decode_pixels_per_cell",
+                ParamValue::Double(self.ipm.decode_pixels_per_cell),
             ),
             ("osm.map_file", path(&self.osm.map_file)),
             ("osm.tiles_dir", path(&self.osm.tiles_dir)),

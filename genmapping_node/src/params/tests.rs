@@ -323,6 +323,14 @@ fn bad_grid_and_ipm() -> Vec<BadValue> {
         ("grid.resolution", s("0.15"), "expected double"),
         ("ipm.plane_height", V::Double(f64::INFINITY), "finite"),
         ("ipm.plane_height", V::Bool(false), "expected double"),
+        ("ipm.decode_pixels_per_cell", V::Double(0.0), "0.125 to 64"),
+        ("ipm.decode_pixels_per_cell", V::Double(65.0), "0.125 to 64"),
+        (
+            "ipm.decode_pixels_per_cell",
+            V::Double(f64::INFINITY),
+            "0.125 to 64",
+        ),
+        ("ipm.decode_pixels_per_cell", s("2 px"), "expected double"),
     ]
 }
 

@@ -104,8 +104,8 @@ pub struct Ingest {
     hold_for: Duration,
     /// The frame waiting, with its deadline.
     held: Option<(Job, Instant)>,
-    /// Focal length, pixels, at which one pixel still covers at most one grid cell at the
-    /// grid's farthest corner: images are not decoded finer than that.
+    /// Focal length, pixels, at which a grid cell at the grid's farthest corner still spans
+    /// `ipm.decode_pixels_per_cell` pixels: images are not decoded finer than that.
     min_focal_px: f64,
 }
 
@@ -142,14 +142,15 @@ impl Ingest {
                 let g = &params.grid;
                 let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
                 let far_y = g.range_y[0].abs().max(g.range_y[1].abs());
-                far_x.hypot(far_y) / g.resolution
+                far_x.hypot(far_y) / g.resolution * params.ipm.decode_pixels_per_cell
             },
         }
     }
 
     /// The narrowest decode of camera `cam`'s JPEGs that keeps the grid's resolution: the
-    /// width at which its focal length falls to the grid's far range over its cell size
-    /// (`None`, full size, before its camera_info or with an unusable one).
+    /// width at which its focal length falls to the grid's far range over its cell size, times
+    /// `ipm.decode_pixels_per_cell` (`None`, full size, before its camera_info or with an
+    /// unusable one).
     pub fn decode_width(&self, cam: usize) -> Option<u32> {
         self.cameras.get(cam)?.decode_width(self.min_focal_px)
     }

@@ -368,21 +368,11 @@ fn a_republished_camera_info_keeps_its_model_and_a_changed_one_replaces_it() {
 #[test]
 fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
     // The native nuScenes calibration (1600×900, fx ≈ 1266) on the default grid: the far
-    // corner is hypot(30, 15) = 33.5 m away, 0.15 m cells, so 224 px of focal length suffice:
-    // 1600 · 224 / 1266 = 283 columns, and the front camera's JPEG decodes at 1/4 (400 × 225).
+    // corner is hypot(30, 15) = 33.5 m away in 0.15 m cells, so `ipm.decode_pixels_per_cell`
+    // px per cell there take 224 px of focal length per pixel per cell. At the default 2 px,
+    // 1600 · 447 / 1266 = 566 columns: the front camera's JPEG decodes at 1/2 (800 × 450); at
+    // 1 px, 283 columns, 1/4 (400 × 225).
     let native = Rig::load(&rig_path()).unwrap();
-    let p = params();
-    let mut ing = ingest(&p);
-    let now = Instant::now();
-    for (i, c) in native.cameras.iter().enumerate() {
-        ing.camera_info(i, &c.model.to_camera_info(), now).unwrap();
-    }
-    assert!(ing.tf(&tf_static(), true).is_empty());
-    let fx = native.cameras[0].model.fx;
-    let want = (1600.0 * (30f64.hypot(15.0) / 0.15) / fx).ceil() as u32;
-    assert_eq!(ing.decode_width(0), Some(want));
-    assert!((250..300).contains(&want), "{want}");
-
     let img = image::RgbImage::from_pixel(1600, 900, image::Rgb([90, 90, 90]));
     let mut bytes = Vec::new();
     img.write_to(
@@ -390,43 +380,73 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
         image::ImageFormat::Jpeg,
     )
     .unwrap();
-    let mut jobs = Vec::new();
-    for i in 0..native.cameras.len() {
-        let msg = CompressedImage {
-            header: Header {
-                stamp: Time::from_nanos(T0 + i as i64 * MS),
-                frame_id: String::new(),
-            },
-            format: "jpeg".into(),
-            data: bytes.clone(),
-        };
-        jobs.extend(ing.image_msg(i, ImageMsg::Compressed(&msg), now).unwrap());
-    }
-    assert_eq!(jobs.len(), 1);
-    let job = &jobs[0];
-    let mut quarters = 0;
-    for ((cam, img), c) in job.rig.cameras.iter().zip(&job.images).zip(&native.cameras) {
-        // The smallest of 1/8, 1/4, 1/2, 1 that keeps the 224 px of focal length (the wide
-        // back camera, fx ≈ 800, needs 1/2).
-        let need = 30f64.hypot(15.0) / 0.15 / c.model.fx;
-        let scale = [0.125, 0.25, 0.5, 1.0]
-            .into_iter()
-            .find(|s| *s >= need - 1e-3)
-            .unwrap();
-        quarters += usize::from(scale == 0.25);
-        let img = img.as_ref().unwrap();
-        let size = ((1600.0 * scale) as u32, (900.0 * scale).ceil() as u32);
-        assert_eq!((img.width, img.height), size, "{}", c.model.name);
-        assert_eq!((cam.model.width, cam.model.height), size);
-        assert!(
-            (cam.model.fx - c.model.fx * scale).abs() < 1e-6,
-            "fx {}",
-            cam.model.fx
+    let far_px = 30f64.hypot(15.0) / 0.15;
+    for (per_cell, front_scale, expect_front) in [(2.0, 0.5, 5), (1.0, 0.25, 5), (8.0, 1.0, 6)] {
+        let mut p = params();
+        if per_cell != 2.0 {
+            p.ipm.decode_pixels_per_cell = per_cell;
+        }
+        assert_eq!(p.ipm.decode_pixels_per_cell, per_cell);
+        let mut ing = ingest(&p);
+        let now = Instant::now();
+        for (i, c) in native.cameras.iter().enumerate() {
+            ing.camera_info(i, &c.model.to_camera_info(), now).unwrap();
+        }
+        assert!(ing.tf(&tf_static(), true).is_empty());
+        let fx = native.cameras[0].model.fx;
+        let want = (1600.0 * far_px * per_cell / fx).ceil() as u32;
+        assert_eq!(
+            ing.decode_width(0),
+            Some(want.min(1600)),
+            "{per_cell} px per cell"
         );
+
+        let mut jobs = Vec::new();
+        for i in 0..native.cameras.len() {
+            let msg = CompressedImage {
+                header: Header {
+                    stamp: Time::from_nanos(T0 + i as i64 * MS),
+                    frame_id: String::new(),
+                },
+                format: "jpeg".into(),
+                data: bytes.clone(),
+            };
+            jobs.extend(ing.image_msg(i, ImageMsg::Compressed(&msg), now).unwrap());
+        }
+        assert_eq!(jobs.len(), 1);
+        let job = &jobs[0];
+        let mut at_front_scale = 0;
+        for ((cam, img), c) in job.rig.cameras.iter().zip(&job.images).zip(&native.cameras) {
+            // The smallest of 1/8, 1/4, 1/2, 1 that keeps the focal length (the wide back
+            // camera, fx ≈ 800, needs twice the narrow ones' scale).
+            let need = far_px * per_cell / c.model.fx;
+            let scale = [0.125, 0.25, 0.5, 1.0]
+                .into_iter()
+                .find(|s| *s >= need - 1e-3)
+                .unwrap_or(1.0);
+            at_front_scale += usize::from(scale == front_scale);
+            let img = img.as_ref().unwrap();
+            let size = ((1600.0 * scale) as u32, (900.0 * scale).ceil() as u32);
+            assert_eq!(
+                (img.width, img.height),
+                size,
+                "{} at {per_cell}",
+                c.model.name
+            );
+            assert_eq!((cam.model.width, cam.model.height), size);
+            assert!(
+                (cam.model.fx - c.model.fx * scale).abs() < 1e-6,
+                "fx {}",
+                cam.model.fx
+            );
+        }
+        assert_eq!(
+            at_front_scale, expect_front,
+            "cameras decoded at {front_scale} with {per_cell} px per cell"
+        );
+        // Without calibration there is nothing to go by: full size.
+        assert_eq!(ingest(&p).decode_width(0), None);
     }
-    assert!(quarters >= 5, "the five narrow cameras decode at 1/4");
-    // Without calibration there is nothing to go by: full size.
-    assert_eq!(ingest(&p).decode_width(0), None);
 }
 
 /// `/tf` map → base_link at `stamp` with heading `yaw`.

@@ -40,10 +40,11 @@ pub fn from_ros(v: &ParameterValue) -> Option<ParamValue> {
 }
 
 /// Parameters whose change takes effect while running; the others need a restart.
-pub const LIVE_PARAMS: [&str; 5] = [
+pub const LIVE_PARAMS: [&str; 6] = [
     "sync.slop",
     "sync.camera_timeout",
     "heading.min_course_distance",
+    "ipm.decode_pixels_per_cell",
     "publish.debug_ipm",
     "publish.debug_osm_prior",
 ];

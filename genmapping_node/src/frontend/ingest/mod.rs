@@ -104,6 +104,8 @@ pub struct Ingest {
     hold_for: Duration,
     /// The frame waiting, with its deadline.
     held: Option<(Job, Instant)>,
+    /// The grid's farthest corner from the ego, in cells.
+    far_cells: f64,
     /// Focal length, pixels, at which a grid cell at the grid's farthest corner still spans
     /// `ipm.decode_pixels_per_cell` pixels: images are not decoded finer than that.
     min_focal_px: f64,
@@ -124,6 +126,10 @@ impl Ingest {
             .zip(topics)
             .map(|(name, (image, info))| CameraSlot::new(name, image, info))
             .collect::<Vec<_>>();
+        let g = &params.grid;
+        let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
+        let far_y = g.range_y[0].abs().max(g.range_y[1].abs());
+        let far_cells = far_x.hypot(far_y) / g.resolution;
         Self {
             sync: Synchronizer::new(
                 cameras.len(),
@@ -138,12 +144,8 @@ impl Ingest {
             hold_for_prior: params.osm.has_source(),
             hold_for: params.sync.slop_duration(),
             held: None,
-            min_focal_px: {
-                let g = &params.grid;
-                let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
-                let far_y = g.range_y[0].abs().max(g.range_y[1].abs());
-                far_x.hypot(far_y) / g.resolution * params.ipm.decode_pixels_per_cell
-            },
+            far_cells,
+            min_focal_px: far_cells * params.ipm.decode_pixels_per_cell,
         }
     }
 
@@ -160,8 +162,10 @@ impl Ingest {
         self.max_image_pixels
     }
 
-    /// Applies the parameters that can change while running (sync, heading distance).
+    /// Applies the parameters that can change while running (sync, heading distance, decode).
     pub fn update_params(&mut self, params: &NodeParams) {
+        // The grid itself changes only on a restart: the far corner stays the one mapped.
+        self.min_focal_px = self.far_cells * params.ipm.decode_pixels_per_cell;
         self.sync = Synchronizer::new(
             self.cameras.len(),
             secs_ns(params.sync.slop),

@@ -449,6 +449,31 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
     }
 }
 
+#[test]
+fn a_decode_change_applies_while_running_and_a_grid_change_waits_for_the_restart() {
+    let native = Rig::load(&rig_path()).unwrap();
+    let p = params();
+    let mut ing = ingest(&p);
+    let now = Instant::now();
+    for (i, c) in native.cameras.iter().enumerate() {
+        ing.camera_info(i, &c.model.to_camera_info(), now).unwrap();
+    }
+    let width = |per_cell: f64| {
+        let fx = native.cameras[0].model.fx;
+        (1600.0 * (30f64.hypot(15.0) / 0.15) * per_cell / fx).ceil() as u32
+    };
+    assert_eq!(ing.decode_width(0), Some(width(2.0)));
+    let mut coarse = p.clone();
+    coarse.ipm.decode_pixels_per_cell = 1.0;
+    ing.update_params(&coarse);
+    assert_eq!(ing.decode_width(0), Some(width(1.0)));
+    // Coarser cells would need fewer pixels, but the grid mapped is still the 0.15 m one.
+    let mut regridded = p.clone();
+    regridded.grid.resolution = 0.3;
+    ing.update_params(&regridded);
+    assert_eq!(ing.decode_width(0), Some(width(2.0)));
+}
+
 /// `/tf` map → base_link at `stamp` with heading `yaw`.
 fn heading_tf(stamp: i64, yaw: f64) -> TFMessage {
     let mut t = tf_static().transforms[0].clone();

@@ -1,6 +1,7 @@
 //! `ros2 param list/get/set` against the running node, over DDS in a loopback-only namespace:
 //! every parameter is declared, reads back its startup value, a valid set takes (and reads
-//! back), an invalid one is refused with the reason and changes nothing.
+//! back), an invalid one is refused with the reason and changes nothing, and the node says when
+//! a change is in effect.
 
 use std::path::Path;
 use std::time::Duration;
@@ -84,6 +85,32 @@ fn parameters_list_get_and_set_over_dds() {
         .get_parameters(&fqn, &["sync.slop"], T)
         .unwrap_or_else(|e| failed("get_parameters", e));
     assert_eq!(got, vec![Some(ParamValue::Double(0.2))]);
+
+    // The JPEG decode scale is live as well, and the node says so; out of range is refused.
+    let key = "ipm.decode_pixels_per_cell";
+    let r = peer
+        .set_parameter(&fqn, key, &ParamValue::Double(4.0), T)
+        .unwrap_or_else(|e| failed("set_parameters", e));
+    assert_eq!(r, Ok(()));
+    let r = peer
+        .set_parameter(&fqn, key, &ParamValue::Double(0.0), T)
+        .unwrap_or_else(|e| failed("set_parameters", e));
+    let reason = r.expect_err("0 pixels per cell is refused");
+    assert!(reason.contains(key), "{reason}");
+    let got = peer
+        .get_parameters(&fqn, &[key], T)
+        .unwrap_or_else(|e| failed("get_parameters", e));
+    assert_eq!(got, vec![Some(ParamValue::Double(4.0))]);
+    let said = format!("parameter {key} changed; in effect now");
+    let deadline = std::time::Instant::now() + T;
+    while !node.log().contains(&said) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the node never said {said:?}:\n{}",
+            node.log()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
 
     node.assert_running();
     assert!(

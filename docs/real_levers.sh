@@ -25,8 +25,9 @@ sim() { # look seed world frames dir
   # behind the sidewalks), +heavy (buses and trucks among the cars), +lots (procedural
   # worlds get parking lots behind the sidewalks), +wide (procedural main roads of one to four
   # lanes each way, the ego in any lane), +yawDEG (the ego turned off its heading by up to DEG),
-  # +karl6 (see sets)
-  local flag=()
+  # +native (the cameras at the nuScenes rig's own 1600×900 instead of 800×450), +karl6 (see
+  # sets)
+  local flag=() size=800x450
   case "$1" in rand*) flag=(--randomize) ;; esac
   case "$1" in
     *+halfislands*) [ "$3" = procedural ] && [ $(($2 % 2)) = 1 ] && flag+=(--islands) ;;
@@ -40,8 +41,9 @@ sim() { # look seed world frames dir
   case "$1" in *+wide*) [ "$3" = procedural ] && flag+=(--wide) ;; esac
   case "$1" in *+oblique*) [ "$3" = procedural ] && flag+=(--oblique) ;; esac
   case "$1" in *+yaw*) flag+=(--yaw-jitter "${1##*+yaw}") ;; esac
+  case "$1" in *+native*) size=1600x900 ;; esac
   [ -f "$5/manifest.json" ] || "$gm" sim --rig params/rigs/nuscenes.yaml --world "$3" \
-    --seed "$2" --frames "$4" --image-size 800x450 --out "$5" "${flag[@]}" > /dev/null
+    --seed "$2" --frames "$4" --image-size "$size" --out "$5" "${flag[@]}" > /dev/null
 }
 sets() { # look
   # +karl6: the same budget, but 240 of its frames from six Karlsruhe routes (seeds 101–106)
@@ -127,6 +129,7 @@ row plain-wide-photo-osmdrop plain+wide lite --photometric --osm-dropout 0.5
 row plain-islands-wide-photo-osmdrop plain+islands+wide lite --photometric --osm-dropout 0.5
 row plain-islands-wide-karl6-photo-osmdrop plain+islands+wide+karl6 lite --photometric --osm-dropout 0.5
 row plain-islands-wide-yaw15-photo-osmdrop plain+islands+wide+yaw15 lite --photometric --osm-dropout 0.5
+row plain-islands-wide-native-photo-osmdrop plain+islands+wide+native lite --photometric --osm-dropout 0.5
 # The drivable-area head: the network also predicts the drivable area, and the pipeline draws
 # its outline as boundary. Sets rendered before `sim` wrote drivable.png train without it.
 cfg="$work/lite_drivable.yaml"

@@ -365,6 +365,12 @@ fn a_republished_camera_info_keeps_its_model_and_a_changed_one_replaces_it() {
     assert_eq!(fourth.rig.cameras[0].model, third.rig.cameras[0].model);
 }
 
+/// Focal length, px, at which a cell at the default grid's far corner (hypot(30, 15) m away,
+/// 0.15 m cells) spans `per_cell` pixels.
+fn far_corner_focal_px(per_cell: f64) -> f64 {
+    30f64.hypot(15.0) / 0.15 * per_cell
+}
+
 #[test]
 fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
     // The native nuScenes calibration (1600×900, fx ≈ 1266) on the default grid: the far
@@ -380,13 +386,10 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
         image::ImageFormat::Jpeg,
     )
     .unwrap();
-    let far_px = 30f64.hypot(15.0) / 0.15;
+    assert_eq!(params().ipm.decode_pixels_per_cell, 2.0, "the default");
     for (per_cell, front_scale, expect_front) in [(2.0, 0.5, 5), (1.0, 0.25, 5), (8.0, 1.0, 6)] {
         let mut p = params();
-        if per_cell != 2.0 {
-            p.ipm.decode_pixels_per_cell = per_cell;
-        }
-        assert_eq!(p.ipm.decode_pixels_per_cell, per_cell);
+        p.ipm.decode_pixels_per_cell = per_cell;
         let mut ing = ingest(&p);
         let now = Instant::now();
         for (i, c) in native.cameras.iter().enumerate() {
@@ -394,7 +397,7 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
         }
         assert!(ing.tf(&tf_static(), true).is_empty());
         let fx = native.cameras[0].model.fx;
-        let want = (1600.0 * far_px * per_cell / fx).ceil() as u32;
+        let want = (1600.0 * far_corner_focal_px(per_cell) / fx).ceil() as u32;
         assert_eq!(
             ing.decode_width(0),
             Some(want.min(1600)),
@@ -419,7 +422,7 @@ fn jpegs_decode_only_as_finely_as_the_grid_needs_and_the_calibration_follows() {
         for ((cam, img), c) in job.rig.cameras.iter().zip(&job.images).zip(&native.cameras) {
             // The smallest of 1/8, 1/4, 1/2, 1 that keeps the focal length (the wide back
             // camera, fx ≈ 800, needs twice the narrow ones' scale).
-            let need = far_px * per_cell / c.model.fx;
+            let need = far_corner_focal_px(per_cell) / c.model.fx;
             let scale = [0.125, 0.25, 0.5, 1.0]
                 .into_iter()
                 .find(|s| *s >= need - 1e-3)
@@ -459,8 +462,7 @@ fn a_decode_change_applies_while_running_and_a_grid_change_waits_for_the_restart
         ing.camera_info(i, &c.model.to_camera_info(), now).unwrap();
     }
     let width = |per_cell: f64| {
-        let fx = native.cameras[0].model.fx;
-        (1600.0 * (30f64.hypot(15.0) / 0.15) * per_cell / fx).ceil() as u32
+        (1600.0 * far_corner_focal_px(per_cell) / native.cameras[0].model.fx).ceil() as u32
     };
     assert_eq!(ing.decode_width(0), Some(width(2.0)));
     let mut coarse = p.clone();

@@ -47,6 +47,12 @@ pub struct BevGrid {
     pub rows: usize,
 }
 
+/// Distance in metres from the ego origin to the farthest corner of the `x` × `y` ranges.
+pub fn far_corner_m(x: [f64; 2], y: [f64; 2]) -> f64 {
+    let far = |r: [f64; 2]| r[0].abs().max(r[1].abs());
+    far(x).hypot(far(y))
+}
+
 impl Default for BevGrid {
     /// The paper's and HDMapNet's grid: x ∈ [−30, 30), y ∈ [−15, 15), 0.15 m → 400 × 200.
     fn default() -> Self {
@@ -113,6 +119,11 @@ impl BevGrid {
         self.y_min + self.rows as f64 * self.resolution
     }
 
+    /// Distance in metres from the ego origin to the grid's farthest corner.
+    pub fn far_corner_m(&self) -> f64 {
+        far_corner_m([self.x_min, self.x_max()], [self.y_min, self.y_max()])
+    }
+
     /// Centre of cell (`row`, `col`) as (x, y) in metres.
     pub fn cell_center(&self, row: usize, col: usize) -> (f64, f64) {
         (
@@ -174,6 +185,20 @@ mod tests {
         assert_eq!(g.cell_of(30.0, 0.0), None);
         assert_eq!(g.cell_of(0.0, -15.0001), None);
         assert_eq!(g.cell_of(-30.0, -15.0), Some((0, 0)));
+    }
+
+    #[test]
+    fn the_far_corner_is_the_farthest_of_the_four_from_the_ego() {
+        assert!((BevGrid::default().far_corner_m() - 30f64.hypot(15.0)).abs() < 1e-9);
+        // A grid ahead of the car: the far corner is ahead, on the wider side.
+        let g = BevGrid::new([0.0, 40.0], [-10.0, 5.0], 0.5).unwrap();
+        assert!((g.far_corner_m() - 40f64.hypot(10.0)).abs() < 1e-9);
+        let corners = [(0.0, -10.0), (0.0, 5.0), (40.0, -10.0), (40.0, 5.0)];
+        let farthest = corners
+            .iter()
+            .map(|(x, y)| f64::hypot(*x, *y))
+            .fold(0.0, f64::max);
+        assert!((g.far_corner_m() - farthest).abs() < 1e-9);
     }
 
     #[test]

@@ -60,12 +60,7 @@ impl OsmRaster {
 
 /// Radius around the ego origin that covers every cell of `grid`, plus the stroke's half width.
 pub(crate) fn query_radius(grid: &BevGrid, thickness_cells: u32) -> f64 {
-    let xs = [grid.x_min, grid.x_max()];
-    let ys = [grid.y_min, grid.y_max()];
-    let corner = xs
-        .iter()
-        .flat_map(|x| ys.iter().map(move |y| x.hypot(*y)))
-        .fold(0.0, f64::max);
+    let corner = grid.far_corner_m();
     // A centreline just outside the circle still paints cells within half the stroke of it;
     // one more cell covers rounding at the edge.
     corner + (f64::from(thickness_cells) / 2.0 + 1.0) * grid.resolution

@@ -127,9 +127,7 @@ impl Ingest {
             .map(|(name, (image, info))| CameraSlot::new(name, image, info))
             .collect::<Vec<_>>();
         let g = &params.grid;
-        let far_x = g.range_x[0].abs().max(g.range_x[1].abs());
-        let far_y = g.range_y[0].abs().max(g.range_y[1].abs());
-        let far_cells = far_x.hypot(far_y) / g.resolution;
+        let far_cells = crate::grid::far_corner_m(g.range_x, g.range_y) / g.resolution;
         Self {
             sync: Synchronizer::new(
                 cameras.len(),

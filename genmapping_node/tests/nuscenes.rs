@@ -67,7 +67,25 @@ fn count(gt: &[u8], v: u8) -> usize {
 fn the_fixture_scene_converts_with_boundary_ground_truth_and_the_original_jpegs() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("ds");
-    convert(&fixture(), &out, None).unwrap();
+    let done = nuscenes::convert(
+        &fixture(),
+        VERSION,
+        &[SCENE.into()],
+        &out,
+        None,
+        |_, _, _| {},
+    )
+    .unwrap();
+    // The user is told which truth the scores rest on: this raster's drivable area takes in
+    // sidewalks, so its outline is not everywhere the kerb.
+    assert_eq!(done.len(), 1);
+    let truth = &done[0].truth;
+    assert!(
+        truth.contains("semantic-prior raster")
+            && truth.contains("36092f0b03a857c6a3403e25b4b7aab3.png")
+            && truth.contains("sidewalks"),
+        "{truth}"
+    );
     let ds = Dataset::open(&out).unwrap();
     assert_eq!(ds.len(), 4);
     assert_eq!(

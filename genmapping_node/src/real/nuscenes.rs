@@ -11,10 +11,13 @@
 //! Ground truth (HDMapNet/MapTR convention): from the map expansion
 //! (`<dataroot>/maps/expansion/<location>.json`) where present — lane and road dividers,
 //! crossings, and the outline of the union of road segments and lanes as the boundary — else
-//! from the semantic-prior raster that `map.json` names (drivable area, 10 px per metre): its
-//! outline is the boundary, the other classes are unlabelled. The raster PNGs are huge
-//! (boston-seaport: 29795×21181), so only the rows and columns around the scene are kept while
-//! the file is streamed row by row.
+//! from the semantic-prior raster that `map.json` names (10 px per metre): its outline is the
+//! boundary, the other classes are unlabelled. That raster is one binary layer of drivable area
+//! which takes in sidewalks and plazas in places (nuScenes describes the semantic prior as
+//! drivable area and walkways), so its outline runs at the back of the sidewalk there, not at
+//! the kerb the renderer's, OpenLane's and the expansion's boundary follow; the conversion says
+//! so when it falls back to it. The raster PNGs are huge (boston-seaport: 29795×21181), so only
+//! the rows and columns around the scene are kept while the file is streamed row by row.
 
 use std::collections::HashMap;
 use std::fs;
@@ -342,7 +345,11 @@ impl ScenePlan {
         match &self.truth {
             TruthSource::Expansion { path, .. } => format!("map expansion {}", path.display()),
             TruthSource::Raster { path, .. } => {
-                format!("semantic-prior raster {} (boundary only)", path.display())
+                format!(
+                    "semantic-prior raster {} (boundary only; its drivable area takes in \
+                     sidewalks and plazas in places)",
+                    path.display()
+                )
             }
         }
     }
@@ -558,7 +565,8 @@ enum TruthSource {
         path: PathBuf,
         map: Box<ExpansionMap>,
     },
-    /// The drivable-area raster, cropped around the scene: boundary only.
+    /// The semantic-prior raster (drivable area, and walkways in places), cropped around the
+    /// scene: boundary only.
     Raster { path: PathBuf, crop: RasterCrop },
 }
 
@@ -611,6 +619,15 @@ impl TruthSource {
         }
         let m = WINDOW_RADIUS_M + 1.0;
         let crop = RasterCrop::read(&path, [x0 - m, y0 - m, x1 + m, y1 + m])?;
+        // A score against this outline is not a road-edge score where the raster takes in a
+        // sidewalk; the user should know which truth the figures rest on.
+        tracing::warn!(
+            "no map expansion at {}: the boundary is the outline of the semantic-prior raster {}, \
+             whose drivable area takes in sidewalks and plazas in places, and the other classes \
+             are unlabelled",
+            expansion.display(),
+            path.display()
+        );
         Ok(Self::Raster { path, crop })
     }
 

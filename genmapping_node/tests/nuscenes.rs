@@ -541,3 +541,105 @@ fn bad_input_gives_a_named_error_and_writes_nothing() {
     );
     assert!(t.contains("36092f0b03a857c6a3403e25b4b7aab3.png"), "{t}");
 }
+
+/// Runs the repository script `docs/<script>` with `args` under the test Python; its stdout.
+fn run_docs_script(script: &str, args: &[&Path]) -> String {
+    let python = common::python::require_test_python();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs")
+        .join(script);
+    let out = Command::new(&python)
+        .arg(&path)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{script}: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, bag) = (tmp.path().join("ds"), tmp.path().join("bag"));
+    convert(&fixture(), &out, Some(&bag)).unwrap();
+    let (map, renders) = (tmp.path().join("map"), tmp.path().join("renders"));
+    let rep = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .arg("replay")
+        .arg(&bag)
+        .arg("--out")
+        .arg(&map)
+        .arg("--png")
+        .arg(&renders)
+        .output()
+        .unwrap();
+    assert!(
+        rep.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
+
+    // The overlay of frame 1 (key frame 18, at the roundabout): the tinted copy differs from
+    // the IPM image on exactly the cells the raster calls drivable, so the picture shows the
+    // raster where the score puts it.
+    let sheet = tmp.path().join("overlay.png");
+    run_docs_script(
+        "real_drivable_overlay.py",
+        &[&sheet, &out, &renders, Path::new("1")],
+    );
+    let sheet = image::open(&sheet).unwrap().into_rgb8();
+    let ds = Dataset::open(&out).unwrap();
+    let g = ds.grid().unwrap();
+    let drivable = ds.load(1).unwrap().frame.drivable;
+    assert_eq!(drivable.len(), g.len());
+    // Replay panels draw a cell as 2×2 pixels, rows across and columns up; the overlay puts a
+    // 14-pixel label above the pair and 10 pixels between its two panels.
+    let (scale, label, gap) = (2u32, 14u32, 10u32);
+    let width = g.rows as u32 * scale;
+    assert_eq!(
+        (sheet.width(), sheet.height()),
+        (2 * width + gap, label + g.cols as u32 * scale)
+    );
+    let mut wrong = 0;
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let x = (g.rows - 1 - r) as u32 * scale + scale / 2;
+            let y = label + (g.cols - 1 - c) as u32 * scale + scale / 2;
+            let tinted = sheet.get_pixel(x, y) != sheet.get_pixel(x + width + gap, y);
+            wrong += usize::from(tinted != (drivable[r * g.cols + c] == 1));
+        }
+    }
+    let road = drivable.iter().filter(|&&d| d == 1).count();
+    assert!(road > g.len() / 4, "{road} drivable cells");
+    assert_eq!(wrong, 0, "cells tinted against the raster");
+
+    // The split of the true boundary: shares of the whole, recalls within [0, 1], and the
+    // roundabout island of key frame 18 among the regions the drivable area encloses.
+    let text = run_docs_script("real_truth_kinds.py", &[&map, &bag, &out]);
+    assert!(text.starts_with("4 frames, "), "{text}");
+    let numbers = |kind: &str| -> Vec<f64> {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(kind))
+            .unwrap_or_else(|| panic!("no {kind} line in\n{text}"));
+        line.split([' ', ','])
+            .filter_map(|w| w.parse().ok())
+            .collect()
+    };
+    let (enclosed, open) = (numbers("enclosed:"), numbers("open:"));
+    // share, recall of the node, the frame count of the control's offset, its recall
+    assert_eq!((enclosed.len(), open.len()), (4, 4), "{text}");
+    assert!((enclosed[0] + open[0] - 1.0).abs() < 0.011, "{text}");
+    assert!(enclosed[0] > 0.05, "no island among the regions: {text}");
+    for v in [enclosed[1], enclosed[3], open[1], open[3]] {
+        assert!((0.0..=1.0).contains(&v), "{text}");
+    }
+    assert_eq!(
+        enclosed[2], 2.0,
+        "the control is the frame half the drive away: {text}"
+    );
+}

@@ -542,26 +542,6 @@ fn bad_input_gives_a_named_error_and_writes_nothing() {
     assert!(t.contains("36092f0b03a857c6a3403e25b4b7aab3.png"), "{t}");
 }
 
-/// Runs the repository script `docs/<script>` with `args` under the test Python; its stdout.
-fn run_docs_script(script: &str, args: &[&Path]) -> String {
-    let python = common::python::require_test_python();
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../docs")
-        .join(script);
-    let out = Command::new(&python)
-        .arg(&path)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{script}: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
 #[test]
 fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
     let tmp = tempfile::tempdir().unwrap();
@@ -587,8 +567,8 @@ fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
     // the IPM image on exactly the cells the raster calls drivable, so the picture shows the
     // raster where the score puts it.
     let sheet = tmp.path().join("overlay.png");
-    run_docs_script(
-        "real_drivable_overlay.py",
+    common::python::run_test_script(
+        "docs/real_drivable_overlay.py",
         &[&sheet, &out, &renders, Path::new("1")],
     );
     let sheet = image::open(&sheet).unwrap().into_rgb8();
@@ -619,7 +599,8 @@ fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
 
     // The split of the true boundary: shares of the whole, recalls within [0, 1], and the
     // roundabout island of key frame 18 among the regions the drivable area encloses.
-    let text = run_docs_script("real_truth_kinds.py", &[&map, &bag, &out]);
+    let text = common::python::run_test_script("docs/real_truth_kinds.py", &[&map, &bag, &out]);
+    let text = String::from_utf8_lossy(&text);
     assert!(text.starts_with("4 frames, "), "{text}");
     let numbers = |kind: &str| -> Vec<f64> {
         let line = text

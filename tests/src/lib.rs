@@ -13,7 +13,7 @@ pub mod overpass;
 // So is the lookup of the test Python.
 #[path = "../../genmapping_node/tests/common/python.rs"]
 mod python;
-pub use python::{require_test_python, test_python};
+pub use python::{require_test_python, run_test_script, test_python};
 pub mod registry;
 pub mod schema;
 
@@ -37,24 +37,6 @@ pub fn fixtures_dir() -> PathBuf {
 pub fn read_bag_with_rosbags(dir: &Path) -> serde_json::Value {
     let out = run_test_script("tests/python/read_bag.py", &[dir]);
     serde_json::from_slice(&out).unwrap_or_else(|e| panic!("read_bag.py output: {e}"))
-}
-
-/// What the repository's Python script `script` (a path from the workspace root) prints on
-/// stdout when the test Python runs it with `args`; panics with its output if it fails.
-pub fn run_test_script(script: &str, args: &[&Path]) -> Vec<u8> {
-    let python = require_test_python();
-    let out = std::process::Command::new(&python)
-        .arg(workspace_root().join(script))
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
-    assert!(
-        out.status.success(),
-        "{script} failed:\n{}\n--- stdout\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out.stdout
 }
 
 /// Collects the differences between two JSON values into `errors`, numbers compared as f64 with

@@ -24,3 +24,25 @@ pub fn require_test_python() -> PathBuf {
     );
     python
 }
+
+/// What the repository's Python script `script` (a path from the workspace root) prints on
+/// stdout when the test Python runs it with `args`; panics with its output if it fails.
+pub fn run_test_script(script: &str, args: &[&Path]) -> Vec<u8> {
+    let python = require_test_python();
+    let out = std::process::Command::new(&python)
+        .arg(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join(script),
+        )
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}\n--- stdout\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    out.stdout
+}

@@ -624,3 +624,53 @@ fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
         "the control is the frame half the drive away: {text}"
     );
 }
+
+#[test]
+fn render_tints_the_raster_over_the_ipm_image_in_a_fifth_panel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("ds");
+    convert(&fixture(), &out, None).unwrap();
+    let png = tmp.path().join("mosaic.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_genmapping"))
+        .arg("render")
+        .arg(&out)
+        .args(["--frame", "1", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&png).unwrap().into_rgb8();
+    let ds = Dataset::open(&out).unwrap();
+    let g = ds.grid().unwrap();
+    let drivable = ds.load(1).unwrap().frame.drivable;
+    // Default tiles are 400×300 in two rows; below them, 10 pixels down, five panels of 2×2
+    // pixels a cell, 10 apart: IPM, prior, truth, truth over IPM, drivable area over IPM.
+    let (scale, top, gap) = (2u32, 610u32, 10u32);
+    let panel_w = g.rows as u32 * scale;
+    assert_eq!(
+        (img.width(), img.height()),
+        (5 * panel_w + 4 * gap, top + g.cols as u32 * scale)
+    );
+    let fifth = 4 * (panel_w + gap);
+    // The ego's red cross is drawn over both panels alike.
+    let origin = (
+        (g.y_max() / g.resolution) as u32 * scale,
+        (g.x_max() / g.resolution) as u32 * scale,
+    );
+    let (mut wrong, mut tinted) = (0, 0);
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let x = (g.rows - 1 - r) as u32 * scale + scale / 2;
+            let y = (g.cols - 1 - c) as u32 * scale + scale / 2;
+            if x.abs_diff(origin.0) <= 7 && y.abs_diff(origin.1) <= 7 {
+                continue;
+            }
+            let differs = img.get_pixel(x, top + y) != img.get_pixel(fifth + x, top + y);
+            let road = drivable[r * g.cols + c] == 1;
+            wrong += usize::from(differs != road);
+            tinted += usize::from(differs);
+        }
+    }
+    assert_eq!(wrong, 0, "cells tinted against the raster");
+    assert!(tinted > g.len() / 4, "{tinted} cells tinted");
+}

@@ -3,7 +3,10 @@
 //! Top: the camera images in rig order. Bottom, four bird's-eye panels drawn with the ego's
 //! forward direction up and its left to the left (the grid turned, not the grid PNG layout):
 //! the IPM image, the OSM prior around the GPS fix, the ground truth, and the ground truth over
-//! the IPM image. The ego's origin is marked in red.
+//! the IPM image; and a fifth, the frame's drivable area tinted over the IPM image, where the
+//! frame has one (simulated worlds, and nuScenes scenes whose boundary is the outline of the
+//! semantic-prior raster, which takes in sidewalks in places: this is where to see it). The
+//! ego's origin is marked in red.
 
 use std::path::PathBuf;
 
@@ -51,7 +54,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let scale = 2;
     let bev_w = grid.rows as u32 * scale;
     let bev_h = grid.cols as u32 * scale;
-    let width = (per_row * tw).max(4 * bev_w + 30);
+    let n_bev = if frame.drivable.is_empty() { 4 } else { 5 };
+    let width = (per_row * tw).max(n_bev * bev_w + (n_bev - 1) * 10);
     let height = 2 * th + 10 + bev_h;
     let mut canvas = RgbImage::from_pixel(width, height, Rgb([30, 30, 30]));
     draw_cameras(&mut canvas, frame, per_row, (tw, th))?;
@@ -70,7 +74,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
         .collect();
     let ipm = lut.apply_rgb(&views).context("IPM of the frame")?;
     let osm = osm_raster(&ds, frame, &grid)?;
-    let panels = bev_panels(&grid, scale, &ipm, &osm, &frame.gt);
+    let mut panels = Vec::from(bev_panels(&grid, scale, &ipm, &osm, &frame.gt));
+    if !frame.drivable.is_empty() {
+        panels.push(drivable_panel(&grid, scale, &ipm, &frame.drivable));
+    }
     for (i, p) in panels.iter().enumerate() {
         imageops::overlay(
             &mut canvas,
@@ -137,6 +144,29 @@ fn osm_raster(
                 .context("rasterizing the OSM prior")?
         }
         None => OsmRaster::empty(*grid),
+    })
+}
+
+/// Tint of drivable cells over the IPM image, and its weight.
+const DRIVABLE_TINT: ([f32; 3], f32) = ([40.0, 110.0, 255.0], 0.45);
+
+/// The IPM image with the cells `drivable` calls drivable (1) tinted blue.
+fn drivable_panel(
+    grid: &genmapping::grid::BevGrid,
+    scale: u32,
+    ipm: &genmapping::ipm::IpmImage,
+    drivable: &[u8],
+) -> RgbImage {
+    let cols = grid.cols;
+    let (tint, w) = DRIVABLE_TINT;
+    bev_panel(grid, scale, |r, c| {
+        let i = r * cols + c;
+        let p = [ipm.rgb[3 * i], ipm.rgb[3 * i + 1], ipm.rgb[3 * i + 2]];
+        if drivable.get(i) == Some(&1) {
+            std::array::from_fn(|k| ((1.0 - w) * f32::from(p[k]) + w * tint[k]).round() as u8)
+        } else {
+            p
+        }
     })
 }
 

@@ -13,7 +13,7 @@
 //! crossings, and the outline of the union of road segments and lanes as the boundary — else
 //! from the semantic-prior raster that `map.json` names (10 px per metre): its outline is the
 //! boundary, the other classes are unlabelled. That raster is one binary layer of drivable area
-//! which takes in sidewalks and plazas in places (nuScenes describes the semantic prior as
+//! which takes in sidewalks and other paved ground in places (nuScenes describes the semantic prior as
 //! drivable area and walkways), so its outline runs at the back of the sidewalk there, not at
 //! the kerb the renderer's, OpenLane's and the expansion's boundary follow; the conversion says
 //! so when it falls back to it. The raster PNGs are huge (boston-seaport: 29795×21181), so only
@@ -347,7 +347,7 @@ impl ScenePlan {
             TruthSource::Raster { path, .. } => {
                 format!(
                     "semantic-prior raster {} (boundary only; its drivable area takes in \
-                     sidewalks and plazas in places)",
+                     sidewalks and other paved ground in places)",
                     path.display()
                 )
             }
@@ -623,7 +623,7 @@ impl TruthSource {
         // sidewalk; the user should know which truth the figures rest on.
         tracing::warn!(
             "no map expansion at {}: the boundary is the outline of the semantic-prior raster {}, \
-             whose drivable area takes in sidewalks and plazas in places, and the other classes \
+             whose drivable area takes in sidewalks and other paved ground in places, and the other classes \
              are unlabelled",
             expansion.display(),
             path.display()

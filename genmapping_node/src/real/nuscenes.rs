@@ -13,10 +13,10 @@
 //! crossings, and the outline of the union of road segments and lanes as the boundary — else
 //! from the semantic-prior raster that `map.json` names (10 px per metre): its outline is the
 //! boundary, the other classes are unlabelled. That raster is one binary layer of drivable area
-//! which takes in sidewalks and other paved ground in places (nuScenes describes the semantic prior as
-//! drivable area and walkways), so its outline runs at the back of the sidewalk there, not at
-//! the kerb the renderer's, OpenLane's and the expansion's boundary follow; the conversion says
-//! so when it falls back to it. The raster PNGs are huge (boston-seaport: 29795×21181), so only
+//! which takes in sidewalks and other paved ground in places (nuScenes describes the semantic
+//! prior as drivable area and walkways), so its outline runs at the back of the sidewalk there,
+//! not at the kerb the renderer's and OpenLane's boundaries follow; the conversion says so when
+//! it falls back to it. The raster PNGs are huge (boston-seaport: 29795×21181), so only
 //! the rows and columns around the scene are kept while the file is streamed row by row.
 
 use std::collections::HashMap;
@@ -623,8 +623,8 @@ impl TruthSource {
         // sidewalk; the user should know which truth the figures rest on.
         tracing::warn!(
             "no map expansion at {}: the boundary is the outline of the semantic-prior raster {}, \
-             whose drivable area takes in sidewalks and other paved ground in places, and the other classes \
-             are unlabelled",
+             whose drivable area takes in sidewalks and other paved ground in places, and the \
+             other classes are unlabelled",
             expansion.display(),
             path.display()
         );

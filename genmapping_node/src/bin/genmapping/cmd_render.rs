@@ -54,11 +54,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let scale = 2;
     let bev_w = grid.rows as u32 * scale;
     let bev_h = grid.cols as u32 * scale;
-    let n_bev = if frame.drivable.is_empty() { 4 } else { 5 };
-    let width = (per_row * tw).max(n_bev * bev_w + (n_bev - 1) * 10);
-    let height = 2 * th + 10 + bev_h;
-    let mut canvas = RgbImage::from_pixel(width, height, Rgb([30, 30, 30]));
-    draw_cameras(&mut canvas, frame, per_row, (tw, th))?;
     // IPM of the frame's images through the stored calibration.
     let lut = IpmLut::build(rig, &grid, 0.0);
     let views: Vec<Option<RgbView<'_>>> = frame
@@ -74,10 +69,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
         .collect();
     let ipm = lut.apply_rgb(&views).context("IPM of the frame")?;
     let osm = osm_raster(&ds, frame, &grid)?;
-    let mut panels = Vec::from(bev_panels(&grid, scale, &ipm, &osm, &frame.gt));
-    if !frame.drivable.is_empty() {
-        panels.push(drivable_panel(&grid, scale, &ipm, &frame.drivable));
-    }
+    let panels = bev_panels(&grid, scale, &ipm, &osm, &frame.gt, &frame.drivable);
+    let n_bev = panels.len() as u32;
+    let width = (per_row * tw).max(n_bev * bev_w + n_bev.saturating_sub(1) * 10);
+    let height = 2 * th + 10 + bev_h;
+    let mut canvas = RgbImage::from_pixel(width, height, Rgb([30, 30, 30]));
+    draw_cameras(&mut canvas, frame, per_row, (tw, th))?;
     for (i, p) in panels.iter().enumerate() {
         imageops::overlay(
             &mut canvas,
@@ -150,40 +147,22 @@ fn osm_raster(
 /// Tint of drivable cells over the IPM image, and its weight.
 const DRIVABLE_TINT: ([f32; 3], f32) = ([40.0, 110.0, 255.0], 0.45);
 
-/// The IPM image with the cells `drivable` calls drivable (1) tinted blue.
-fn drivable_panel(
-    grid: &genmapping::grid::BevGrid,
-    scale: u32,
-    ipm: &genmapping::ipm::IpmImage,
-    drivable: &[u8],
-) -> RgbImage {
-    let cols = grid.cols;
-    let (tint, w) = DRIVABLE_TINT;
-    bev_panel(grid, scale, |r, c| {
-        let i = r * cols + c;
-        let p = [ipm.rgb[3 * i], ipm.rgb[3 * i + 1], ipm.rgb[3 * i + 2]];
-        if drivable.get(i) == Some(&1) {
-            std::array::from_fn(|k| ((1.0 - w) * f32::from(p[k]) + w * tint[k]).round() as u8)
-        } else {
-            p
-        }
-    })
-}
-
-/// The four bird's-eye panels: IPM, OSM prior, ground truth, ground truth over IPM.
+/// The bird's-eye panels: IPM, OSM prior, ground truth, ground truth over IPM, and where the
+/// frame has a drivable area (`drivable` not empty), its drivable cells (1) tinted over IPM.
 fn bev_panels(
     grid: &genmapping::grid::BevGrid,
     scale: u32,
     ipm: &genmapping::ipm::IpmImage,
     osm: &OsmRaster,
     gt: &[u8],
-) -> [RgbImage; 4] {
+    drivable: &[u8],
+) -> Vec<RgbImage> {
     let cols = grid.cols;
     let ipm_px = |r: usize, c: usize| {
         let i = (r * cols + c) * 3;
         [ipm.rgb[i], ipm.rgb[i + 1], ipm.rgb[i + 2]]
     };
-    [
+    let mut panels = vec![
         bev_panel(grid, scale, ipm_px),
         bev_panel(grid, scale, |r, c| {
             let v = osm.data[r * cols + c];
@@ -204,5 +183,17 @@ fn bev_panels(
                 ]
             }
         }),
-    ]
+    ];
+    if !drivable.is_empty() {
+        let (tint, w) = DRIVABLE_TINT;
+        panels.push(bev_panel(grid, scale, |r, c| {
+            let p = ipm_px(r, c);
+            if drivable.get(r * cols + c) == Some(&1) {
+                std::array::from_fn(|k| ((1.0 - w) * f32::from(p[k]) + w * tint[k]).round() as u8)
+            } else {
+                p
+            }
+        }));
+    }
+    panels
 }

@@ -68,6 +68,10 @@ pub const LOCATIONS: [(&str, f64, f64); 4] = [
     ),
 ];
 
+/// What a user scoring against a semantic-prior raster's outline needs to know of it, said
+/// wherever the conversion names that truth.
+const RASTER_CAVEAT: &str = "its drivable area takes in sidewalks and other paved ground in places";
+
 /// Pixels per metre of the semantic-prior rasters.
 const RASTER_PX_PER_M: f64 = 10.0;
 /// Half-size of the map window drawn around the ego per frame: the grid's corners reach
@@ -346,8 +350,7 @@ impl ScenePlan {
             TruthSource::Expansion { path, .. } => format!("map expansion {}", path.display()),
             TruthSource::Raster { path, .. } => {
                 format!(
-                    "semantic-prior raster {} (boundary only; its drivable area takes in \
-                     sidewalks and other paved ground in places)",
+                    "semantic-prior raster {} (boundary only; {RASTER_CAVEAT})",
                     path.display()
                 )
             }
@@ -622,9 +625,8 @@ impl TruthSource {
         // A score against this outline is not a road-edge score where the raster takes in a
         // sidewalk; the user should know which truth the figures rest on.
         tracing::warn!(
-            "no map expansion at {}: the boundary is the outline of the semantic-prior raster {}, \
-             whose drivable area takes in sidewalks and other paved ground in places, and the \
-             other classes are unlabelled",
+            "no map expansion at {}: the boundary is the outline of the semantic-prior raster {} \
+             ({RASTER_CAVEAT}), and the other classes are unlabelled",
             expansion.display(),
             path.display()
         );

@@ -542,6 +542,41 @@ fn bad_input_gives_a_named_error_and_writes_nothing() {
     assert!(t.contains("36092f0b03a857c6a3403e25b4b7aab3.png"), "{t}");
 }
 
+/// Compares two bird's-eye panels of `img` drawn like the tools draw them (2×2 pixels a cell,
+/// forward up, left on the left), the IPM image with its top-left corner at `ipm` and its
+/// tinted copy at `tinted`, cell by cell against `drivable`: the cells whose tint disagrees
+/// with the raster, and the cells tinted. With `cross`, the cells under the ego's red cross,
+/// which `bev_panel` draws over both panels alike, are left out.
+fn tint_against_raster(
+    img: &image::RgbImage,
+    g: &BevGrid,
+    drivable: &[u8],
+    ipm: (u32, u32),
+    tinted: (u32, u32),
+    cross: bool,
+) -> (usize, usize) {
+    let scale = 2u32;
+    let origin = (
+        (g.y_max() / g.resolution) as u32 * scale,
+        (g.x_max() / g.resolution) as u32 * scale,
+    );
+    let (mut wrong, mut count) = (0, 0);
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let x = (g.rows - 1 - r) as u32 * scale + scale / 2;
+            let y = (g.cols - 1 - c) as u32 * scale + scale / 2;
+            if cross && x.abs_diff(origin.0) <= 7 && y.abs_diff(origin.1) <= 7 {
+                continue;
+            }
+            let differs =
+                img.get_pixel(ipm.0 + x, ipm.1 + y) != img.get_pixel(tinted.0 + x, tinted.1 + y);
+            wrong += usize::from(differs != (drivable[r * g.cols + c] == 1));
+            count += usize::from(differs);
+        }
+    }
+    (wrong, count)
+}
+
 #[test]
 fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
     let tmp = tempfile::tempdir().unwrap();
@@ -584,15 +619,15 @@ fn the_docs_scripts_tint_the_raster_where_it_lies_and_split_its_outline() {
         (sheet.width(), sheet.height()),
         (2 * width + gap, label + g.cols as u32 * scale)
     );
-    let mut wrong = 0;
-    for r in 0..g.rows {
-        for c in 0..g.cols {
-            let x = (g.rows - 1 - r) as u32 * scale + scale / 2;
-            let y = label + (g.cols - 1 - c) as u32 * scale + scale / 2;
-            let tinted = sheet.get_pixel(x, y) != sheet.get_pixel(x + width + gap, y);
-            wrong += usize::from(tinted != (drivable[r * g.cols + c] == 1));
-        }
-    }
+    // The script tints the cross too, so every cell counts.
+    let (wrong, _) = tint_against_raster(
+        &sheet,
+        &g,
+        &drivable,
+        (0, label),
+        (width + gap, label),
+        false,
+    );
     let road = drivable.iter().filter(|&&d| d == 1).count();
     assert!(road > g.len() / 4, "{road} drivable cells");
     assert_eq!(wrong, 0, "cells tinted against the raster");
@@ -652,25 +687,7 @@ fn render_tints_the_raster_over_the_ipm_image_in_a_fifth_panel() {
         (5 * panel_w + 4 * gap, top + g.cols as u32 * scale)
     );
     let fifth = 4 * (panel_w + gap);
-    // The ego's red cross is drawn over both panels alike.
-    let origin = (
-        (g.y_max() / g.resolution) as u32 * scale,
-        (g.x_max() / g.resolution) as u32 * scale,
-    );
-    let (mut wrong, mut tinted) = (0, 0);
-    for r in 0..g.rows {
-        for c in 0..g.cols {
-            let x = (g.rows - 1 - r) as u32 * scale + scale / 2;
-            let y = (g.cols - 1 - c) as u32 * scale + scale / 2;
-            if x.abs_diff(origin.0) <= 7 && y.abs_diff(origin.1) <= 7 {
-                continue;
-            }
-            let differs = img.get_pixel(x, top + y) != img.get_pixel(fifth + x, top + y);
-            let road = drivable[r * g.cols + c] == 1;
-            wrong += usize::from(differs != road);
-            tinted += usize::from(differs);
-        }
-    }
+    let (wrong, tinted) = tint_against_raster(&img, &g, &drivable, (0, top), (fifth, top), true);
     assert_eq!(wrong, 0, "cells tinted against the raster");
     assert!(tinted > g.len() / 4, "{tinted} cells tinted");
 }

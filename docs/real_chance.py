@@ -152,6 +152,18 @@ def top(values, mask, k):
     return out.reshape(values.shape) & mask
 
 
+def node_classes(layers, truth, i):
+    """Frame `i`'s class per cell as the node mapped it, background where the cameras see
+    nothing or the truth is unknown; those seen, labelled cells; and the published
+    probabilities (percent) of each class, in `CLASSES` order."""
+    probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
+    # The published layers are softmax probabilities in percent; background is the rest.
+    cls = np.argmax(np.stack([100 - sum(probs)] + probs), axis=0)
+    seen = (layers[1][i] >= 0) & (truth >= 0)
+    cls[~seen] = 0
+    return cls, seen, probs
+
+
 def main(map_bag, bag):
     layers = {
         c: [grid(m) for m in read(map_bag, f"/genmapping_node/map/{n}")]
@@ -180,11 +192,7 @@ def main(map_bag, bag):
     node_masks = {c: [] for c in CLASSES}
     truth_masks = {c: [] for c in CLASSES}
     for i, g in enumerate(truth):
-        probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
-        # The published layers are softmax probabilities in percent; background is the rest.
-        cls = np.argmax(np.stack([100 - sum(probs)] + probs), axis=0)
-        seen = (layers[1][i] >= 0) & (g >= 0)
-        cls[~seen] = 0
+        cls, seen, probs = node_classes(layers, g, i)
         for c in CLASSES:
             a, b = cls == c, g == c
             node_masks[c].append(a)

@@ -18,26 +18,21 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-# `genmapping replay --png` puts the IPM panel first, on this background colour
-# (bin/genmapping/render.rs); the sheet uses the same.
-BG = (30, 30, 30)
-GAP = 10
-LABEL_H = 14
+# The replay mosaic's layout and colours, read as the contact sheet reads them.
+from real_sheet import BG, GAP, LABEL_H, panel_spans
+
+# As `genmapping render` tints its drivable-area panel.
 TINT = np.array([40, 110, 255], dtype=float)
 
 
 def ipm_panel(path):
     """The first panel (the IPM image) of one replay PNG."""
-    im = np.asarray(Image.open(path).convert("RGB"))
-    gap = (im == BG).all(axis=(0, 2))
-    cols = np.flatnonzero(~gap)
-    if cols.size == 0:
+    im = Image.open(path).convert("RGB")
+    spans = panel_spans(im)
+    if not spans:
         sys.exit(f"{path}: no panel found")
-    start = cols[0]
-    end = start
-    while end < im.shape[1] and not gap[end]:
-        end += 1
-    return im[:, start:end]
+    start, end = spans[0]
+    return np.asarray(im)[:, start:end]
 
 
 def drivable_panel(path, shape):

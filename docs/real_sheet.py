@@ -24,9 +24,8 @@ BG = (30, 30, 30)
 LABEL_H = 14
 
 
-def panels(path):
-    """The prediction and truth panels of one replay PNG."""
-    im = Image.open(path).convert("RGB")
+def panel_spans(im):
+    """The [start, end) pixel columns of each panel of a replay mosaic, left to right."""
     # The gaps are the columns of the mosaic's background colour from top to bottom; panels
     # always hold the IPM image or a class colour somewhere in each column.
     gap = (np.asarray(im) == BG).all(axis=(0, 2))
@@ -37,6 +36,13 @@ def panels(path):
         elif g and start is not None:
             spans.append((start, x))
             start = None
+    return spans
+
+
+def panels(path):
+    """The prediction and truth panels of one replay PNG."""
+    im = Image.open(path).convert("RGB")
+    spans = panel_spans(im)
     if len(spans) < 4:
         sys.exit(f"{path}: {len(spans)} panels, not a replay mosaic with ground truth")
     crop = lambda k: im.crop((spans[k][0], 0, spans[k][1], im.height))

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from real_chance import CLASSES, dilate, grid, read
+from real_chance import CLASSES, dilate, grid, node_classes, read
 
 BOUNDARY = 3
 # Cells around an enclosed region whose true boundary counts as that region's outline: the
@@ -67,10 +67,8 @@ def main(map_bag, bag, dataset):
         sys.exit(f"frame counts: truth {len(truth)}, maps {len(layers[BOUNDARY])}, dataset {len(dirs)}")
 
     def node_boundary(i):
-        probs = [np.clip(layers[c][i], 0, 100) for c in CLASSES]
-        cls = np.argmax(np.stack([100 - sum(probs)] + probs), axis=0)
-        seen = (layers[1][i] >= 0) & (truth[i] >= 0)
-        return (cls == BOUNDARY) & seen, seen
+        cls, seen, _ = node_classes(layers, truth[i], i)
+        return cls == BOUNDARY, seen
 
     kinds = ("enclosed", "open")
     totals = {k: np.zeros(3) for k in kinds}  # true cells, node hits, control hits
